@@ -1,0 +1,138 @@
+"""Frequency grids that know the poles, and refinement of minima over frequency.
+
+A sweep over ``omega`` must not miss a narrow violation band. :func:`frequency_grid` places a
+log-spaced base grid over a range derived from the network's pole and zero magnitudes, adds
+dense clusters around every characteristic frequency (where lightly damped resonances make
+narrow features), and includes very low and very high end points that stand in for
+``s -> 0`` and ``s -> infinity`` (the criteria treat those limits analytically where the
+network is rational). :func:`refine_minima` then polishes every local minimum of a
+vectorized function with a batched golden-section search in ``log omega``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+__all__ = ["frequency_grid", "refine_minima", "minimize_over_frequency"]
+
+_CLUSTER = np.concatenate([-np.logspace(-6, -0.5, 12)[::-1], [0.0], np.logspace(-6, -0.5, 12)])
+
+
+def frequency_grid(
+    char_freqs: np.ndarray | None = None,
+    *,
+    points: int = 400,
+    decades_beyond: float = 4.0,
+    default_range: tuple[float, float] = (1e-3, 1e4),
+    extremes: float = 1e6,
+) -> np.ndarray:
+    """A sorted grid of positive frequencies (rad/s) designed around ``char_freqs``.
+
+    Parameters
+    ----------
+    char_freqs
+        Magnitudes of poles, zeros and other characteristic frequencies (rad/s).
+    points
+        Points of the log-spaced base grid.
+    decades_beyond
+        How far the base grid extends below the smallest and above the largest
+        characteristic frequency.
+    default_range
+        Base range when no characteristic frequency is known.
+    extremes
+        Factor beyond the base range of the two end points standing in for 0 and infinity.
+
+    Returns
+    -------
+    numpy.ndarray
+        Strictly increasing positive frequencies.
+    """
+    c = np.asarray(char_freqs if char_freqs is not None else [], dtype=float)
+    c = c[np.isfinite(c) & (c > 0)]
+    if c.size:
+        lo = min(c.min() / 10**decades_beyond, default_range[0])
+        hi = max(c.max() * 10**decades_beyond, default_range[1])
+    else:
+        lo, hi = default_range
+    base = np.logspace(np.log10(lo), np.log10(hi), points)
+    clusters = (c[:, None] * 10.0 ** _CLUSTER[None, :]).ravel() if c.size else np.zeros(0)
+    grid = np.concatenate([[lo / extremes], base, clusters, [hi * extremes]])
+    grid = np.unique(grid[grid > 0])
+    # drop points that sit exactly on a characteristic frequency (possible jw-axis poles)
+    if c.size:
+        keep = np.all(np.abs(grid[:, None] - c[None, :]) > 1e-12 * c[None, :], axis=1)
+        grid = grid[keep]
+    return grid
+
+
+def refine_minima(
+    f: Callable[[np.ndarray], np.ndarray],
+    grid: np.ndarray,
+    values: np.ndarray,
+    *,
+    iters: int = 48,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Polish every local minimum of ``values`` over ``grid`` by golden section in ``log omega``.
+
+    Parameters
+    ----------
+    f
+        Vectorized function of frequency: ``f(omega (k,)) -> (k,)``.
+    grid, values
+        Sorted frequencies and the function values there.
+    iters
+        Golden-section iterations (each shrinks the bracket by 0.618).
+
+    Returns
+    -------
+    (omega, value)
+        Refined minimizers and their values (one per interior local minimum; end points are
+        kept as they are).
+    """
+    v = np.asarray(values, dtype=float)
+    if grid.size < 3:
+        return grid.copy(), v.copy()
+    interior = np.flatnonzero((v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:])) + 1
+    if interior.size == 0:
+        return np.zeros(0), np.zeros(0)
+    a = np.log(grid[interior - 1])
+    b = np.log(grid[interior + 1])
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    x1 = b - g * (b - a)
+    x2 = a + g * (b - a)
+    f1 = f(np.exp(x1))
+    f2 = f(np.exp(x2))
+    for _ in range(iters):
+        left = f1 <= f2
+        b = np.where(left, x2, b)
+        a = np.where(left, a, x1)
+        x2n = np.where(left, x1, a + g * (b - a))
+        x1n = np.where(left, b - g * (b - a), x2)
+        new = np.where(left, x1n, x2n)
+        fn = f(np.exp(new))
+        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
+        x1, x2 = x1n, x2n
+    xs = np.where(f1 <= f2, x1, x2)
+    fs = np.minimum(f1, f2)
+    # never report worse than the grid point we started from
+    better = fs <= v[interior]
+    return np.where(better, np.exp(xs), grid[interior]), np.where(better, fs, v[interior])
+
+
+def minimize_over_frequency(
+    f: Callable[[np.ndarray], np.ndarray], grid: np.ndarray
+) -> tuple[float, float, np.ndarray]:
+    """Global minimum over ``grid`` of a vectorized ``f``, with every local minimum refined.
+
+    Returns
+    -------
+    (omega_min, f_min, values_on_grid)
+    """
+    vals = np.asarray(f(grid), dtype=float)
+    w_ref, v_ref = refine_minima(f, grid, vals)
+    allw = np.concatenate([grid, w_ref])
+    allv = np.concatenate([vals, v_ref])
+    k = int(np.nanargmin(allv))
+    return float(allw[k]), float(allv[k]), vals

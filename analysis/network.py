@@ -1,0 +1,527 @@
+"""The n-port network object: one immittance form, a port structure, batched evaluation.
+
+An :class:`NPort` is built from any of
+
+* a matrix of rational entries given as polynomial coefficients in ``s`` (highest power
+  first), each optionally multiplied by a pure delay ``exp(-s T)`` (:meth:`NPort.from_rational`);
+* python-control objects: a matrix of SISO ``TransferFunction`` s, a MIMO ``TransferFunction``
+  or a ``StateSpace`` (:meth:`NPort.from_control`);
+* a callable ``s -> ndarray`` (:meth:`NPort.from_callable`);
+* sampled data ``M(j w_i)`` (:meth:`NPort.from_samples`).
+
+Evaluation is batched: ``net(s)`` takes an array of complex frequencies of shape ``(F,)`` and
+returns ``batch_shape + (F, n, n)``, where ``batch_shape`` is the shape of the parameter sets a
+rational network carries (coefficients may have leading batch axes; see
+:class:`RationalMatrix`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from analysis import immittance as imm
+
+Form = Literal["impedance", "admittance", "hybrid", "scattering"]
+FORMS: tuple[str, ...] = ("impedance", "admittance", "hybrid", "scattering")
+
+__all__ = ["Form", "FORMS", "NetworkError", "RationalMatrix", "StateSpaceMatrix", "NPort"]
+
+
+class NetworkError(ValueError):
+    """Malformed network description (shape, block sizes, coefficients, form)."""
+
+
+def _as_coeffs(c: object, what: str) -> np.ndarray:
+    a = np.atleast_1d(np.asarray(c, dtype=float))
+    if a.ndim != 1 or a.size == 0:
+        raise NetworkError(f"{what}: coefficients must be a non-empty list of numbers")
+    if not np.all(np.isfinite(a)):
+        raise NetworkError(f"{what}: non-finite coefficient")
+    return np.trim_zeros(a, "f") if np.any(a != 0) else np.zeros(1)
+
+
+@dataclass(frozen=True)
+class RationalMatrix:
+    """A matrix of rational functions of ``s``, each times ``exp(-s T_ij)``.
+
+    Attributes
+    ----------
+    num, den
+        Coefficients, highest power first, shape ``batch + (n, n, K)`` (left-padded with zeros
+        to a common length ``K``).
+    delay
+        Delays ``T_ij >= 0`` in seconds, shape ``batch + (n, n)``.
+    """
+
+    num: np.ndarray
+    den: np.ndarray
+    delay: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.num.shape[-2]
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return self.num.shape[:-3]
+
+    @property
+    def has_delay(self) -> bool:
+        return bool(np.any(self.delay != 0))
+
+    @staticmethod
+    def from_entries(entries: Sequence[Sequence[object]]) -> RationalMatrix:
+        """Build from a nested list of entries.
+
+        Each entry is a dict ``{"num": [...], "den": [...], "delay": T}`` (``den`` defaults to
+        ``[1]`` and ``delay`` to 0), a ``(num, den)`` or ``(num, den, delay)`` tuple, or a number.
+        """
+        n = len(entries)
+        if n == 0 or any(len(row) != n for row in entries):
+            raise NetworkError("entries must form a non-empty square matrix")
+        nums, dens, dels = [], [], np.zeros((n, n))
+        for i, row in enumerate(entries):
+            for j, e in enumerate(row):
+                where = f"entry [{i}][{j}]"
+                if isinstance(e, dict):
+                    unknown = set(e) - {"num", "den", "delay"}
+                    if unknown:
+                        raise NetworkError(f"{where}: unknown key {sorted(unknown)[0]!r}")
+                    if "num" not in e:
+                        raise NetworkError(f"{where}: missing 'num'")
+                    num, den, d = e["num"], e.get("den", [1.0]), e.get("delay", 0.0)
+                elif isinstance(e, (tuple, list)) and len(e) in (2, 3) and not np.isscalar(e[0]):
+                    num, den = e[0], e[1]
+                    d = e[2] if len(e) == 3 else 0.0
+                elif np.isscalar(e):
+                    num, den, d = [e], [1.0], 0.0
+                else:
+                    raise NetworkError(f"{where}: expected {{num, den, delay}}")
+                nn = _as_coeffs(num, f"{where} num")
+                dd = _as_coeffs(den, f"{where} den")
+                if not np.any(dd != 0):
+                    raise NetworkError(f"{where}: zero denominator")
+                try:
+                    d = float(d)
+                except (TypeError, ValueError):
+                    raise NetworkError(f"{where}: delay must be a number") from None
+                if not np.isfinite(d) or d < 0:
+                    raise NetworkError(f"{where}: delay must be finite and >= 0")
+                nums.append(nn)
+                dens.append(dd)
+                dels[i, j] = d
+        k = max(max(len(a) for a in nums), max(len(a) for a in dens))
+        num = np.zeros((n, n, k))
+        den = np.zeros((n, n, k))
+        for idx, (a, b) in enumerate(zip(nums, dens, strict=True)):
+            i, j = divmod(idx, n)
+            num[i, j, k - len(a) :] = a
+            den[i, j, k - len(b) :] = b
+        return RationalMatrix(num, den, dels)
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        """Evaluate at complex ``s`` (shape ``(F,)``); returns ``batch + (F, n, n)``."""
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        k = self.num.shape[-1]
+        powers = s[:, None] ** np.arange(k - 1, -1, -1)  # (F, K)
+        num = np.einsum("...ijk,fk->...fij", self.num, powers)
+        den = np.einsum("...ijk,fk->...fij", self.den, powers)
+        out = num / den
+        if self.has_delay:
+            out = out * np.exp(-s[:, None, None] * self.delay[..., None, :, :])
+        return out
+
+    def entry_poles(self) -> list[np.ndarray]:
+        """Poles of every entry (roots of its denominator), flattened over the batch."""
+        dens = self.den.reshape(-1, self.den.shape[-1])
+        return [np.roots(np.trim_zeros(d, "f")) for d in dens]
+
+    def poles(self) -> np.ndarray:
+        """Union of the entry poles (with duplicates merged to 1e-9 relative)."""
+        allp = np.concatenate([p for p in self.entry_poles()] + [np.zeros(0, complex)])
+        return _unique_complex(allp)
+
+    def zeros(self) -> np.ndarray:
+        """Union of the entry zeros (roots of every numerator)."""
+        nums = self.num.reshape(-1, self.num.shape[-1])
+        z = [np.roots(np.trim_zeros(c, "f")) for c in nums if np.any(c != 0)]
+        return _unique_complex(np.concatenate(z + [np.zeros(0, complex)]))
+
+    def relative_degree(self) -> np.ndarray:
+        """``deg num - deg den`` per entry (``-inf`` for zero entries), shape ``batch + (n, n)``."""
+        k = self.num.shape[-1]
+        dn = np.where(np.any(self.num != 0, -1), k - 1 - np.argmax(self.num != 0, -1), -np.inf)
+        dd = k - 1 - np.argmax(self.den != 0, -1)
+        return dn - dd
+
+
+def _unique_complex(p: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    out: list[complex] = []
+    for z in p:
+        if not any(abs(z - w) <= rtol * max(1.0, abs(w)) for w in out):
+            out.append(complex(z))
+    return np.array(out, dtype=complex)
+
+
+@dataclass(frozen=True)
+class StateSpaceMatrix:
+    """``C (sI - A)^-1 B + D`` with the poles known (eigenvalues of ``A``)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        nx = self.a.shape[0]
+        if nx == 0:
+            return np.broadcast_to(self.d.astype(complex), (s.size,) + self.d.shape).copy()
+        pencil = s[:, None, None] * np.eye(nx) - self.a
+        x = np.linalg.solve(pencil, np.broadcast_to(self.b, (s.size,) + self.b.shape))
+        return self.c @ x + self.d
+
+    def poles(self) -> np.ndarray:
+        return np.linalg.eigvals(self.a) if self.a.size else np.zeros(0, complex)
+
+
+@dataclass(frozen=True)
+class NPort:
+    """A linear n-port in one immittance form.
+
+    Attributes
+    ----------
+    form
+        ``"impedance"``, ``"admittance"``, ``"hybrid"`` or ``"scattering"``.
+    ports
+        Block sizes ``(m_1, ..., m_p)``; their sum is the matrix size ``n``.
+    effort_ports
+        Hybrid form only: the ports whose effort (force) is the input.
+    reference
+        Scattering form only: the reference impedance (scalar, N s/m).
+    evaluator
+        ``s -> batch + (F, n, n)``.
+    rational, statespace
+        Exact descriptions when known (poles, zeros, behaviour at 0 and infinity).
+    omega
+        Sampled data only: the frequencies (rad/s) at which the data is known.
+    names
+        Optional port names.
+    batch_shape
+        Leading axes of parameter sets carried by the evaluator.
+    hints
+        Pole/zero frequencies (rad/s) inherited from a source description, for grid design.
+    """
+
+    form: str
+    ports: tuple[int, ...]
+    evaluator: Callable[[np.ndarray], np.ndarray] = field(repr=False)
+    effort_ports: tuple[int, ...] = ()
+    reference: float = 1.0
+    rational: RationalMatrix | None = field(default=None, repr=False)
+    statespace: StateSpaceMatrix | None = field(default=None, repr=False)
+    omega: np.ndarray | None = field(default=None, repr=False)
+    names: tuple[str, ...] | None = None
+    batch_shape: tuple[int, ...] = ()
+    hints: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.form not in FORMS:
+            raise NetworkError(f"unknown form {self.form!r} (expected one of {', '.join(FORMS)})")
+        if any((not isinstance(m, (int, np.integer))) or m < 1 for m in self.ports):
+            raise NetworkError("port block sizes must be positive integers")
+        bad = [k for k in self.effort_ports if not 0 <= k < len(self.ports)]
+        if bad:
+            raise NetworkError(f"effort port {bad[0]} out of range 0..{len(self.ports) - 1}")
+        if self.form != "hybrid" and self.effort_ports:
+            raise NetworkError("effort_ports is only meaningful for the hybrid form")
+        if self.form == "scattering" and not (np.isfinite(self.reference) and self.reference > 0):
+            raise NetworkError("scattering reference must be a positive number")
+        if self.names is not None and len(self.names) != len(self.ports):
+            raise NetworkError("one name per port expected")
+
+    # ------------------------------------------------------------------ construction
+    @staticmethod
+    def _ports(ports: Sequence[int] | None, n: int) -> tuple[int, ...]:
+        if ports is None:
+            return (1,) * n
+        try:
+            p = tuple(int(m) for m in ports)
+        except (TypeError, ValueError):
+            raise NetworkError("ports must be a list of positive integers") from None
+        if any(m < 1 for m in p) or any(float(m) != float(q) for m, q in zip(p, ports, strict=True)):
+            raise NetworkError("ports must be a list of positive integers")
+        if sum(p) != n:
+            raise NetworkError(f"block sizes {list(p)} sum to {sum(p)}, but the matrix is {n}x{n}")
+        return p
+
+    @classmethod
+    def from_rational(
+        cls,
+        entries: Sequence[Sequence[object]] | RationalMatrix,
+        form: str = "impedance",
+        ports: Sequence[int] | None = None,
+        effort_ports: Sequence[int] = (),
+        *,
+        reference: float = 1.0,
+        names: Sequence[str] | None = None,
+        allow_improper: bool = True,
+    ) -> NPort:
+        """Network from rational entries (polynomial coefficients, highest power first).
+
+        Parameters
+        ----------
+        entries
+            Nested ``n x n`` list (see :meth:`RationalMatrix.from_entries`) or a ready
+            :class:`RationalMatrix` (which may carry batch axes of parameter sets).
+        form, ports, effort_ports, reference, names
+            See :class:`NPort`.
+        allow_improper
+            Impedances of masses are improper (``M s``); scattering matrices must be proper,
+            and are checked whatever this flag says.
+        """
+        rm = entries if isinstance(entries, RationalMatrix) else RationalMatrix.from_entries(entries)
+        improper = np.argwhere(rm.relative_degree() > 0)
+        if improper.size and (form == "scattering" or not allow_improper):
+            i, j = improper[0][-2:]
+            raise NetworkError(f"entry [{i}][{j}] is improper (numerator degree above denominator)")
+        return cls(
+            form=form,
+            ports=cls._ports(ports, rm.n),
+            evaluator=rm,
+            effort_ports=tuple(effort_ports),
+            reference=reference,
+            rational=rm,
+            names=tuple(names) if names is not None else None,
+            batch_shape=rm.batch_shape,
+        )
+
+    @classmethod
+    def from_control(
+        cls,
+        sys: object,
+        form: str = "impedance",
+        ports: Sequence[int] | None = None,
+        effort_ports: Sequence[int] = (),
+        **kw: object,
+    ) -> NPort:
+        """Network from python-control objects.
+
+        ``sys`` is a MIMO ``TransferFunction``, a ``StateSpace``, or a nested list of SISO
+        ``TransferFunction`` s. Delays are not part of python-control LTI objects; use
+        :meth:`from_rational` for them.
+        """
+        import control
+
+        if isinstance(sys, control.StateSpace):
+            if sys.ninputs != sys.noutputs:
+                raise NetworkError("state-space network must be square (inputs == outputs)")
+            if not sys.isctime():
+                raise NetworkError("discrete-time systems are not n-port immittances here")
+            ss = StateSpaceMatrix(*(np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D)))
+            return cls(
+                form=form,
+                ports=cls._ports(ports, sys.ninputs),
+                evaluator=ss,
+                effort_ports=tuple(effort_ports),
+                statespace=ss,
+                **kw,  # type: ignore[arg-type]
+            )
+        if isinstance(sys, control.TransferFunction):
+            if sys.ninputs != sys.noutputs:
+                raise NetworkError("transfer matrix must be square")
+            rows = [
+                [(sys.num_array[i, j], sys.den_array[i, j]) for j in range(sys.ninputs)]
+                for i in range(sys.noutputs)
+            ]
+        elif isinstance(sys, Sequence):
+            rows = []
+            for row in sys:
+                r = []
+                for e in row:
+                    if not isinstance(e, control.TransferFunction) or e.ninputs != 1 or e.noutputs != 1:
+                        raise NetworkError("matrix entries must be SISO TransferFunctions")
+                    r.append((e.num_array[0, 0], e.den_array[0, 0]))
+                rows.append(r)
+        else:
+            raise NetworkError(f"cannot build a network from {type(sys).__name__}")
+        return cls.from_rational(rows, form, ports, effort_ports, **kw)  # type: ignore[arg-type]
+
+    @classmethod
+    def from_callable(
+        cls,
+        fn: Callable[[np.ndarray], np.ndarray],
+        n: int,
+        form: str = "impedance",
+        ports: Sequence[int] | None = None,
+        effort_ports: Sequence[int] = (),
+        **kw: object,
+    ) -> NPort:
+        """Network from a callable ``s -> (F, n, n)`` (vectorized over ``s``).
+
+        No pole information is available: the frequency grid of the criteria is then generic.
+        """
+
+        def ev(s: np.ndarray) -> np.ndarray:
+            s = np.atleast_1d(np.asarray(s, dtype=complex))
+            out = np.asarray(fn(s), dtype=complex)
+            if out.shape[-2:] != (n, n) or out.shape[-3] != s.size:
+                raise NetworkError(f"callable returned shape {out.shape}, expected (..., {s.size}, {n}, {n})")
+            return out
+
+        return cls(form=form, ports=cls._ports(ports, n), evaluator=ev, effort_ports=tuple(effort_ports), **kw)  # type: ignore[arg-type]
+
+    @classmethod
+    def from_samples(
+        cls,
+        omega: np.ndarray,
+        data: np.ndarray,
+        form: str = "impedance",
+        ports: Sequence[int] | None = None,
+        effort_ports: Sequence[int] = (),
+        **kw: object,
+    ) -> NPort:
+        """Network from measured data ``M(j omega_i)``, shape ``(F, n, n)``.
+
+        Evaluation is only defined at the sampled frequencies (``s = j omega_i``).
+        """
+        w = np.asarray(omega, dtype=float)
+        m = np.asarray(data, dtype=complex)
+        if w.ndim != 1 or m.ndim != 3 or m.shape[0] != w.size or m.shape[1] != m.shape[2]:
+            raise NetworkError("sampled data must be omega (F,) and data (F, n, n)")
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(m))):
+            raise NetworkError("sampled data contains non-finite values")
+        if np.any(np.diff(w) <= 0) or w[0] < 0:
+            raise NetworkError("sampled omega must be non-negative and strictly increasing")
+        order = {float(x): i for i, x in enumerate(w)}
+
+        def ev(s: np.ndarray) -> np.ndarray:
+            s = np.atleast_1d(np.asarray(s, dtype=complex))
+            idx = []
+            for x in s:
+                k = order.get(float(x.imag)) if x.real == 0 else None
+                if k is None:
+                    raise NetworkError(f"sampled network is not known at s = {x}")
+                idx.append(k)
+            return m[idx]
+
+        n = m.shape[1]
+        return cls(
+            form=form, ports=cls._ports(ports, n), evaluator=ev, effort_ports=tuple(effort_ports), omega=w, **kw
+        )  # type: ignore[arg-type]
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def n(self) -> int:
+        """Total number of DOFs (matrix size)."""
+        return int(sum(self.ports))
+
+    @property
+    def n_ports(self) -> int:
+        return len(self.ports)
+
+    @property
+    def is_sampled(self) -> bool:
+        return self.omega is not None
+
+    @property
+    def has_delay(self) -> bool:
+        return self.rational is not None and self.rational.has_delay
+
+    def effort_dofs(self) -> np.ndarray:
+        """DOF indices of the effort-driven ports (hybrid form)."""
+        return imm.dof_indices(self.ports, self.effort_ports)
+
+    def __call__(self, s: np.ndarray | complex) -> np.ndarray:
+        """Evaluate at complex frequencies ``s`` (shape ``(F,)``) -> ``batch + (F, n, n)``."""
+        return self.evaluator(np.atleast_1d(np.asarray(s, dtype=complex)))
+
+    def freqresp(self, omega: np.ndarray | float) -> np.ndarray:
+        """Evaluate at ``s = j omega`` (rad/s)."""
+        return self(1j * np.atleast_1d(np.asarray(omega, dtype=float)))
+
+    def poles(self) -> np.ndarray | None:
+        """Poles of the entries of this form when known, else ``None``."""
+        if self.rational is not None:
+            return self.rational.poles()
+        if self.statespace is not None:
+            return self.statespace.poles()
+        return None
+
+    def characteristic_frequencies(self) -> np.ndarray:
+        """Magnitudes (rad/s) of known poles and zeros, for frequency-grid design."""
+        pts: list[np.ndarray] = []
+        if self.rational is not None:
+            pts += [self.rational.poles(), self.rational.zeros()]
+            if self.rational.has_delay:
+                pts.append(np.pi / self.rational.delay[self.rational.delay > 0].ravel())
+        elif self.statespace is not None:
+            pts.append(self.statespace.poles())
+        if not pts:
+            return np.zeros(0) if self.hints is None else self.hints
+        p = np.concatenate(pts)
+        w = np.concatenate([np.abs(p), np.abs(p.imag)]) if p.size else np.zeros(0)
+        return np.unique(w[np.isfinite(w) & (w > 0)])
+
+    # ------------------------------------------------------------------ conversions
+    def to(self, form: str, effort_ports: Sequence[int] = (), reference: float = 1.0) -> NPort:
+        """The same network in another immittance form (evaluated by conversion).
+
+        Parameters
+        ----------
+        form
+            Target form.
+        effort_ports
+            For a hybrid target: ports whose effort is the input.
+        reference
+            For a scattering target: the reference impedance.
+        """
+        if form not in FORMS:
+            raise NetworkError(f"unknown form {form!r}")
+        same = (
+            form == self.form
+            and tuple(effort_ports) == self.effort_ports
+            and (form != "scattering" or reference == self.reference)
+        )
+        if same:
+            return self
+        src = self
+
+        def to_z(m: np.ndarray) -> np.ndarray:
+            if src.form == "impedance":
+                return m
+            if src.form == "admittance":
+                return imm.y2z(m)
+            if src.form == "hybrid":
+                return imm.h2z(m, src.effort_dofs())
+            return imm.s2z(m, src.reference)
+
+        tgt_effort = imm.dof_indices(self.ports, effort_ports)
+
+        def from_z(z: np.ndarray) -> np.ndarray:
+            if form == "impedance":
+                return z
+            if form == "admittance":
+                return imm.z2y(z)
+            if form == "hybrid":
+                return imm.z2h(z, tgt_effort)
+            return imm.z2s(z, reference)
+
+        def ev(s: np.ndarray) -> np.ndarray:
+            return from_z(to_z(src(s)))
+
+        return NPort(
+            form=form,
+            ports=self.ports,
+            evaluator=ev,
+            effort_ports=tuple(effort_ports) if form == "hybrid" else (),
+            reference=reference,
+            omega=self.omega,
+            names=self.names,
+            batch_shape=self.batch_shape,
+            hints=self.characteristic_frequencies(),
+        )
