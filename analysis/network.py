@@ -373,7 +373,9 @@ class NPort:
                 raise NetworkError(f"callable returned shape {out.shape}, expected (..., {s.size}, {n}, {n})")
             return out
 
-        return cls(form=form, ports=cls._ports(ports, n), evaluator=ev, effort_ports=tuple(effort_ports), **kw)  # type: ignore[arg-type]
+        return cls(
+            form=form, ports=cls._ports(ports, n), evaluator=ev, effort_ports=tuple(effort_ports), **kw
+        )  # type: ignore[arg-type]
 
     @classmethod
     def from_samples(
@@ -411,7 +413,12 @@ class NPort:
 
         n = m.shape[1]
         return cls(
-            form=form, ports=cls._ports(ports, n), evaluator=ev, effort_ports=tuple(effort_ports), omega=w, **kw
+            form=form,
+            ports=cls._ports(ports, n),
+            evaluator=ev,
+            effort_ports=tuple(effort_ports),
+            omega=w,
+            **kw,
         )  # type: ignore[arg-type]
 
     # ------------------------------------------------------------------ properties

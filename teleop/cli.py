@@ -25,8 +25,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0 ok, 1 refused/unstable gate, 2 bad input, 3 diverged)."""
     parser = build_parser()

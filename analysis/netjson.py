@@ -1,0 +1,116 @@
+"""Reading networks from the JSON description used by ``teleop analyze``.
+
+Schema::
+
+    {"form": "impedance" | "admittance" | "scattering" | "hybrid",
+     "ports": [1, 1, 1],                 # block sizes, optional (default all 1)
+     "effort_ports": [0],                # hybrid only: ports whose effort is the input
+     "names": ["h1", "h2", "e"],         # optional port names
+     "reference": 1.0,                   # scattering only, optional
+     "entries": [[{"num": [...], "den": [...], "delay": 0.0}, ...], ...]}
+
+or, for measured (sampled) immittances, ``"omega": [...]`` with ``"real"`` and ``"imag"`` arrays of
+shape frequency x row x column instead of ``"entries"``.
+
+Immittance entries may be improper by one degree (a mass is ``M s``); a higher pole at infinity
+(relative degree above 1) is no physical immittance and is rejected, and scattering entries must
+be proper.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from analysis.network import FORMS, NetworkError, NPort, RationalMatrix
+
+__all__ = ["network_from_dict", "load_network"]
+
+_KEYS = {"form", "ports", "effort_ports", "names", "reference", "entries", "omega", "real", "imag", "comment"}
+
+
+def network_from_dict(d: Any) -> NPort:
+    """Build an :class:`NPort` from the JSON schema above.
+
+    Raises
+    ------
+    NetworkError
+        With a one-line message naming what is malformed.
+    """
+    if not isinstance(d, dict):
+        raise NetworkError("network description must be a JSON object")
+    unknown = sorted(set(d) - _KEYS)
+    if unknown:
+        raise NetworkError(f"unknown key {unknown[0]!r}")
+    form = d.get("form", "impedance")
+    if form not in FORMS:
+        raise NetworkError(f"unknown form {form!r} (expected one of {', '.join(FORMS)})")
+    effort = d.get("effort_ports", [])
+    if form != "hybrid" and effort:
+        raise NetworkError("'effort_ports' is only allowed with form 'hybrid'")
+    if not isinstance(effort, list) or not all(
+        isinstance(k, int) and not isinstance(k, bool) for k in effort
+    ):
+        raise NetworkError("'effort_ports' must be a list of port indices")
+    ports = d.get("ports")
+    if ports is not None and (
+        not isinstance(ports, list) or not all(isinstance(m, int) and not isinstance(m, bool) for m in ports)
+    ):
+        raise NetworkError("'ports' must be a list of positive integers")
+    ref = d.get("reference", 1.0)
+    if not isinstance(ref, (int, float)) or isinstance(ref, bool):
+        raise NetworkError("'reference' must be a number")
+    kw: dict[str, Any] = {"names": d.get("names")}
+    if form == "scattering":
+        kw["reference"] = float(ref)
+    has_entries = "entries" in d
+    has_samples = any(k in d for k in ("omega", "real", "imag"))
+    if has_entries == has_samples:
+        raise NetworkError("give either 'entries' or sampled 'omega' + 'real' + 'imag'")
+    if has_entries:
+        entries = d["entries"]
+        if not isinstance(entries, list) or not all(isinstance(r, list) for r in entries):
+            raise NetworkError("'entries' must be a list of rows")
+        rm = RationalMatrix.from_entries(entries)
+        rel = rm.relative_degree()
+        limit = 0 if form == "scattering" else 1
+        bad = np.argwhere(rel > limit)
+        if bad.size:
+            i, j = bad[0]
+            what = "must be proper for scattering" if form == "scattering" else "has relative degree above 1"
+            raise NetworkError(f"entry [{i}][{j}] is improper: it {what}")
+        return NPort.from_rational(rm, form, ports, effort, **kw)
+    missing = [k for k in ("omega", "real", "imag") if k not in d]
+    if missing:
+        raise NetworkError(f"sampled network needs '{missing[0]}'")
+    try:
+        omega = np.asarray(d["omega"], dtype=float)
+        data = np.asarray(d["real"], dtype=float) + 1j * np.asarray(d["imag"], dtype=float)
+    except (TypeError, ValueError):
+        raise NetworkError(
+            "sampled 'omega', 'real', 'imag' must be numeric arrays of matching shape"
+        ) from None
+    return NPort.from_samples(omega, data, form, ports, effort, **kw)
+
+
+def load_network(path: str | Path) -> NPort:
+    """Read a network JSON file (see the module docstring).
+
+    Raises
+    ------
+    NetworkError
+        Unreadable file, invalid JSON, or malformed description (one-line message).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise NetworkError(f"cannot read {p}: {exc.strerror}") from None
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise NetworkError(f"{p}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
+    return network_from_dict(d)
