@@ -1,0 +1,495 @@
+"""Scenario files (TOML): devices, control law, a termination and an input for every port, timing.
+
+Schema (unknown keys, missing fields and bad values are one-line errors naming the dotted key, e.g.
+``ports.h1.termination.den: must be a non-empty list of numbers``)::
+
+    name = "dual-user-peb"               # required, must equal the file stem
+    description = "..."                  # required
+    source = "paper 001, Table 1 (A)"    # optional provenance
+    expect = "marginal"                  # optional: stable | marginal | unstable | inconclusive
+    duration = 20.0                      # s, required, > 0
+    dt = 0.001                           # s, > 0, <= duration (default 0.001)
+    seed = 0                             # integer >= 0 (default 0)
+
+    [[devices]]                          # required, one or more; the scenario's ports are theirs, in order
+    name = "masters"                     # required, unique
+    model = "masses001/model.xml"        # required, relative to assets/ (or absolute)
+    ports = ["h1", "h2", "e"]            # required, ports declared in the model
+    lock = []                            # joints held (default none)
+    qpos = []                            # operating point (default: the model's qpos0)
+
+    [controller]                         # required: "law" plus the law's own keys (checked by the law)
+    law = "peb"
+
+    [ports.h1]                           # one table per port: termination required, input optional
+    termination = { type = "tf", num = [1.0], den = [1.0, 1.0] }
+    input = { type = "sine", amplitude = 1.0, omega = 1.0 }
+
+    [bounds]                             # optional divergence bounds for the simulator (each > 0)
+    max_abs_position = 10.0
+    max_abs_energy = 1e6
+
+Termination types are documented in :mod:`teleop.terminations`, input types in :mod:`teleop.inputs`.
+
+Port names. A port is addressed ``ports.<port>`` when its name is unique in the scenario. When
+several devices declare the same port name (two copies of one model), each is addressed
+``ports.<device>.<port>`` (a nested table) and keyed ``"<device>.<port>"`` in :attr:`Scenario.ports`;
+the nested form is accepted for unique names too.
+
+Port sizes. With ``check_models`` (the default) each model file must exist; its ports are read from
+``<custom><text name="port:NAME" data="..."/></custom>`` (following ``<include>``): ``data = "joint J1
+J2 ..."`` is a port of one DOF per joint, ``data = "site S x y z"`` one DOF per axis named after the
+site (three when none is named). Every listed port must be declared there and every locked joint must
+exist. Without ``check_models`` the size of each port is the one its termination or input spells out
+(a per-DOF list or a matrix), 1 when both are scalar.
+
+Overrides. ``--set KEY=VALUE`` (``load_scenario(..., overrides=["controller.Kp=[5,100,5]"])``)
+replaces any value before validation: ``KEY`` is dotted into the TOML tree (list indices allowed,
+``devices.0.lock``), ``VALUE`` a TOML literal (a bare string when it does not parse). Missing tables
+on the way are created, so new optional keys can be set; a key the schema does not know is an
+error naming it.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from teleop.errors import UserError
+from teleop.inputs import Input, input_from_spec
+from teleop.inputs import implied_dof as input_dof
+from teleop.schema import (
+    SchemaError,
+    check_keys,
+    integer,
+    number,
+    number_list,
+    require,
+    string,
+    string_list,
+    table,
+)
+from teleop.terminations import Termination, termination_from_spec
+from teleop.terminations import implied_dof as termination_dof
+
+__all__ = [
+    "ASSETS",
+    "SCENARIOS",
+    "EXPECT",
+    "DeviceSpec",
+    "PortSpec",
+    "Bounds",
+    "Scenario",
+    "load_scenario",
+    "list_scenarios",
+    "validate",
+    "parse_override",
+    "apply_overrides",
+    "model_ports",
+]
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+SCENARIOS = ASSETS / "scenarios"
+EXPECT = ("stable", "marginal", "unstable", "inconclusive")
+
+_TOP = (
+    "name",
+    "description",
+    "source",
+    "expect",
+    "duration",
+    "dt",
+    "seed",
+    "devices",
+    "controller",
+    "ports",
+    "bounds",
+)
+_TOP_REQUIRED = ("name", "description", "duration", "devices", "controller", "ports")
+_DEVICE = ("name", "model", "ports", "lock", "qpos")
+_BOUNDS = ("max_abs_position", "max_abs_energy")
+
+
+@dataclass(frozen=True)
+class DeviceSpec:
+    """One robot: its model file, the ports used (in order), locked joints, operating point.
+
+    ``dofs`` are the port sizes, from the model (``checked``) or from the scenario's shapes.
+    """
+
+    name: str
+    model_path: Path
+    ports: tuple[str, ...]
+    lock: tuple[str, ...]
+    qpos: tuple[float, ...] | None
+    dofs: tuple[int, ...]
+    checked: bool
+
+
+@dataclass(frozen=True, eq=False)
+class PortSpec:
+    """One port of the scenario: where it is, how it is terminated and driven."""
+
+    name: str
+    device: str
+    port: str
+    dof: int
+    termination: Termination
+    input: Input
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Divergence bounds for the simulator (``None``: not bounded)."""
+
+    max_abs_position: float | None = None
+    max_abs_energy: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario (see the module docstring for the file format)."""
+
+    name: str
+    description: str
+    source: str | None
+    expect: str | None
+    duration: float
+    dt: float
+    seed: int
+    devices: tuple[DeviceSpec, ...]
+    controller: dict[str, Any]
+    ports: dict[str, PortSpec]
+    bounds: Bounds
+    path: Path | None
+    raw: dict[str, Any] = field(repr=False)
+
+    @property
+    def n_steps(self) -> int:
+        """Number of simulation steps, ``round(duration / dt)``."""
+        return int(round(self.duration / self.dt))
+
+    def times(self) -> np.ndarray:
+        """Start times of the steps, ``k dt`` for ``k = 0 .. n_steps - 1`` (s)."""
+        return np.arange(self.n_steps) * self.dt
+
+    def input_series(self) -> np.ndarray:
+        """Every port's input at every step start, ports in order: ``(n_steps, total DOFs)``."""
+        t = self.times()
+        return np.concatenate([p.input.signal(t) for p in self.ports.values()], axis=1)
+
+
+# ---------------------------------------------------------------------- loading
+def _resolve(name_or_path: str) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or len(p.parts) > 1:
+        if not p.is_file():
+            raise UserError(f"scenario file not found: {p}")
+        return p
+    f = SCENARIOS / f"{name_or_path}.toml"
+    if not f.is_file():
+        known = ", ".join(n for n, _ in list_scenarios())
+        raise UserError(f"unknown scenario {name_or_path!r} (bundled: {known})")
+    return f
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: invalid TOML: {exc}") from None
+    except OSError as exc:
+        raise UserError(f"{path}: {exc.strerror or exc}") from None
+
+
+def list_scenarios() -> list[tuple[str, str]]:
+    """The bundled scenarios as ``(name, description)`` pairs, sorted by name."""
+    out = []
+    for f in sorted(SCENARIOS.glob("*.toml")):
+        d = _read(f).get("description", "")
+        out.append((f.stem, d if isinstance(d, str) else ""))
+    return out
+
+
+def load_scenario(name_or_path: str, overrides: Sequence[str] = (), *, check_models: bool = True) -> Scenario:
+    """Read, override and validate a scenario.
+
+    Parameters
+    ----------
+    name_or_path
+        A bundled scenario name (``"dual-user-peb"`` -> ``assets/scenarios/dual-user-peb.toml``) or a
+        path to a TOML file.
+    overrides
+        ``"KEY=VALUE"`` strings (``--set``), applied in order before validation.
+    check_models
+        Read every model file for its ports and joints (see the module docstring).
+
+    Raises
+    ------
+    teleop.errors.UserError
+        One line naming the file, the override or the dotted key at fault.
+    """
+    path = _resolve(name_or_path)
+    raw, keys = apply_overrides(_read(path), overrides)
+    try:
+        return validate(raw, path=path, check_models=check_models)
+    except SchemaError as exc:
+        hit = next((k for k in keys if _related(k, exc.key)), None)
+        if hit is None:
+            raise
+        raise SchemaError(exc.key, f"{exc.message} (set by --set {hit})") from None
+
+
+def _related(a: str, b: str) -> bool:
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+
+# ---------------------------------------------------------------------- overrides
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"a.b.0.c=VALUE"`` -> ``("a.b.0.c", value)``; the value is a TOML literal or a bare string."""
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not p.strip() for p in key.split(".")):
+        raise UserError(f"--set {text}: expected KEY=VALUE with a dotted KEY")
+    value = value.strip()
+    try:
+        parsed: Any = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value
+    return key, parsed
+
+
+def apply_overrides(raw: dict[str, Any], overrides: Sequence[str]) -> tuple[dict[str, Any], list[str]]:
+    """A copy of ``raw`` with every override applied, and the keys they set."""
+    tree = copy.deepcopy(raw)
+    keys = []
+    for text in overrides:
+        key, value = parse_override(text)
+        parts = key.split(".")
+        node: Any = tree
+        for depth, part in enumerate(parts):
+            here = ".".join(parts[: depth + 1])
+            last = depth == len(parts) - 1
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise SchemaError(here, f"no entry {part!r} in a list of {len(node)} (--set {text})")
+                if last:
+                    node[int(part)] = value
+                else:
+                    node = node[int(part)]
+            elif isinstance(node, dict):
+                if last:
+                    node[part] = value
+                else:
+                    node = node.setdefault(part, {})
+            else:
+                parent = ".".join(parts[:depth])
+                raise SchemaError(parent, f"is a value, not a table: cannot set {here} (--set {text})")
+        keys.append(key)
+    return tree, keys
+
+
+# ---------------------------------------------------------------------- models
+def _model_root(path: Path, key: str, seen: tuple[Path, ...] = ()) -> list[ET.Element]:
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise SchemaError(key, f"cannot read model {path}: {exc}") from None
+    roots = [root]
+    for inc in root.iter("include"):
+        f = inc.get("file")
+        if f:
+            p = (path.parent / f).resolve()
+            if p not in seen:
+                roots += _model_root(p, key, seen + (path.resolve(),))
+    return roots
+
+
+def model_ports(path: Path, key: str = "model") -> tuple[dict[str, int], set[str]]:
+    """The ports an MJCF file declares (name -> DOF count) and its joint names.
+
+    Ports are ``<custom><text name="port:NAME" data="joint J1 J2 ..."/>`` (one DOF per joint) or
+    ``data="site S x y z"`` (one DOF per axis named; three when none is).
+    """
+    ports: dict[str, int] = {}
+    joints: set[str] = set()
+    for root in _model_root(path, key):
+        for el in root.iter():
+            if el.tag in ("joint", "freejoint") and el.get("name"):
+                joints.add(el.get("name", ""))
+        for custom in root.iter("custom"):
+            for text in custom.iter("text"):
+                name = text.get("name", "")
+                if not name.startswith("port:"):
+                    continue
+                tokens = text.get("data", "").split()
+                if tokens and tokens[0] == "joint":
+                    dof = len([t for t in tokens[1:] if t != "joint"])
+                elif tokens and tokens[0] == "site":
+                    dof = len(tokens[2:]) or 3
+                else:
+                    raise SchemaError(
+                        key, f"port {name[5:]!r} in {path}: data must start with 'joint' or 'site'"
+                    )
+                if dof < 1:
+                    raise SchemaError(key, f"port {name[5:]!r} in {path} names no joint")
+                ports[name[5:]] = dof
+    return ports, joints
+
+
+# ---------------------------------------------------------------------- validation
+def validate(raw: dict[str, Any], *, path: Path | None = None, check_models: bool = True) -> Scenario:
+    """Validate a scenario tree (the parsed TOML, overrides applied) into a :class:`Scenario`."""
+    check_keys(raw, "", _TOP, _TOP_REQUIRED)
+    name = string(raw["name"], "name")
+    if path is not None and name != path.stem:
+        raise SchemaError("name", f"must equal the file stem {path.stem!r} (got {name!r})")
+    description = string(raw["description"], "description")
+    source = string(raw["source"], "source") if "source" in raw else None
+    expect = raw.get("expect")
+    if expect is not None and expect not in EXPECT:
+        raise SchemaError("expect", f"must be one of {', '.join(EXPECT)}")
+    duration = number(raw["duration"], "duration", positive=True)
+    dt = number(raw.get("dt", 0.001), "dt", positive=True)
+    if dt > duration:
+        raise SchemaError("dt", f"must not exceed the duration ({duration:g} s)")
+    seed = integer(raw.get("seed", 0), "seed", nonnegative=True)
+    controller = table(raw["controller"], "controller")
+    string(require(controller, "controller", "law"), "controller.law")
+    devices_raw = _devices_raw(raw["devices"], check_models)
+    port_tables = _port_tables(table(raw["ports"], "ports"), devices_raw)
+    devices = []
+    ports: dict[str, PortSpec] = {}
+    for dev in devices_raw:
+        dofs = []
+        for p in dev["ports"]:
+            canon, key, spec = port_tables[(dev["name"], p)]
+            check_keys(spec, key, ("termination", "input"), ("termination",))
+            dof = dev["declared"].get(p) if dev["checked"] else None
+            if dof is None:
+                dof = termination_dof(spec["termination"]) or input_dof(spec.get("input")) or 1
+            term = termination_from_spec(spec["termination"], dof, f"{key}.termination")
+            inp = input_from_spec(spec.get("input"), dof, f"{key}.input")
+            ports[canon] = PortSpec(canon, dev["name"], p, dof, term, inp)
+            dofs.append(dof)
+        devices.append(
+            DeviceSpec(
+                dev["name"], dev["model"], dev["ports"], dev["lock"], dev["qpos"], tuple(dofs), dev["checked"]
+            )
+        )
+    return Scenario(
+        name=name,
+        description=description,
+        source=source,
+        expect=expect,
+        duration=duration,
+        dt=dt,
+        seed=seed,
+        devices=tuple(devices),
+        controller=copy.deepcopy(controller),
+        ports=ports,
+        bounds=_bounds(raw.get("bounds")),
+        path=path,
+        raw=raw,
+    )
+
+
+def _devices_raw(x: Any, check_models: bool) -> list[dict[str, Any]]:
+    if not isinstance(x, list) or not x or not all(isinstance(d, dict) for d in x):
+        raise SchemaError("devices", "must be a non-empty array of tables ([[devices]])")
+    out: list[dict[str, Any]] = []
+    for i, d in enumerate(x):
+        key = f"devices.{i}"
+        check_keys(d, key, _DEVICE, ("name", "model", "ports"))
+        name = string(d["name"], f"{key}.name")
+        if any(o["name"] == name for o in out):
+            raise SchemaError(f"{key}.name", f"duplicate device name {name!r}")
+        if "." in name:
+            raise SchemaError(f"{key}.name", "must not contain '.'")
+        model = Path(string(d["model"], f"{key}.model"))
+        model = model if model.is_absolute() else ASSETS / model
+        ports = string_list(d["ports"], f"{key}.ports")
+        if not ports:
+            raise SchemaError(f"{key}.ports", "must list at least one port")
+        lock = string_list(d.get("lock", []), f"{key}.lock")
+        qpos = number_list(d.get("qpos", []), f"{key}.qpos", nonempty=False)
+        declared: dict[str, int] = {}
+        if check_models:
+            if not model.is_file():
+                raise SchemaError(f"{key}.model", f"no such file: {model}")
+            declared, joints = model_ports(model, f"{key}.model")
+            for p in ports:
+                if p not in declared:
+                    known = ", ".join(sorted(declared)) or "none"
+                    raise SchemaError(
+                        f"{key}.ports", f"port {p!r} is not declared in {model.name} (declared: {known})"
+                    )
+            for j in lock:
+                if j not in joints:
+                    raise SchemaError(f"{key}.lock", f"no joint {j!r} in {model.name}")
+        out.append(
+            {
+                "name": name,
+                "model": model,
+                "ports": ports,
+                "lock": lock,
+                "qpos": tuple(float(v) for v in qpos) if qpos.size else None,
+                "declared": declared,
+                "checked": check_models,
+            }
+        )
+    return out
+
+
+def _port_tables(
+    ports: dict[str, Any], devices: list[dict[str, Any]]
+) -> dict[tuple[str, str], tuple[str, str, dict[str, Any]]]:
+    """Map (device, port) -> (canonical name, dotted key, table) and check that every port has one."""
+    owners: dict[str, list[str]] = {}
+    for dev in devices:
+        for p in dev["ports"]:
+            owners.setdefault(p, []).append(dev["name"])
+    by_device = {dev["name"]: dev["ports"] for dev in devices}
+    found: dict[tuple[str, str], tuple[str, str, dict[str, Any]]] = {}
+
+    def put(dev: str, port: str, key: str, spec: Any) -> None:
+        if (dev, port) in found:
+            raise SchemaError(key, f"port given twice (also as {found[(dev, port)][1]})")
+        canon = port if len(owners[port]) == 1 else f"{dev}.{port}"
+        found[(dev, port)] = (canon, key, table(spec, key))
+
+    for k, v in ports.items():
+        key = f"ports.{k}"
+        if k in by_device and isinstance(v, dict) and v and set(v) <= set(by_device[k]):
+            for p, spec in v.items():
+                put(k, p, f"{key}.{p}", spec)
+        elif k in owners and len(owners[k]) == 1:
+            put(owners[k][0], k, key, v)
+        elif k in owners:
+            raise SchemaError(
+                key, f"port {k!r} belongs to devices {', '.join(owners[k])}: write ports.<device>.{k}"
+            )
+        else:
+            raise SchemaError(key, "not a port of any device")
+    for dev in devices:
+        for p in dev["ports"]:
+            if (dev["name"], p) not in found:
+                where = p if len(owners[p]) == 1 else f"{dev['name']}.{p}"
+                raise SchemaError(f"ports.{where}", "missing (every port needs a termination)")
+    return found
+
+
+def _bounds(x: Any) -> Bounds:
+    if x is None:
+        return Bounds()
+    x = table(x, "bounds")
+    check_keys(x, "bounds", _BOUNDS)
+    return Bounds(**{k: number(v, f"bounds.{k}", positive=True) for k, v in x.items()})

@@ -1,0 +1,566 @@
+"""Port terminations: passive impedances ``T(s)`` for the analysis and their exact discrete realization.
+
+A termination closes one port of ``m`` DOFs: ``F_k = F*_k - T_k(s) V_k`` (DESIGN.md), with ``F*_k`` the
+exogenous force (:mod:`teleop.inputs`) and ``T_k`` an ``m x m`` positive-real impedance. Types, as
+written in a scenario (``ports.<name>.termination``):
+
+``force_source``
+    ``T = 0``: the port is driven by ``F*`` alone.
+``tf``
+    ``num``, ``den`` (coefficients, highest power of ``s`` first): ``T = num/den`` (on an ``m``-DOF
+    port the same function on every DOF, ``diag``); or ``entries``, an ``m x m`` list of
+    ``{num, den}`` tables.
+``rlk``
+    ``R``, ``L``, ``K`` (each optional, default 0): ``T = R + L s + K/s``.
+``msd``
+    ``m``, ``b``, ``k`` (each optional, default 0): a human arm or environment, ``T = m s + b + k/s``.
+``spring_wall``
+    ``k`` (required), ``b`` (default 0): the port tied to a rigid wall by a spring-damper, ``T = b + k/s``.
+
+Each coefficient of ``rlk``, ``msd`` and ``spring_wall`` is a number (times the identity), a list of
+``m`` numbers (diagonal) or an ``m x m`` matrix.
+
+Passivity (positive realness) is checked exactly where it can be and on a pole-aware grid where it
+cannot: no right-half-plane pole; every pole on the imaginary axis (``s = 0`` included) simple with a
+Hermitian positive semidefinite residue matrix; at most a simple pole at infinity, whose residue (the
+``L`` of an ``L s`` term) is symmetric positive semidefinite; and ``He T(jw) >= 0`` by eigenvalues on
+:func:`analysis.frequency.frequency_grid` of the poles and zeros, every local minimum refined.
+
+Discrete realization (:meth:`Termination.discrete`)
+---------------------------------------------------
+The simulator adds the mass-like part ``L`` (:meth:`Termination.improper_part`) to the device and
+the termination supplies the force of the proper rest, split as
+
+``T(s) - L s = D + K0/s + T_r(s)``,
+
+``D`` the feedthrough, ``K0`` the residue at ``s = 0`` (a spring) and ``T_r`` strictly proper with no
+pole at 0, realized as ``z' = A z + B v``, ``f_r = C z``. Over one step the simulator holds the port
+velocity constant (``v_k`` on ``[t_k, t_k + dt)``; the position moves linearly) and applies a constant
+force. The realization is exact for that input: its state is the continuous state sampled (zero-order
+hold on the velocity, ``z_{k+1} = e^{A dt} z_k + Gamma_1 B v_k``) and the force it applies is the
+*average* of the continuous termination force over the step,
+
+``f_k = -[C Gamma_1/dt z_k + (D + C Gamma_2 B/dt + K0 dt/2) v_k + K0 (x_k - x_0)]``,
+
+with ``Gamma_1 = int_0^dt e^{A t} dt``, ``Gamma_2 = int_0^dt int_0^t e^{A u} du dt`` (one matrix
+exponential, Van Loan's block form) and ``x_k`` the port position at the start of the step (the
+spring uses the position itself, so it cannot drift from the simulator's). Since the velocity is
+constant over the step, ``-f_k . v_k dt`` is exactly the energy the continuous termination absorbs
+in that step: for a passive ``T`` started at rest, ``-sum_k f_k . v_k dt >= 0`` for every velocity
+sequence and every ``dt`` (not only at 1 kHz), equal to the energy the continuous termination
+dissipates plus what it stores. Its frequency response is ``T(jw)`` up to the hold and averaging
+(amplitude ``~ 1 - (w dt)^2/12`` at low frequency, no phase lag); the spring part is exactly the
+bilinear (Tustin) map ``K0 dt/2 (z + 1)/(z - 1)``.
+
+With the feedthrough ``D`` applied explicitly (the force of step ``k`` computed from ``v_k`` before
+the step), a large ``D`` against a small device mass can still make the *coupled* explicit loop
+unstable (Colgate's ``D dt / M < 2``-type limits); :attr:`DiscreteTermination.d` exposes the total
+feedthrough so that the simulator can treat it implicitly instead.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from analysis.frequency import frequency_grid, refine_minima
+from analysis.network import NPort, RationalMatrix
+from teleop.schema import (
+    SchemaError,
+    check_keys,
+    dof_matrix,
+    implied_size,
+    number_list,
+    require,
+    string,
+    table,
+)
+
+__all__ = ["TERMINATION_TYPES", "Termination", "DiscreteTermination", "termination_from_spec", "implied_dof"]
+
+TERMINATION_TYPES: dict[str, tuple[str, ...]] = {
+    "force_source": ("type",),
+    "tf": ("type", "num", "den", "entries"),
+    "rlk": ("type", "R", "L", "K"),
+    "msd": ("type", "m", "b", "k"),
+    "spring_wall": ("type", "k", "b"),
+}
+
+_AXIS_TOL = 1e-7  # |Re p| below this (relative) puts a pole on the imaginary axis
+_CLUSTER_TOL = 1e-6  # poles closer than this (relative) are the same pole
+_HE_TOL = 1e-9  # He T(jw) eigenvalue tolerance, relative to max(1, |T(jw)|)
+
+
+def _trim(c: np.ndarray) -> np.ndarray:
+    """Drop leading zeros (and leading coefficients below 1e-100 of the largest: no physical meaning)."""
+    c = np.asarray(c, dtype=float)
+    big = np.abs(c).max(initial=0.0)
+    if big == 0:
+        return np.zeros(1)
+    return c[np.argmax(np.abs(c) > 1e-100 * big) :]
+
+
+def _cancel(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Remove common roots of ``num`` and ``den`` (powers of ``s`` exactly, others to 1e-8 relative)."""
+    num, den = _trim(num), _trim(den)
+    if not np.any(num != 0):
+        return np.zeros(1), np.ones(1)
+    while num.size > 1 and den.size > 1 and num[-1] == 0 and den[-1] == 0:
+        num, den = num[:-1], den[:-1]
+    zn, zd = list(np.roots(num)), list(np.roots(den))
+    kept: list[complex] = []
+    cancelled = False
+    for p in zd:
+        hit = next((i for i, z in enumerate(zn) if abs(z - p) <= 1e-8 * max(1.0, abs(p))), None)
+        if hit is None:
+            kept.append(p)
+        else:
+            zn.pop(hit)
+            cancelled = True
+    if cancelled:
+        num = num[0] * np.real(np.poly(zn)) if zn else num[:1].copy()
+        den = den[0] * np.real(np.poly(kept)) if kept else den[:1].copy()
+    return num, den
+
+
+def _pad(entries: list[list[tuple[np.ndarray, np.ndarray]]]) -> RationalMatrix:
+    m = len(entries)
+    k = max(max(n.size, d.size) for row in entries for n, d in row)
+    num = np.zeros((m, m, k))
+    den = np.zeros((m, m, k))
+    for i, row in enumerate(entries):
+        for j, (n, d) in enumerate(row):
+            num[i, j, k - n.size :] = n
+            den[i, j, k - d.size :] = d
+    return RationalMatrix(num, den, np.zeros((m, m)))
+
+
+@dataclass(frozen=True, eq=False)
+class _Split:
+    """``T(s) = L s + D + K0/s + T_r(s)`` entrywise, ``T_r`` strictly proper without a pole at 0."""
+
+    L: np.ndarray
+    D: np.ndarray
+    K0: np.ndarray
+    rest: list[list[tuple[np.ndarray, np.ndarray]]]
+
+
+@dataclass(frozen=True, eq=False)
+class Termination:
+    """A passive ``m x m`` impedance ``T(s)`` closing one port (``F = F* - T(s) V``).
+
+    Attributes
+    ----------
+    kind
+        The scenario type it was built from (``"tf"``, ``"rlk"``, ...).
+    rational
+        The entries as polynomial coefficients in ``s`` (common factors cancelled).
+    """
+
+    kind: str
+    rational: RationalMatrix
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_entries(
+        cls, kind: str, entries: Sequence[Sequence[tuple[Sequence[float], Sequence[float]]]]
+    ) -> Termination:
+        """From an ``m x m`` nested list of ``(num, den)`` coefficient pairs (highest power first)."""
+        rows = [[_cancel(np.asarray(n, float), np.asarray(d, float)) for n, d in row] for row in entries]
+        if not rows or any(len(r) != len(rows) for r in rows):
+            raise ValueError("termination entries must form a non-empty square matrix")
+        return cls(kind, _pad(rows))
+
+    @classmethod
+    def from_rlk(cls, kind: str, r: np.ndarray, l: np.ndarray, k: np.ndarray) -> Termination:  # noqa: E741
+        """``T = R + L s + K/s`` from three ``m x m`` matrices."""
+        m = r.shape[0]
+        return cls.from_entries(
+            kind,
+            [[([l[i, j], r[i, j], k[i, j]], [1.0, 0.0]) for j in range(m)] for i in range(m)],
+        )
+
+    @classmethod
+    def force_source(cls, dof: int) -> Termination:
+        """``T = 0`` on ``dof`` DOFs."""
+        return cls.from_entries("force_source", [[([0.0], [1.0])] * dof for _ in range(dof)])
+
+    # ------------------------------------------------------------------ views
+    @property
+    def dof(self) -> int:
+        """Number of DOFs of the port (the matrix size ``m``)."""
+        return self.rational.n
+
+    @cached_property
+    def _entries(self) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+        m = self.dof
+        return [
+            [(_trim(self.rational.num[i, j]), _trim(self.rational.den[i, j])) for j in range(m)]
+            for i in range(m)
+        ]
+
+    @property
+    def is_zero(self) -> bool:
+        """True for a force source (every entry identically zero)."""
+        return not np.any(self.rational.num != 0)
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        """``T(s)`` at complex frequencies ``s`` (shape ``(F,)``) -> ``(F, m, m)``."""
+        return self.rational(np.atleast_1d(np.asarray(s, dtype=complex)))
+
+    def freqresp(self, omega: np.ndarray) -> np.ndarray:
+        """``T(j omega)`` -> ``(F, m, m)``."""
+        return self(1j * np.atleast_1d(np.asarray(omega, dtype=float)))
+
+    def nport(self, name: str | None = None) -> NPort:
+        """The termination as a one-port network of block size ``m`` in impedance form."""
+        return NPort.from_rational(
+            self.rational, "impedance", ports=(self.dof,), names=(name,) if name is not None else None
+        )
+
+    @cached_property
+    def _split(self) -> _Split:
+        m = self.dof
+        L, D, K0 = np.zeros((m, m)), np.zeros((m, m)), np.zeros((m, m))
+        rest: list[list[tuple[np.ndarray, np.ndarray]]] = []
+        for i, row in enumerate(self._entries):
+            out_row = []
+            for j, (num, den) in enumerate(row):
+                if num.size - den.size > 1:
+                    raise ValueError(
+                        f"entry [{i}][{j}] has a pole of order {num.size - den.size} at infinity"
+                    )
+                q, r = np.polydiv(num, den) if num.size >= den.size else (np.zeros(1), num)
+                q = np.atleast_1d(q)
+                if q.size == 2:
+                    L[i, j], D[i, j] = q
+                else:
+                    D[i, j] = q[-1]
+                r = _trim(r)
+                if den[-1] == 0 and np.any(r != 0):
+                    if den.size > 1 and den[-2] == 0:
+                        raise ValueError(f"entry [{i}][{j}] has a multiple pole at s = 0")
+                    d1 = den[:-1]
+                    K0[i, j] = r[-1] / d1[-1]
+                    r = _trim(np.polysub(r, K0[i, j] * d1)[:-1])
+                    den = d1
+                out_row.append((r, den))
+            rest.append(out_row)
+        return _Split(L, D, K0, rest)
+
+    def improper_part(self) -> np.ndarray:
+        """The ``m x m`` matrix ``L`` of the ``L s`` term (mass-like; the simulator adds it to the device)."""
+        return self._split.L.copy()
+
+    # ------------------------------------------------------------------ passivity
+    def passivity_violation(self) -> str | None:
+        """Why ``T`` is not positive real, or ``None`` when it is (see the module docstring)."""
+        if self.is_zero:
+            return None
+        axis: list[tuple[int, int, complex]] = []  # (i, j, pole) with Im >= 0
+        for i, row in enumerate(self._entries):
+            for j, (num, den) in enumerate(row):
+                if not np.any(num != 0):
+                    continue
+                if num.size - den.size > 1:
+                    return f"entry [{i}][{j}] grows like s^{num.size - den.size} at infinity"
+                zeros_at_0 = den.size - np.trim_zeros(den, "b").size
+                if zeros_at_0 > 1:
+                    return f"entry [{i}][{j}] has a pole of order {zeros_at_0} at s = 0"
+                for p in np.roots(den):
+                    scale = max(1.0, abs(p))
+                    if p.real > _AXIS_TOL * scale:
+                        return f"entry [{i}][{j}] has a pole at s = {_fmt(p)} in the right half-plane"
+                    if abs(p.real) <= _AXIS_TOL * scale and p.imag >= -_AXIS_TOL * scale:
+                        axis.append((i, j, complex(p)))
+        msg = self._residue_violation(axis)
+        if msg:
+            return msg
+        L = self._split.L
+        if not np.allclose(L, L.T, rtol=1e-9, atol=1e-12):
+            return "the mass-like term L (pole at infinity) is not symmetric"
+        lam = np.linalg.eigvalsh((L + L.T) / 2)
+        if lam.size and lam[0] < -1e-12 * max(1.0, np.abs(lam).max()):
+            return f"the mass-like term L has eigenvalue {lam[0]:.6g} < 0"
+        return self._hermitian_violation()
+
+    def _residue_violation(self, axis: list[tuple[int, int, complex]]) -> str | None:
+        clusters: list[complex] = []
+        for _, _, p in axis:
+            w = complex(0.0, max(p.imag, 0.0))
+            if not any(abs(w - c) <= _CLUSTER_TOL * max(1.0, abs(c)) for c in clusters):
+                clusters.append(w)
+        m = self.dof
+        for c in clusters:
+            res = np.zeros((m, m), dtype=complex)
+            for i in range(m):
+                for j in range(m):
+                    near = [
+                        p
+                        for (a, b, p) in axis
+                        if (a, b) == (i, j) and abs(p - c) <= _CLUSTER_TOL * max(1.0, abs(c))
+                    ]
+                    if len(near) > 1:
+                        return f"entry [{i}][{j}] has a multiple pole at s = {_fmt(c)}"
+                    if near:
+                        num, den = self._entries[i][j]
+                        p = near[0]
+                        res[i, j] = np.polyval(num, p) / np.polyval(np.polyder(den), p)
+            scale = max(np.abs(res).max(), 1e-300)
+            if np.abs(res - res.conj().T).max() > 1e-8 * scale:
+                return f"the residue at the pole s = {_fmt(c)} is not Hermitian"
+            lam = np.linalg.eigvalsh((res + res.conj().T) / 2)
+            if lam[0] < -1e-9 * scale:
+                return f"the residue at the pole s = {_fmt(c)} has eigenvalue {lam[0]:.6g} < 0"
+        return None
+
+    def _hermitian_violation(self) -> str | None:
+        rm = self.rational
+        chars = np.concatenate([rm.poles(), rm.zeros()])
+        chars = np.unique(np.concatenate([np.abs(chars), np.abs(chars.imag)]))
+        grid = frequency_grid(chars)
+
+        def worst(w: np.ndarray) -> np.ndarray:
+            t = self.freqresp(w)
+            lam = np.linalg.eigvalsh((t + np.conj(np.swapaxes(t, -1, -2))) / 2)[:, 0]
+            return lam / np.maximum(1.0, np.linalg.norm(t, axis=(-2, -1)))
+
+        vals = worst(grid)
+        w_ref, v_ref = refine_minima(worst, grid, vals)
+        allw = np.concatenate([grid, w_ref])
+        allv = np.concatenate([vals, v_ref])
+        k = int(np.argmin(allv))
+        if allv[k] < -_HE_TOL:
+            t = self.freqresp(allw[k : k + 1])[0]
+            lam = np.linalg.eigvalsh((t + t.conj().T) / 2)[0]
+            return f"He T(jw) has eigenvalue {lam:.6g} < 0 at w = {allw[k]:.6g} rad/s"
+        return None
+
+    # ------------------------------------------------------------------ simulation
+    def discrete(self, dt: float) -> DiscreteTermination:
+        """The exact step-averaged realization of ``T(s) - L s`` at time step ``dt`` (module docstring)."""
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError("dt must be a positive number")
+        sp = self._split
+        m = self.dof
+        blocks: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = []
+        for i in range(m):
+            for j in range(m):
+                r, den = sp.rest[i][j]
+                if not np.any(r != 0):
+                    continue
+                a, b, c, _ = scipy.signal.tf2ss(r, den)
+                blocks.append((i, j, a, b, c))
+        n = sum(blk[2].shape[0] for blk in blocks)
+        A, B, C = np.zeros((n, n)), np.zeros((n, m)), np.zeros((m, n))
+        o = 0
+        for i, j, a, b, c in blocks:
+            q = a.shape[0]
+            A[o : o + q, o : o + q] = a
+            B[o : o + q, j] = b[:, 0]
+            C[i, o : o + q] = c[0]
+            o += q
+        if n:
+            big = np.zeros((3 * n, 3 * n))
+            big[:n, :n] = A
+            big[:n, n : 2 * n] = np.eye(n)
+            big[n : 2 * n, 2 * n :] = np.eye(n)
+            e = scipy.linalg.expm(big * dt)
+            phi, g1, g2 = e[:n, :n], e[:n, n : 2 * n], e[:n, 2 * n :]
+            ad, bd, cd = phi, g1 @ B, C @ g1 / dt
+            d = sp.D + C @ g2 @ B / dt + sp.K0 * dt / 2
+        else:
+            ad, bd, cd = np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0))
+            d = sp.D + sp.K0 * dt / 2
+        return DiscreteTermination(dt=float(dt), a=ad, b=bd, c=cd, d=d, k0=sp.K0.copy())
+
+
+def _fmt(p: complex) -> str:
+    p = complex(p)
+    if not p.imag:
+        return f"{p.real:.6g}"
+    return f"{p.imag:.6g}j" if not p.real else f"{p.real:.6g}{p.imag:+.6g}j"
+
+
+class DiscreteTermination:
+    """Exact step-averaged discrete realization of ``T(s) - L s`` (see the module docstring).
+
+    ``f_k = -(c z_k + d v_k + k0 (x_k - x_0))``, ``z_{k+1} = a z_k + b v_k``; ``f_k`` is the force the
+    termination applies *to* the port during step ``k`` (its reaction ``T V`` with the sign flipped).
+
+    Attributes
+    ----------
+    dt
+        Time step (s).
+    a, b, c, d
+        The state-space matrices (``d`` is the total feedthrough, spring half-step included).
+    k0
+        Residue of ``T`` at ``s = 0`` (the spring acting on the port displacement ``x - x_0``).
+    """
+
+    def __init__(
+        self, *, dt: float, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, k0: np.ndarray
+    ):
+        self.dt = dt
+        self.a, self.b, self.c, self.d, self.k0 = a, b, c, d, k0
+        m, n = d.shape[0], a.shape[0]
+        self.dof = m
+        self._has_spring = bool(np.any(k0 != 0))
+        self._z = np.zeros(n)
+        self._zn = np.zeros(n)
+        self._zb = np.zeros(n)
+        self._tmp = np.zeros(m)
+        self._dx = np.zeros(m)
+        self._x0 = np.zeros(m)
+        self._started = False
+
+    def reset(self, x0: np.ndarray | None = None) -> None:
+        """Back to rest; the spring's rest position is ``x0``, or the position of the next :meth:`step`."""
+        self._z[:] = 0.0
+        if x0 is None:
+            self._started = False
+        else:
+            self._x0[:] = x0
+            self._started = True
+
+    def step(self, x: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+        """Advance one step; write into ``out`` (shape ``(m,)``) the force applied to the port.
+
+        Parameters
+        ----------
+        x
+            Port position at the start of the step (used by the spring part only).
+        v
+            Port velocity, held over the step.
+        out
+            Receives ``f_k`` (N or N m); no allocation.
+        """
+        if not self._started:
+            self._x0[:] = x
+            self._started = True
+        np.matmul(self.d, v, out=out)
+        if self._z.size:
+            np.matmul(self.c, self._z, out=self._tmp)
+            out += self._tmp
+            np.matmul(self.a, self._z, out=self._zn)
+            np.matmul(self.b, v, out=self._zb)
+            np.add(self._zn, self._zb, out=self._z)
+        if self._has_spring:
+            np.subtract(x, self._x0, out=self._dx)
+            np.matmul(self.k0, self._dx, out=self._tmp)
+            out += self._tmp
+        np.negative(out, out=out)
+
+    def freqresp(self, omega: np.ndarray) -> np.ndarray:
+        """The discrete impedance ``T_d(e^{j w dt})`` (reaction over held velocity), ``(F, m, m)``.
+
+        This is the ratio of ``-f_k`` to ``v_k`` in sinusoidal steady state, to compare with ``T(jw)``.
+        """
+        z = np.exp(1j * np.atleast_1d(np.asarray(omega, dtype=float)) * self.dt)
+        out = np.broadcast_to(self.d.astype(complex), (z.size,) + self.d.shape).copy()
+        n = self._z.size
+        if n:
+            pencil = z[:, None, None] * np.eye(n) - self.a
+            out += self.c @ np.linalg.solve(pencil, np.broadcast_to(self.b, (z.size,) + self.b.shape))
+        if self._has_spring:
+            out += self.k0 * (self.dt / (z - 1.0))[:, None, None]
+        return out
+
+
+# ---------------------------------------------------------------------- scenario tables
+def _coeffs(d: dict[str, Any], key: str, name: str) -> np.ndarray:
+    c = number_list(require(d, key, name), f"{key}.{name}")
+    if not np.any(c != 0) and name == "den":
+        raise SchemaError(f"{key}.{name}", "must not be all zero")
+    return c
+
+
+def implied_dof(spec: Any) -> int | None:
+    """The port size a termination table implies by its shapes (``None`` when it is scalar or malformed)."""
+    if not isinstance(spec, dict):
+        return None
+    for k in ("entries", "R", "L", "K", "m", "b", "k"):
+        n = implied_size(spec.get(k))
+        if n is not None:
+            return n
+    return None
+
+
+def termination_from_spec(spec: Any, dof: int, key: str) -> Termination:
+    """Build and check the termination described by a scenario table.
+
+    Parameters
+    ----------
+    spec
+        The TOML table (``{type = ..., ...}``).
+    dof
+        The port size ``m``.
+    key
+        Its dotted key (``ports.h1.termination``), for messages.
+
+    Raises
+    ------
+    teleop.schema.SchemaError
+        A malformed table, or a termination that is not passive (the message names the port).
+    """
+    spec = table(spec, key)
+    kind = string(require(spec, key, "type"), f"{key}.type")
+    if kind not in TERMINATION_TYPES:
+        raise SchemaError(
+            f"{key}.type",
+            f"unknown termination type {kind!r} (expected one of {', '.join(TERMINATION_TYPES)})",
+        )
+    check_keys(spec, key, TERMINATION_TYPES[kind])
+    if kind == "force_source":
+        return Termination.force_source(dof)
+    if kind == "tf":
+        term = _tf(spec, dof, key)
+    else:
+        names = {"rlk": ("R", "L", "K"), "msd": ("b", "m", "k"), "spring_wall": ("b", None, "k")}[kind]
+        if kind == "spring_wall":
+            require(spec, key, "k")
+        mats = [
+            dof_matrix(spec.get(n, 0.0), f"{key}.{n}", dof) if n is not None else np.zeros((dof, dof))
+            for n in names
+        ]
+        term = Termination.from_rlk(kind, *mats)
+    why = term.passivity_violation()
+    if why is not None:
+        raise SchemaError(key, f"termination is not passive: {why}")
+    return term
+
+
+def _tf(spec: dict[str, Any], dof: int, key: str) -> Termination:
+    if "entries" in spec:
+        for k in ("num", "den"):
+            if k in spec:
+                raise SchemaError(f"{key}.{k}", "give either num/den or entries, not both")
+        rows = spec["entries"]
+        ek = f"{key}.entries"
+        if not (
+            isinstance(rows, list)
+            and len(rows) == dof
+            and all(isinstance(r, list) and len(r) == dof for r in rows)
+        ):
+            raise SchemaError(ek, f"must be a {dof} x {dof} list of {{num, den}} tables")
+        entries = []
+        for i, row in enumerate(rows):
+            out = []
+            for j, e in enumerate(row):
+                k = f"{ek}.{i}.{j}"
+                e = table(e, k)
+                check_keys(e, k, ("num", "den"), ("num", "den"))
+                out.append((_coeffs(e, k, "num"), _coeffs(e, k, "den")))
+            entries.append(out)
+        return Termination.from_entries("tf", entries)
+    num, den = _coeffs(spec, key, "num"), _coeffs(spec, key, "den")
+    zero = (np.zeros(1), np.ones(1))
+    return Termination.from_entries(
+        "tf", [[(num, den) if i == j else zero for j in range(dof)] for i in range(dof)]
+    )
