@@ -28,7 +28,7 @@ from analysis import immittance as imm
 Form = Literal["impedance", "admittance", "hybrid", "scattering"]
 FORMS: tuple[str, ...] = ("impedance", "admittance", "hybrid", "scattering")
 
-__all__ = ["Form", "FORMS", "NetworkError", "RationalMatrix", "StateSpaceMatrix", "NPort"]
+__all__ = ["Form", "FORMS", "NetworkError", "RationalMatrix", "StateSpaceMatrix", "NPort", "block_diagonal"]
 
 
 class NetworkError(ValueError):
@@ -532,3 +532,47 @@ class NPort:
             batch_shape=self.batch_shape,
             hints=self.characteristic_frequencies(),
         )
+
+
+def block_diagonal(nets: Sequence[NPort], names: Sequence[str] | None = None) -> NPort:
+    """The block-diagonal impedance of independent networks (same form, no batch axes).
+
+    Rational networks give a rational result (off-diagonal entries exactly zero); otherwise the
+    result is evaluated by stacking, with the characteristic frequencies kept as hints.
+    """
+    if not nets:
+        raise NetworkError("block_diagonal needs at least one network")
+    form = nets[0].form
+    if any(n.form != form or n.batch_shape for n in nets) or form not in ("impedance", "admittance"):
+        raise NetworkError("block_diagonal needs impedance (or admittance) networks without batch axes")
+    ports = tuple(m for n in nets for m in n.ports)
+    size = sum(n.n for n in nets)
+    offsets = np.concatenate([[0], np.cumsum([n.n for n in nets])]).astype(int)
+    nm = tuple(names) if names is not None else None
+    if all(n.rational is not None for n in nets):
+        k = max(n.rational.num.shape[-1] for n in nets)  # type: ignore[union-attr]
+        num = np.zeros((size, size, k))
+        den = np.zeros((size, size, k))
+        den[..., -1] = 1.0
+        delay = np.zeros((size, size))
+        for n, o in zip(nets, offsets[:-1], strict=True):
+            r = n.rational
+            assert r is not None
+            kk = r.num.shape[-1]
+            sl = slice(o, o + n.n)
+            num[sl, sl, :] = 0.0
+            den[sl, sl, :] = 0.0
+            num[sl, sl, k - kk :] = r.num
+            den[sl, sl, k - kk :] = r.den
+            delay[sl, sl] = r.delay
+        return NPort.from_rational(RationalMatrix(num, den, delay), form, ports, names=nm)
+
+    def ev(s: np.ndarray) -> np.ndarray:
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        out = np.zeros((s.size, size, size), complex)
+        for n, o in zip(nets, offsets[:-1], strict=True):
+            out[:, o : o + n.n, o : o + n.n] = n(s)
+        return out
+
+    hints = np.unique(np.concatenate([n.characteristic_frequencies() for n in nets]))
+    return NPort(form=form, ports=ports, evaluator=ev, names=nm, hints=hints)

@@ -1,0 +1,277 @@
+"""The stability gate: may this scenario run, and why.
+
+Two checks, both on the objects the simulation uses (:mod:`teleop.system`):
+
+1. the exact absolute-stability and passivity verdicts of the continuous-time teleoperator
+   n-port (:func:`analysis.verdicts.analyze`);
+2. the sampled-data loop as simulated: the devices advanced by MuJoCo's ``implicitfast`` Euler
+   step (velocity first, damping implicit, then position with the new velocity), the control law
+   in its discrete form (zero-order-hold states, delays as whole samples), and every port closed
+   by the scenario's own termination in its discrete form. Its eigenvalues decide whether the run
+   at the scenario's ``dt`` stays bounded; when it does not, a bisection on a common scale of the
+   controller's gains reports how much of the design the sampling allows.
+
+Decision: ``pass`` when the verdict is ``stable``, ``pass-marginal`` when ``marginal`` (no damping
+margin), ``refuse`` when the verdict is ``unstable`` or ``inconclusive`` or the sampled loop is
+unstable enough to matter: its worst mode would grow by more than 1 % over the scenario's duration
+(a slower growth is reported as a warning; a lossless virtual coupling sampled at 1 kHz is the
+typical case).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.linalg import block_diag
+
+from analysis.results import jsonable
+from analysis.verdicts import Analysis, analyze
+from controllers.discrete import DiscreteLaw
+from teleop.system import System
+
+__all__ = ["SampledCheck", "GateReport", "sampled_step_matrix", "sampled_check", "evaluate_gate"]
+
+_RHO_TOL = 1e-9
+_GROWTH_TOL = 1.01
+
+
+@dataclass(frozen=True)
+class SampledCheck:
+    """The sampled-data closed loop of the scenario as simulated.
+
+    Attributes
+    ----------
+    dt
+        Time step (s).
+    spectral_radius
+        Largest eigenvalue magnitude of the closed-loop step matrix (<= 1 bounded).
+    stable
+        ``spectral_radius <= 1 + 1e-9`` (poles on the unit circle are rigid-body or lossless modes).
+    gain_scale_limit
+        When unstable: the largest common scale of the controller gains for which the sampled loop
+        is stable (``None`` when it is stable, ``0.0`` when no scale helps).
+    damping_needed
+        When unstable: the smallest viscous damping at every port DOF (N s/m or N m s/rad, in the
+        device) that makes the sampled loop stable (Colgate's condition generalized), if any up to 1e6.
+    growth_over_run
+        ``spectral_radius ** n_steps``: how much the worst mode grows over the scenario's duration.
+    detail
+        One sentence.
+    """
+
+    dt: float
+    spectral_radius: float
+    stable: bool
+    gain_scale_limit: float | None
+    damping_needed: float | None
+    growth_over_run: float
+    detail: str
+
+    @property
+    def acceptable(self) -> bool:
+        """Bounded, or growing by at most 1 % over the run."""
+        return self.stable or self.growth_over_run <= _GROWTH_TOL
+
+    def to_json(self) -> dict[str, Any]:
+        return jsonable({**self.__dict__, "acceptable": self.acceptable})
+
+
+def _stack(system: System) -> dict[str, np.ndarray]:
+    mats: dict[str, list[np.ndarray]] = {k: [] for k in ("M", "B", "K", "J")}
+    for dev in system.devices:
+        lin = dev.lin
+        mats["M"].append(lin.M)
+        mats["B"].append(lin.B)
+        mats["K"].append(lin.K)
+        mats["J"].append(lin.jacobian)
+    out = {k: block_diag(*v) for k, v in mats.items()}
+    dt = system.scenario.dt
+    terms = [system.scenario.ports[name].termination for name in system.port_names]
+    disc = [t.discrete(dt) for t in terms]
+    out["L"] = block_diag(*[t.improper_part() for t in terms])
+    out["At"] = block_diag(*[d.a for d in disc]) if any(d.a.size for d in disc) else np.zeros((0, 0))
+    nt = out["At"].shape[0]
+    out["Bt"] = (
+        block_diag(*[d.b.reshape(d.a.shape[0], d.dof) for d in disc])
+        if nt
+        else np.zeros((0, out["J"].shape[0]))
+    )
+    out["Ct"] = (
+        block_diag(*[d.c.reshape(d.dof, d.a.shape[0]) for d in disc])
+        if nt
+        else np.zeros((out["J"].shape[0], 0))
+    )
+    out["Dt"] = block_diag(*[d.d for d in disc])
+    out["K0"] = block_diag(*[d.k0 for d in disc])
+    return out
+
+
+def sampled_step_matrix(system: System, gain_scale: float = 1.0, port_damping: float = 0.0) -> np.ndarray:
+    """The matrix of one closed-loop simulation step around the operating point.
+
+    State ``[z, zd, law states, delay lines, termination states]`` with ``z`` the devices'
+    independent coordinates. Port forces: ``U + f`` with ``f = -(C_t zeta + K_0 x) - D_t v+``, the
+    termination's feedthrough acting on the velocity held over the step (implicit, as the
+    simulator integrates it) and its mass part ``L`` added to the device inertia. The law sees
+    ``x, v`` and the explicit force ``-(C_t zeta + K_0 x + D_t v)`` at the sample instant.
+
+    Parameters
+    ----------
+    system
+        The scenario's devices, law and terminations.
+    gain_scale
+        Common factor on the law's outputs (1 = as designed).
+    port_damping
+        Extra viscous damping (N s/m or N m s/rad) added at every port DOF of the devices.
+    """
+    m = _stack(system)
+    dt = system.scenario.dt
+    law: DiscreteLaw = system.law.discretize(dt)
+    jac, mass, damp, stiff = m["J"], m["M"], m["B"], m["K"]
+    n, r = jac.shape
+    ns = law.n_states
+    groups = [(g, int(lag)) for g, lag in enumerate(law.lags)]
+    ring = sum(lag * n for _, lag in groups if lag > 0)
+    nt = m["At"].shape[0]
+    dim = 2 * r + ns + ring + nt
+    cols = np.eye(dim)
+    z, zd = cols[:r], cols[r : 2 * r]
+    xi = cols[2 * r : 2 * r + ns]
+    rings = cols[2 * r + ns : 2 * r + ns + ring]
+    zeta = cols[2 * r + ns + ring :]
+    x, v = jac @ z, jac @ zd
+    spring = m["K0"] @ x + (m["Ct"] @ zeta if nt else 0.0)
+    w = np.vstack([x, v, -(spring + m["Dt"] @ v)])
+    u = np.zeros((n, dim))
+    new_rings: list[np.ndarray] = []
+    off = 0
+    for g, lag in groups:
+        y = gain_scale * ((law.c[g] @ xi if ns else 0.0) + law.d[g] @ w)
+        if lag == 0:
+            u += y
+            continue
+        reg = rings[off : off + lag * n].reshape(lag, n, dim)
+        u += reg[-1]
+        new_rings.append(np.concatenate([y[None], reg[:-1]]).reshape(lag * n, dim))
+        off += lag * n
+    m_eff = mass + jac.T @ m["L"] @ jac
+    lhs = m_eff + dt * (damp + jac.T @ (m["Dt"] + port_damping * np.eye(n)) @ jac)
+    zd_new = np.linalg.solve(lhs, m_eff @ zd + dt * (jac.T @ (u - spring) - stiff @ z))
+    z_new = z + dt * zd_new
+    blocks = [z_new, zd_new]
+    if ns:
+        blocks.append(law.ad @ xi + law.bd @ w)
+    blocks += new_rings
+    if nt:
+        blocks.append(m["At"] @ zeta + m["Bt"] @ (jac @ zd_new))
+    return np.vstack(blocks)
+
+
+def _rho(system: System, scale: float, damping: float = 0.0) -> float:
+    a = sampled_step_matrix(system, scale, damping)
+    return float(np.max(np.abs(np.linalg.eigvals(a)))) if a.size else 0.0
+
+
+def _bisect(ok: Callable[[float], bool], lo: float, hi: float, iters: int = 40) -> float:
+    """Boundary of ``ok`` on ``[lo, hi]`` with ``ok(lo) != ok(hi)``; returns the side where ``ok`` holds."""
+    good_lo = ok(lo)
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        if ok(mid) == good_lo:
+            lo = mid
+        else:
+            hi = mid
+    return lo if good_lo else hi
+
+
+def _damping_needed(system: System) -> float | None:
+    stable = lambda b: _rho(system, 1.0, b) <= 1 + _RHO_TOL  # noqa: E731
+    hi = 1e-3
+    while not stable(hi):
+        hi *= 4.0
+        if hi > 1e6:
+            return None
+    return _bisect(stable, 0.0, hi)
+
+
+def sampled_check(system: System) -> SampledCheck:
+    """Eigenvalues of the sampled closed loop; what the sampling allows when it binds."""
+    dt = system.scenario.dt
+    steps = system.scenario.n_steps
+    rho = _rho(system, 1.0)
+    growth = float(np.exp(min(700.0, steps * np.log(max(rho, 1e-300)))))
+    if rho <= 1 + _RHO_TOL:
+        msg = f"sampled loop at dt = {dt:g} s is bounded (max |z| = {rho:.9f})"
+        return SampledCheck(dt, rho, True, None, None, growth, msg)
+    if _rho(system, 0.0) <= 1 + _RHO_TOL:
+        scale = _bisect(lambda a: _rho(system, a) <= 1 + _RHO_TOL, 0.0, 1.0)
+    else:
+        scale = 0.0
+    damping = _damping_needed(system)
+    parts = [
+        f"sampled loop at dt = {dt:g} s is unstable (max |z| = {rho:.9g}, the worst mode grows "
+        f"x{growth:.6g} over the {system.scenario.duration:g} s run)"
+    ]
+    if damping is not None:
+        parts.append(f"it needs at least {damping:.4g} N s/m (N m s/rad) of damping at every port DOF")
+    if scale > 0:
+        parts.append(f"or the controller gains scaled by at most {scale:.4g}")
+    return SampledCheck(dt, rho, False, scale, damping, growth, "; ".join(parts))
+
+
+@dataclass(frozen=True, eq=False)
+class GateReport:
+    """The gate's decision and everything behind it."""
+
+    scenario: str
+    analysis: Analysis
+    sampled: SampledCheck
+    decision: str
+    reason: str
+    expect: str | None
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def verdict(self) -> str:
+        return self.analysis.exact.verdict
+
+    @property
+    def passes(self) -> bool:
+        return self.decision != "refuse"
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``teleop analyze --json`` schema plus ``gate``, ``scenario``, ``sampled``."""
+        out = self.analysis.to_json()
+        out.update(
+            {
+                "gate": self.decision,
+                "reason": self.reason,
+                "scenario": self.scenario,
+                "expect": self.expect,
+                "sampled": self.sampled.to_json(),
+                "warnings": list(self.warnings),
+            }
+        )
+        return out
+
+
+def evaluate_gate(system: System) -> GateReport:
+    """Decide whether ``system`` may run (see the module docstring)."""
+    ana = analyze(system.teleoperator)
+    samp = sampled_check(system)
+    verdict = ana.exact.verdict
+    warnings = [] if samp.stable or not samp.acceptable else [samp.detail]
+    if verdict in ("unstable", "inconclusive"):
+        decision, reason = "refuse", f"the teleoperator is {verdict}: {ana.exact.detail}"
+    elif not samp.acceptable:
+        decision, reason = "refuse", samp.detail
+    elif verdict == "marginal":
+        decision, reason = "pass-marginal", "marginally stable: no damping margin (lossless or free modes)"
+    else:
+        decision, reason = "pass", f"strictly stable, damping margin {ana.exact.damping_margin:.6g} N s/m"
+    return GateReport(
+        system.scenario.name, ana, samp, decision, reason, system.scenario.expect, tuple(warnings)
+    )
