@@ -1,0 +1,50 @@
+<!--
+  Phantom Premium 1.5A-like master: the parts shared by model.xml (3 DOF) and phantom_1dof.xml (yaw
+  only). Settings, per-joint parameters (default classes named after the joints), the fixed world
+  (stand, shoulder site), the yaw motor and the yaw port. Sources of every number: README.md.
+-->
+<mujoco>
+  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
+  <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81">
+    <flag gravity="enable" contact="enable"/>
+  </option>
+
+  <default>
+    <!-- every hinge turns about -y (positive = elevation / forward swing) unless its class says else -->
+    <joint type="hinge" axis="0 -1 0" damping="5e-4" limited="true"/>
+    <geom contype="0" conaffinity="0" group="1" density="0"/>
+    <motor gear="1" ctrllimited="true"/>
+    <default class="q1">
+      <joint axis="0 0 1" range="-0.9 0.9" armature="1.91e-4"/>
+      <motor ctrlrange="-1.716 1.716"/>
+    </default>
+    <default class="q2">
+      <joint range="-0.35 1.2" armature="1.355e-4"/>
+      <motor ctrlrange="-1.445 1.445"/>
+    </default>
+    <default class="q3">
+      <joint range="-0.6 1.0" armature="1.355e-4"/>
+      <motor ctrlrange="-1.445 1.445"/>
+    </default>
+    <default class="passive">
+      <joint damping="0" armature="0" range="-1.3 1.3"/>
+    </default>
+    <default class="closure">
+      <equality solref="0.005 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
+    </default>
+  </default>
+
+  <worldbody>
+    <light pos="0.3 -0.5 0.8" dir="-0.3 0.5 -0.8"/>
+    <geom name="stand" type="cylinder" fromto="0 0 -0.30 0 0 -0.08" size="0.05" rgba="0.15 0.15 0.15 1"/>
+    <site name="shoulder" pos="0 0 0" size="0.004" rgba="1 1 1 1"/>
+  </worldbody>
+
+  <actuator>
+    <motor name="m1" class="q1" joint="q1"/>
+  </actuator>
+
+  <custom>
+    <text name="port:yaw" data="joint q1"/>
+  </custom>
+</mujoco>
