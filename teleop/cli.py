@@ -11,7 +11,12 @@ from teleop.errors import UserError
 
 # (module, name) pairs; each module defines ``register(subparsers) -> None`` which adds its parser and
 # sets ``func`` (a callable ``args -> int`` exit status) on it.
-_COMMANDS: tuple[str, ...] = ("teleop.cmd_analyze",)
+_COMMANDS: tuple[str, ...] = (
+    "teleop.cmd_analyze",
+    "teleop.cmd_linearize",
+    "teleop.cmd_scenarios",
+    "teleop.cmd_run",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,181 @@
+"""``teleop linearize MODEL.xml --port P ... --omega W ...``: the impedance of a device at its ports.
+
+Prints the port names and ``Z(j omega)`` (real and imaginary parts) at every requested frequency, and
+the port inertia, damping and stiffness matrices when the rigid form ``Z = M s + B + K/s`` applies.
+``--json`` prints ``{"ports", "omega", "real", "imag", ...}`` (frequency x row x column).
+
+The model is loaded and linearized by :func:`linearize_model` (no argument parsing there), so other
+front ends (scenarios) can reuse it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from analysis.linearize import ROUTES, Linearization, QposSpec, linearize
+from analysis.ports import ModelError
+from analysis.results import jsonable
+from teleop.errors import UserError
+
+__all__ = ["register", "run", "parse_qpos", "parse_omega", "linearize_model", "report", "format_report"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``linearize`` subcommand."""
+    p = sub.add_parser("linearize", help="impedance of a MuJoCo model at its ports (linearized)")
+    p.add_argument("model", help="MJCF model file")
+    p.add_argument(
+        "--port", action="extend", nargs="+", required=True, metavar="NAME", help="declared ports or joints"
+    )
+    p.add_argument("--omega", nargs="+", required=True, metavar="W", help="frequencies in rad/s (positive)")
+    p.add_argument(
+        "--lock", nargs="+", default=[], metavar="J", help="joints to remove (welded at the operating point)"
+    )
+    p.add_argument(
+        "--qpos",
+        nargs="+",
+        metavar="Q",
+        help="operating point: a keyframe, NAME=VALUE pairs (joints) or all nq values; default qpos0",
+    )
+    p.add_argument("--route", choices=ROUTES, default="structural", help="how M, B, K are obtained")
+    p.add_argument("--json", action="store_true", help="print machine-readable output")
+    p.set_defaults(func=run)
+
+
+def parse_qpos(tokens: Sequence[str] | None) -> QposSpec:
+    """``--qpos`` tokens -> ``None``, a keyframe name, a ``{joint: value}`` dict or a vector.
+
+    Raises
+    ------
+    UserError
+        On a mix of forms or a value that is not a finite number.
+    """
+    if not tokens:
+        return None
+    if all("=" in t for t in tokens):
+        out = {}
+        for t in tokens:
+            name, _, val = t.partition("=")
+            out[name] = _number(val, f"--qpos {t}")
+        return out
+    if any("=" in t for t in tokens):
+        raise UserError("--qpos: give either NAME=VALUE pairs, or all nq values, or one keyframe name")
+    if len(tokens) == 1 and not _is_number(tokens[0]):
+        return tokens[0]
+    return np.array([_number(t, "--qpos") for t in tokens])
+
+
+def parse_omega(tokens: Sequence[str]) -> np.ndarray:
+    """``--omega`` tokens -> positive finite frequencies (rad/s); ``UserError`` otherwise."""
+    w = np.array([_number(t, "--omega") for t in tokens])
+    if np.any(w <= 0):
+        raise UserError(f"--omega: frequencies must be positive, got {w[w <= 0][0]:g}")
+    return w
+
+
+def _is_number(t: str) -> bool:
+    try:
+        float(t)
+    except ValueError:
+        return False
+    return True
+
+
+def _number(t: str, what: str) -> float:
+    try:
+        x = float(t)
+    except ValueError:
+        raise UserError(f"{what}: {t!r} is not a number") from None
+    if not math.isfinite(x):
+        raise UserError(f"{what}: {t!r} is not finite")
+    return x
+
+
+def linearize_model(
+    path: str,
+    ports: Sequence[str],
+    *,
+    lock: Sequence[str] = (),
+    qpos: QposSpec = None,
+    route: str = "structural",
+) -> Linearization:
+    """Load an MJCF file and linearize it at its ports; model errors become :class:`UserError`."""
+    try:
+        return linearize(path, ports, qpos=qpos, lock=lock, route=route)
+    except ModelError as exc:
+        raise UserError(str(exc)) from None
+
+
+def report(lin: Linearization, omega: np.ndarray) -> dict[str, Any]:
+    """The ``--json`` dictionary: ports, frequencies, ``Z(j omega)`` parts and the linearization's facts."""
+    z = lin.impedance(omega)
+    return jsonable(
+        {
+            "ports": list(lin.port_names),
+            "omega": omega,
+            "real": z.real,
+            "imag": z.imag,
+            "labels": list(lin.labels),
+            "route": lin.route,
+            "form": lin.form,
+            "M": lin.port_M,
+            "B": lin.port_B,
+            "K": lin.port_K,
+            "locked": list(lin.locked),
+            "lock_method": lin.lock_method,
+            "removed": {k: list(v) for k, v in lin.removed.items()},
+            "dofs": list(lin.dofs),
+            "coordinates": list(lin.coordinates),
+            "qpos": lin.qpos,
+            "qpos_shift": lin.qpos_shift,
+        }
+    )
+
+
+def _matrix(rows: list[list[float]], labels: Sequence[str], indent: str = "    ") -> list[str]:
+    width = max(len(lab) for lab in labels)
+    return [
+        indent + f"{lab:<{width}}  " + "  ".join(f"{x:>13.6g}" for x in row)
+        for lab, row in zip(labels, rows, strict=True)
+    ]
+
+
+def format_report(model: str, rep: dict[str, Any]) -> str:
+    """Human-readable form of :func:`report`."""
+    labels = rep["labels"]
+    lines = [
+        f"model   {model}",
+        f"ports   {', '.join(rep['ports'])}   (rows/columns: {', '.join(labels)})",
+        f"route   {rep['route']}, form {rep['form']}",
+    ]
+    if rep["locked"]:
+        lines.append(f"locked  {', '.join(rep['locked'])} ({rep['lock_method']})")
+    if rep["qpos_shift"]:
+        lines.append(f"note    qpos moved by {rep['qpos_shift']:.3g} onto the equality constraints")
+    for k, w in enumerate(rep["omega"]):
+        lines.append(f"omega = {w:.6g} rad/s")
+        lines.append("  Re Z")
+        lines += _matrix(rep["real"][k], labels)
+        lines.append("  Im Z")
+        lines += _matrix(rep["imag"][k], labels)
+    if rep["M"] is not None:
+        for key, unit in (("M", "inertia"), ("B", "damping"), ("K", "stiffness")):
+            lines.append(f"{key} ({unit}) at the ports")
+            lines += _matrix(rep[key], labels)
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``teleop linearize``; returns 0."""
+    omega = parse_omega(args.omega)
+    qpos = parse_qpos(args.qpos)
+    lin = linearize_model(args.model, args.port, lock=args.lock, qpos=qpos, route=args.route)
+    rep = report(lin, omega)
+    print(json.dumps(rep) if args.json else format_report(args.model, rep))
+    return 0
