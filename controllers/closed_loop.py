@@ -47,11 +47,6 @@ def close_loop(z_dev: NPort, law: LinearLaw) -> NPort:
         raise NetworkError(f"device network must be an impedance, got {z_dev.form}")
     if z_dev.n != law.n:
         raise NetworkError(f"device network has {z_dev.n} DOFs but the law has {law.n}")
-    if z_dev.rational is not None and not law.has_force_channel:
-        rm = _rational(z_dev.rational, law)
-        if rm is not None:
-            return NPort.from_rational(rm, ports=law.ports, names=law.names)
-    hints = np.unique(np.concatenate([z_dev.characteristic_frequencies(), law.characteristic_frequencies()]))
     eye = np.eye(law.n)
     force = law.has_force_channel
 
@@ -59,6 +54,23 @@ def close_loop(z_dev: NPort, law: LinearLaw) -> NPort:
         c, g = law.transfer(s)
         zc = z_dev(s) + c
         return np.linalg.solve(eye + g, zc) if force else zc
+
+    if z_dev.rational is not None and not force:
+        rm = _rational(z_dev.rational, law)
+        if rm is not None:
+            # Values come from the law's one realization (so entries that share a mode share it exactly,
+            # and He Z stays exact next to lightly damped poles); the rational entries give the poles,
+            # zeros and Laurent coefficients.
+            net = NPort.from_rational(rm, ports=law.ports, names=law.names)
+            return NPort(
+                form=net.form,
+                ports=net.ports,
+                evaluator=lambda s: evaluate(np.atleast_1d(s)),
+                rational=rm,
+                names=net.names,
+                batch_shape=net.batch_shape,
+            )
+    hints = np.unique(np.concatenate([z_dev.characteristic_frequencies(), law.characteristic_frequencies()]))
 
     return NPort.from_callable(
         evaluate, law.n, ports=law.ports, names=law.names, batch_shape=z_dev.batch_shape, hints=hints

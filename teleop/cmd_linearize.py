@@ -28,10 +28,21 @@ __all__ = ["register", "run", "parse_qpos", "parse_omega", "linearize_model", "r
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``linearize`` subcommand."""
-    p = sub.add_parser("linearize", help="impedance of a MuJoCo model at its ports (linearized)")
-    p.add_argument("model", help="MJCF model file")
+    p = sub.add_parser(
+        "linearize",
+        help="impedance of a MuJoCo model at its ports, or of a scenario's closed-loop teleoperator",
+    )
+    p.add_argument("model", help="MJCF model file, or a scenario (bundled name or .toml path)")
     p.add_argument(
-        "--port", action="extend", nargs="+", required=True, metavar="NAME", help="declared ports or joints"
+        "--port", action="extend", nargs="+", metavar="NAME", help="declared ports or joints (models only)"
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override (scenarios only); repeatable",
     )
     p.add_argument("--omega", nargs="+", required=True, metavar="W", help="frequencies in rad/s (positive)")
     p.add_argument(
@@ -171,9 +182,64 @@ def format_report(model: str, rep: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _is_scenario(arg: str) -> bool:
+    from teleop.scenario import list_scenarios
+
+    return arg.endswith(".toml") or arg in {name for name, _ in list_scenarios()}
+
+
+def scenario_report(name: str, overrides: Sequence[str], omega: np.ndarray) -> dict[str, Any]:
+    """The ``--json`` dictionary for a scenario: the closed-loop teleoperator's ``Z(j omega)``."""
+    from teleop.scenario import load_scenario
+    from teleop.system import build_system
+
+    system = build_system(load_scenario(name, overrides))
+    z = system.teleoperator.freqresp(omega)
+    labels = [
+        f"{p}[{k}]" if m > 1 else p
+        for p, m in zip(system.port_names, system.port_sizes, strict=True)
+        for k in range(m)
+    ]
+    return jsonable(
+        {
+            "scenario": system.scenario.name,
+            "ports": list(system.port_names),
+            "sizes": list(system.port_sizes),
+            "omega": omega,
+            "real": z.real,
+            "imag": z.imag,
+            "labels": labels,
+            "notes": system.notes,
+        }
+    )
+
+
+def _format_scenario(rep: dict[str, Any]) -> str:
+    lines = [f"scenario {rep['scenario']}: closed-loop teleoperator impedance, ports {rep['ports']}"]
+    for k, w in enumerate(rep["omega"]):
+        lines.append(f"  w = {w:g} rad/s")
+        z = np.asarray(rep["real"][k]) + 1j * np.asarray(rep["imag"][k])
+        width = max(len(lab) for lab in rep["labels"])
+        lines += [
+            f"    {lab:<{width}}  " + "  ".join(f"{f'{v.real:.6g}{v.imag:+.6g}j':>24}" for v in row)
+            for lab, row in zip(rep["labels"], z, strict=True)
+        ]
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``teleop linearize``; returns 0."""
     omega = parse_omega(args.omega)
+    if _is_scenario(args.model):
+        if args.port:
+            raise UserError("--port applies to model files; a scenario's ports are its own")
+        rep = scenario_report(args.model, args.overrides, omega)
+        print(json.dumps(rep) if args.json else _format_scenario(rep))
+        return 0
+    if not args.port:
+        raise UserError("--port is required for a model file")
+    if args.overrides:
+        raise UserError("--set applies to scenarios, not model files")
     qpos = parse_qpos(args.qpos)
     lin = linearize_model(args.model, args.port, lock=args.lock, qpos=qpos, route=args.route)
     rep = report(lin, omega)
