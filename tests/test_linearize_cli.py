@@ -101,7 +101,7 @@ def test_bad_input_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str], ar
 def test_missing_option_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
     rc, out, err = _run(capsys, ARM, "--omega", "1")
     assert rc == 2 and out == "" and "Traceback" not in err
-    assert err.strip().splitlines()[-1].endswith("the following arguments are required: --port")
+    assert err.strip().splitlines() == ["teleop: error: --port is required for a model file"]
 
 
 def test_compile_error_is_reported(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:

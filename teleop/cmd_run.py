@@ -1,0 +1,127 @@
+"""``teleop run SCENARIO``: gate a scenario, simulate it in MuJoCo, write the recording and the summary.
+
+Exit status: 0 the run completed, 1 the gate refuses (unless ``--allow-unstable``), 2 bad input,
+3 the run diverged, 130 interrupted (Ctrl-C). Both output files are written whenever the run
+started, completely or not at all, and marked partial when it did not complete.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from teleop.errors import UserError
+from teleop.scenario import load_scenario
+from teleop.system import System, build_system
+
+__all__ = ["register", "run", "Progress", "evaluate"]
+
+_PROGRESS_AFTER = 2.0  # s of wall time before the bar appears
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``run`` subcommand."""
+    p = sub.add_parser("run", help="simulate a scenario in MuJoCo after the stability gate")
+    p.add_argument("scenario", help="bundled scenario name or path to a scenario TOML file")
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value"
+    )
+    p.add_argument("--duration", type=float, metavar="S", help="simulated time (s), overrides the scenario's")
+    p.add_argument("--record", type=Path, metavar="OUT.rrd", help="write a rerun recording")
+    p.add_argument("--summary", type=Path, metavar="OUT.json", help="write the summary as JSON")
+    p.add_argument("--allow-unstable", action="store_true", help="run even when the gate refuses")
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress bar on stderr (default: when stderr is a terminal)",
+    )
+    p.set_defaults(func=run)
+
+
+def evaluate(system: System) -> Any:
+    """The gate's report for ``system`` (:func:`teleop.gate.evaluate_gate`)."""
+    from teleop.gate import evaluate_gate
+
+    return evaluate_gate(system)
+
+
+class Progress:
+    """A one-line progress bar on ``stream``, shown once a run has taken a few seconds of wall time."""
+
+    def __init__(self, stream: TextIO, dt: float, enabled: bool, width: int = 30) -> None:
+        self.stream, self.dt, self.enabled, self.width = stream, dt, enabled, width
+        self.start = time.perf_counter()
+        self.shown = False
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        wall = time.perf_counter() - self.start
+        if wall < _PROGRESS_AFTER and not self.shown:
+            return
+        frac = done / total if total else 1.0
+        fill = int(round(frac * self.width))
+        rtf = done * self.dt / wall if wall > 0 else 0.0
+        self.stream.write(
+            f"\r[{'#' * fill}{'.' * (self.width - fill)}] {100 * frac:5.1f}%  "
+            f"t = {done * self.dt:.3f} / {total * self.dt:.3f} s  ({rtf:.3g}x real time)"
+        )
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        """End the bar's line (if it was shown)."""
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _check_output(path: Path | None, what: str) -> None:
+    if path is not None and not path.resolve().parent.is_dir():
+        raise UserError(f"--{what} {path}: directory {path.resolve().parent} does not exist")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit status."""
+    from teleop.record import write_recording
+    from teleop.sim import Simulation
+    from teleop.summary import format_summary, summarize, write_json
+
+    _check_output(args.record, "record")
+    _check_output(args.summary, "summary")
+    overrides = list(args.overrides)
+    if args.duration is not None:
+        overrides.append(f"duration={args.duration!r}")
+    scn = load_scenario(args.scenario, overrides)
+    system = build_system(scn)
+    report = evaluate(system)
+    if report.decision == "refuse" and not args.allow_unstable:
+        print(
+            f"teleop: the gate refuses {scn.name}: {report.reason} (--allow-unstable runs it anyway)",
+            file=sys.stderr,
+        )
+        return 1
+    sim = Simulation(system)
+    enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
+    bar = Progress(sys.stderr, scn.dt, enabled)
+    try:
+        result = sim.run(progress=bar)
+    finally:
+        bar.close()
+    summary = summarize(result, system.law, report)
+    if args.record is not None:
+        write_recording(args.record, result)
+    if args.summary is not None:
+        write_json(args.summary, summary)
+    print(format_summary(summary))
+    if result.status == "diverged":
+        print(f"teleop: {result.message}", file=sys.stderr)
+        return 3
+    if result.status == "interrupted":
+        print(f"teleop: {result.message}", file=sys.stderr)
+        return 130
+    return 0

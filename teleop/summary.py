@@ -1,0 +1,181 @@
+"""The summary of a run: energies, peak forces, tracking errors, the gate, timing; JSON and a table.
+
+Tracking error between coupled ports. A port ``i`` is coupled when the law's static position gain
+from the other ports to its force is nonzero. With ``H`` the law's position channel at ``s = 0``
+(``U = H x + ...``; for the papers' PD laws ``H`` holds the position gains), the position the law
+drives port ``i`` to, given where the others are, is
+
+``x_d,i = -H_ii^-1 sum_{j != i} H_ij x_j``
+
+(the masters' weighted mean for a PEB slave: ``alpha x_h1 + (1 - alpha) x_h2``; the slave for
+position-position masters). The error is ``|x_i - x_d,i|`` (Euclidean over the port's DOFs); the
+summary reports its maximum over the run and when it occurred. Ports without a coupling or with a
+singular ``H_ii`` have none, and so do laws whose internal states are free at ``s = 0`` (a
+virtual object not tied to ground): ``H`` does not exist.
+
+Files are written completely or not at all: to a temporary name in the same directory, then
+renamed (:func:`write_json`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from analysis.results import jsonable
+from controllers.linear import LinearLaw
+from teleop.sim import SimResult
+
+__all__ = ["desired_position_map", "summarize", "format_summary", "write_json", "atomic_path"]
+
+
+def desired_position_map(law: LinearLaw, sizes: tuple[int, ...]) -> dict[int, np.ndarray]:
+    """For each coupled port ``i``, the ``(m_i, n)`` matrix ``D_i`` with ``x_i - x_d,i = D_i x``.
+
+    See the module docstring; the law's position channel is evaluated at ``s = 0``.
+    """
+    n = int(sum(sizes))
+    try:
+        with np.errstate(all="ignore"):
+            h = law.channel_transfer(np.zeros(1))[0, :, :n]
+    except np.linalg.LinAlgError:  # internal states free at s = 0: no static position coupling
+        return {}
+    if not np.all(np.isfinite(h)):
+        return {}
+    h = h.real
+    off = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+    out: dict[int, np.ndarray] = {}
+    for i in range(len(sizes)):
+        rows = slice(off[i], off[i + 1])
+        own = h[rows, rows]
+        others = h[rows].copy()
+        others[:, rows] = 0.0
+        if not np.any(others) or np.linalg.matrix_rank(own) < own.shape[0]:
+            continue
+        d = np.linalg.solve(own, others)
+        d[:, rows] += np.eye(sizes[i])
+        out[i] = d
+    return out
+
+
+def _min_at(series: np.ndarray, t: np.ndarray) -> tuple[float, float]:
+    k = int(np.argmin(series))
+    return float(series[k]), float(t[k])
+
+
+def summarize(result: SimResult, law: LinearLaw, gate: Any = None) -> dict[str, Any]:
+    """The summary of a run as a JSON-able dict.
+
+    Parameters
+    ----------
+    result
+        The run.
+    law
+        The scenario's control law (for the coupled ports' tracking errors).
+    gate
+        The gate's report (``decision``, ``verdict``, ``reason``), or ``None`` when it was not run.
+    """
+    t = result.time
+    ports: dict[str, Any] = {}
+    for i, name in enumerate(result.port_names):
+        e = result.energy[:, i]
+        sl = result.port_slice(i)
+        emin, tmin = _min_at(e, t)
+        f = result.force[:, sl]
+        u = result.control[:, sl]
+        ports[name] = {
+            "energy_final": float(e[-1]),
+            "energy_min": emin,
+            "t_energy_min": tmin,
+            "peak_force": float(np.abs(f).max()) if f.size else 0.0,
+            "peak_control": float(np.abs(u).max()) if u.size else 0.0,
+        }
+    for i, d in desired_position_map(law, result.port_sizes).items():
+        err = np.linalg.norm(result.position @ d.T, axis=1)
+        k = int(np.argmax(err))
+        ports[result.port_names[i]].update(
+            {"max_position_error": float(err[k]), "t_max_position_error": float(t[k])}
+        )
+    tot = result.total_energy
+    tmin_val, tmin_t = _min_at(tot, t)
+    errors = [p["max_position_error"] for p in ports.values() if "max_position_error" in p]
+    out: dict[str, Any] = {
+        "scenario": result.scenario,
+        "status": result.status,
+        "partial": result.partial,
+        "diverged": result.diverged,
+        "message": result.message,
+        "stop_time": result.stop_time,
+        "dt": result.dt,
+        "steps": result.steps,
+        "n_steps": result.n_steps,
+        "simulated_time": result.steps * result.dt,
+        "wall_time": result.wall_time,
+        "realtime_factor": result.realtime_factor,
+        "energy": {
+            "final": float(tot[-1]),
+            "min": tmin_val,
+            "t_min": tmin_t,
+            "peak": float(tot.max()),
+        },
+        "ports": ports,
+        "max_position_error": max(errors) if errors else None,
+        "gate": None,
+        "notes": list(result.notes),
+    }
+    if gate is not None:
+        out["gate"] = {"decision": gate.decision, "verdict": gate.verdict, "reason": gate.reason}
+    return jsonable(out)
+
+
+def _g(x: Any, fmt: str = ".4g") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """A short table of a summary (from :func:`summarize`) for the terminal."""
+    rtf = s["realtime_factor"]
+    lines = [
+        f"scenario  {s['scenario']}: {s['status']}, {s['steps']} of {s['n_steps']} steps "
+        f"({s['simulated_time']:.6g} s simulated in {s['wall_time']:.3g} s, "
+        f"{_g(rtf, '.3g') if isinstance(rtf, float) else rtf}x real time)",
+    ]
+    if s["message"]:
+        lines.append(f"          {s['message']}")
+    if s["gate"]:
+        g = s["gate"]
+        lines.append(f"gate      {g['decision']} ({g['verdict']})")
+    head = ("E final", "E min", "t(E min)", "|F| peak", "|U| peak", "err max")
+    lines.append(f"{'port':<12}" + "".join(f"{h:>{10 if h == 't(E min)' else 12}}" for h in head))
+    for name, p in s["ports"].items():
+        lines.append(
+            f"{name:<12}{_g(p['energy_final']):>12}{_g(p['energy_min']):>12}{_g(p['t_energy_min']):>10}"
+            f"{_g(p['peak_force']):>12}{_g(p['peak_control']):>12}{_g(p.get('max_position_error')):>12}"
+        )
+    e = s["energy"]
+    lines.append(f"{'total':<12}{_g(e['final']):>12}{_g(e['min']):>12}{_g(e['t_min']):>10}")
+    return "\n".join(lines)
+
+
+def atomic_path(path: Path) -> Path:
+    """A temporary name next to ``path`` (same directory, so the final rename is atomic)."""
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp{path.suffix}")
+
+
+def write_json(path: str | os.PathLike[str], obj: Any) -> None:
+    """Write ``obj`` as JSON to ``path`` completely or not at all (temporary file, then rename)."""
+    path = Path(path)
+    tmp = atomic_path(path)
+    try:
+        with tmp.open("w") as fh:
+            json.dump(obj, fh, indent=2, allow_nan=False)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
