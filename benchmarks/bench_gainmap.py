@@ -74,7 +74,8 @@ def main() -> None:
     print(f"  exact damping margin    {1e3 * (t3 - t2):8.1f} ms")
     print(f"  total                   {t3 - t0:8.2f} s")
     tol = 1e-9 * 100.0  # N s/m: the gains are O(1..100)
-    print(f"  passive cells: {(pas >= -tol).sum()} / {pas.size}; cells with margin >= 0: {(margin >= -tol).sum()}")
+    n_pas, n_abs = int((pas >= -tol).sum()), int((margin >= -tol).sum())
+    print(f"  passive cells: {n_pas} / {pas.size}; cells with margin >= 0: {n_abs}")
     sub = [(kp2.flat[i], kv2.flat[i]) for i in range(0, kp2.size, 250)]
     t4 = time.perf_counter()
     lmi = [ispassive_cell(a, b) for a, b in sub]
@@ -82,7 +83,9 @@ def main() -> None:
     per = (t5 - t4) / len(sub)
     print(f"control.ispassive: {1e3 * per:.1f} ms per cell -> {per * kp2.size:.1f} s for the 2500 cells")
     ours = [bool(pas.flat[i] >= -tol) for i in range(0, kp2.size, 250)]
-    print(f"  agreement on the {len(sub)} sampled cells: {sum(a == b for a, b in zip(lmi, ours, strict=True))}")
+    print(
+        f"  agreement on the {len(sub)} sampled cells: {sum(a == b for a, b in zip(lmi, ours, strict=True))}"
+    )
 
 
 if __name__ == "__main__":

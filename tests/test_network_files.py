@@ -17,9 +17,18 @@ from analysis.network import NPort
 DIR = Path(__file__).resolve().parents[1] / "assets" / "networks"
 
 CASES = {
-    "triple-user-ve": ("paper 000 Table 1 (A), physical model (ERRATA), masters 1.6 kg", lambda: trilateral_mesh("A")),
-    "triple-user-ve-b": ("paper 000 Table 1 (B), physical model (ERRATA), masters 1.6 kg", lambda: trilateral_mesh("B")),
-    "dual-user-peb": ("paper 001 eq. (50), Table 1 (A): Kp = 5, Kv = 10, alpha = 1/2", lambda: dual_user_peb()),
+    "triple-user-ve": (
+        "paper 000 Table 1 (A), physical model (ERRATA), masters 1.6 kg",
+        lambda: trilateral_mesh("A"),
+    ),
+    "triple-user-ve-b": (
+        "paper 000 Table 1 (B), physical model (ERRATA), masters 1.6 kg",
+        lambda: trilateral_mesh("B"),
+    ),
+    "dual-user-peb": (
+        "paper 001 eq. (50), Table 1 (A): Kp = 5, Kv = 10, alpha = 1/2",
+        lambda: dual_user_peb(),
+    ),
     "dual-user-peb-b": (
         "paper 001 eq. (50), Table 1 (B): Kpm2 = 100",
         lambda: dual_user_peb(kp=(5.0, 100.0, 5.0)),
