@@ -39,6 +39,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UserError, NetworkError) as exc:
         print(f"teleop: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print("teleop: interrupted", file=sys.stderr)
         return 130
