@@ -15,9 +15,26 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["frequency_grid", "refine_minima", "minimize_over_frequency"]
+__all__ = ["base_range", "frequency_grid", "refine_minima", "minimize_over_frequency"]
 
 _CLUSTER = np.concatenate([-np.logspace(-6, -0.5, 12)[::-1], [0.0], np.logspace(-6, -0.5, 12)])
+
+
+def base_range(
+    char_freqs: np.ndarray | None = None,
+    *,
+    decades_beyond: float = 4.0,
+    default_range: tuple[float, float] = (1e-3, 1e4),
+) -> tuple[float, float]:
+    """The base band of :func:`frequency_grid` (rad/s): ``decades_beyond`` decades beyond the
+    outermost characteristic frequency, and at least ``default_range``."""
+    c = np.asarray(char_freqs if char_freqs is not None else [], dtype=float)
+    c = c[np.isfinite(c) & (c > 0)]
+    if not c.size:
+        return default_range
+    return min(c.min() / 10**decades_beyond, default_range[0]), max(
+        c.max() * 10**decades_beyond, default_range[1]
+    )
 
 
 def frequency_grid(
@@ -51,11 +68,7 @@ def frequency_grid(
     """
     c = np.asarray(char_freqs if char_freqs is not None else [], dtype=float)
     c = c[np.isfinite(c) & (c > 0)]
-    if c.size:
-        lo = min(c.min() / 10**decades_beyond, default_range[0])
-        hi = max(c.max() * 10**decades_beyond, default_range[1])
-    else:
-        lo, hi = default_range
+    lo, hi = base_range(c, decades_beyond=decades_beyond, default_range=default_range)
     base = np.logspace(np.log10(lo), np.log10(hi), points)
     clusters = (c[:, None] * 10.0 ** _CLUSTER[None, :]).ravel() if c.size else np.zeros(0)
     grid = np.concatenate([[lo / extremes], base, clusters, [hi * extremes]])

@@ -1,0 +1,570 @@
+"""The exact absolute-stability test of an n-port, its damping margin and mu peak, with witnesses.
+
+Absolute stability of a network with block structure ``ports = [m_1, ..., m_p]`` (``DESIGN.md``):
+stable for every passive termination (positive-real ``m_k x m_k`` blocks). The test:
+
+1. **Terminated stability.** The network closed by a unit damper on every DOF (poles of
+   ``(M + I)^-1`` in its own form ``M``) must be stable: descriptor pencil for rational and
+   state-space networks; the argument principle on ``det(M(jw) + I)`` for networks with delays
+   (numerical); assumed for callable and sampled networks (``terminated_stable_assumed``).
+2. **Structured margin over frequency.** ``eps(w) = sup_D lambda_min(He(D Z(jw) D^-1))`` on the
+   impedance ``Z`` (:mod:`analysis.mu`); ``eps(w) >= 0`` exactly when ``mu(S(jw)) <= 1`` for up to
+   three blocks. Evaluated on ``frequency_grid(net.characteristic_frequencies())`` (or a given
+   grid); every genuine local minimum (a dip beyond rounding) is refined by golden section in
+   ``log w`` with warm-started scalings. The decision uses the grid's band (for the default
+   grid: up to 4 decades beyond the outermost pole or zero; its two far end points, 10 decades
+   out, resolve no finite damping against ``|Z|`` and only stand in for the limits).
+3. **Limits** ``s -> 0`` and ``s -> infinity``: three samples a factor 10 apart outward from
+   each end of the band (the asymptotic regime of a rational network). A monotone sequence
+   decreasing beyond rounding that converges geometrically is extrapolated by Aitken's
+   delta-squared (exact for a power-law tail ``e + c w^-a``); one that does not converge is a
+   divergence (``-inf``); anything else counts with its sampled values. The same for mu.
+4. **Network poles.** An RHP pole of ``M`` itself makes large dampers destabilizing.
+
+Verdicts: ``unstable`` (with a verified witness), ``marginal`` (margin zero within tolerance),
+``stable`` (margin ``> 0``), ``inconclusive`` (more than three blocks and mu bounds straddling 1).
+A sample ``eps(w)`` counts as zero when ``|eps(w)| <= max(tol * median_w ||Z||_F, 1e-13
+||Z(jw)||_F)``: the first term is the user's tolerance on the network's typical size, the second
+the rounding of ``eps`` where ``|Z|`` is large. The minimum is chosen rounding-pessimistically
+(smallest ``eps + allowance``).
+
+The damping margin is the largest ``eps`` with ``Z - eps I`` absolutely stable: ``min_w eps(w)``
+when ``Z + (1 - min(eps, 0)) I`` is stable (no jw-axis crossing can occur in between, since
+``He(D(Z + r I)D^-1) > 0`` for ``r > -min eps``), else ``-inf``. Where the impedance form does not
+exist (a singular pivot) the margin's sign, which is form independent, is taken on the network's
+own form.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from analysis import closedloop as cl
+from analysis import immittance as imm
+from analysis import mu as mumod
+from analysis import witness as wit
+from analysis.frequency import base_range, frequency_grid, refine_minima
+from analysis.network import NetworkError, NPort
+from analysis.results import jsonable
+from analysis.witness import Witness
+
+__all__ = [
+    "ExactResult",
+    "Witness",
+    "absolute_stability",
+    "damping_margin_batch",
+    "mu_upper_batch",
+    "closed_loop_poles",
+]
+
+damping_margin_batch = mumod.damping_margin_batch
+mu_upper_batch = mumod.mu_upper_batch
+closed_loop_poles = cl.closed_loop_poles
+
+_REFINE_ITERS = 14
+_ROUNDING = 1e-13  # rounding allowance of eps(w), relative to ||Z(jw)||_F
+_EXTRAP = 10.0
+
+
+@dataclass
+class ExactResult:
+    """Outcome of :func:`absolute_stability`.
+
+    Attributes
+    ----------
+    verdict
+        ``"stable"``, ``"marginal"``, ``"unstable"`` or ``"inconclusive"``.
+    mu_peak, mu_peak_lower
+        Upper and lower bounds of ``sup_w mu(S(jw))`` (unit reference; equal for <= 3 blocks).
+    omega_peak
+        Where the peak is attained (rad/s; ``0.0`` or ``inf`` for a limit).
+    damping_margin
+        N s/m on the impedance form; ``0.0`` when marginal; may be ``-inf``.
+    omega_margin
+        Where the margin is attained (rad/s; ``0.0`` or ``inf`` for a limit).
+    terminated_stable, terminated_stable_assumed, terminated_poles_max_real
+        The unit-damper closed loop: stable, assumed stable (no model), largest pole real part.
+    witness
+        For ``"unstable"``: passive terminations with an RHP closed-loop pole.
+    exact
+        True for up to three blocks (the bounds are exact).
+    detail
+        One sentence.
+    extra
+        Diagnostics (grid size, network poles, numbers behind the decision).
+    """
+
+    verdict: str
+    mu_peak: float
+    mu_peak_lower: float
+    omega_peak: float
+    damping_margin: float
+    omega_margin: float
+    terminated_stable: bool
+    terminated_stable_assumed: bool
+    terminated_poles_max_real: float | None
+    witness: Witness | None
+    exact: bool
+    detail: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-able dict (the witness included)."""
+        d = asdict(self)
+        d["witness"] = None if self.witness is None else self.witness.to_json()
+        return jsonable(d)
+
+
+# ---------------------------------------------------------------------------- frequency functions
+def _own_to_z(net: NPort, m: np.ndarray) -> np.ndarray | None:
+    """Impedance values from the network's own-form values (``None`` where it does not exist)."""
+    with np.errstate(all="ignore"):
+        try:
+            if net.form == "impedance":
+                z = m
+            elif net.form == "admittance":
+                z = imm.y2z(m)
+            elif net.form == "hybrid":
+                z = imm.h2z(m, net.effort_dofs())
+            else:
+                z = imm.s2z(m, net.reference)
+        except np.linalg.LinAlgError:
+            return None
+    return z if np.all(np.isfinite(z)) else None
+
+
+def _scattering(net: NPort, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit-reference scattering values and a rounding allowance for their mu.
+
+    In the network's own immittance form (``S_Y = -S_Z``, ``S_H = J S_Z`` have the same mu).
+    The allowance ``1e-14 cond(M + I)`` (``(M + I)^-1 = (I - S) / 2``) bounds the rounding of
+    ``S`` where ``M + I`` is ill conditioned (for instance ``|M| -> infinity``, ``S -> unitary``).
+    """
+    n = m.shape[-1]
+    eye = np.eye(n)
+    with np.errstate(all="ignore"):
+        if net.form == "scattering" and net.reference == 1.0:
+            s = m
+            allow = 1e-14 * (1.0 + np.linalg.norm(m, axis=(-1, -2)))
+        else:
+            own = m if net.form != "scattering" else _own_to_z(net, m)
+            if own is None:
+                return np.full(m.shape, np.inf + 0j), np.full(m.shape[:-2], np.inf)
+            try:
+                s = imm.z2s(own)
+            except np.linalg.LinAlgError:
+                return np.full(m.shape, np.inf + 0j), np.full(m.shape[:-2], np.inf)
+            cond = np.linalg.norm(own + eye, axis=(-1, -2)) * np.linalg.norm(eye - s, axis=(-1, -2)) / 2.0
+            allow = 1e-14 * cond
+    bad = ~np.all(np.isfinite(s), axis=(-1, -2))
+    s = np.where(bad[..., None, None], np.inf, s)
+    return s, np.where(bad | ~np.isfinite(allow), np.inf, allow)
+
+
+def _nearest(grid: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    lg = np.log(grid)
+    lo = np.log(np.maximum(omega, 1e-300))
+    k = np.clip(np.searchsorted(lg, lo), 1, grid.size - 1)
+    return np.where(np.abs(lo - lg[k - 1]) <= np.abs(lg[k] - lo), k - 1, k)
+
+
+class _Sweep:
+    """eps(w) (on Z) or mu(w) (on S) over a grid, with warm-started evaluation anywhere.
+
+    ``allow`` is the rounding allowance of each value (eps: ``1e-13 ||Z||_F``; mu: see
+    :func:`_scattering`); ``scale`` is ``||Z(jw)||_F``.
+    """
+
+    def __init__(self, net: NPort, grid: np.ndarray, kind: str, ports: tuple[int, ...]) -> None:
+        self.net, self.grid, self.kind, self.ports = net, grid, kind, ports
+        self.own_form = False
+        self.values, self.x, self.scale, self.allow = self.evaluate(grid, None)
+
+    def evaluate(
+        self, omega: np.ndarray, x0: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        m = self.net.freqresp(omega)
+        if self.kind == "eps":
+            z = _own_to_z(self.net, m)
+            if z is None:  # sign-equivalent: the margin's sign is form independent
+                self.own_form = True
+                z = m
+            mats = z
+            scale = np.linalg.norm(z, axis=(-1, -2))
+            allow = _ROUNDING * scale
+        else:
+            mats, allow = _scattering(self.net, m)
+            scale = np.ones(omega.shape)
+        finite = np.all(np.isfinite(mats), axis=(-1, -2))
+        vals = np.full(omega.shape, -np.inf if self.kind == "eps" else np.inf)
+        xs = np.zeros(omega.shape + (len(self.ports) - 1,))
+        if finite.any():
+            start = None if x0 is None else x0[finite]
+            if self.kind == "eps":
+                vals[finite], xs[finite] = mumod.damping_margin_batch(mats[finite], self.ports, start)
+            else:
+                vals[finite], xs[finite] = mumod.mu_upper_with_scalings(
+                    mats[finite], self.ports, start, 2.0 * allow[finite]
+                )
+        return vals, xs, np.where(finite, scale, np.inf), np.where(finite, allow, np.inf)
+
+    def objective(self) -> Callable[[np.ndarray], np.ndarray]:
+        """A warm-started function to minimize over frequency: eps, or -mu."""
+        sign = 1.0 if self.kind == "eps" else -1.0
+
+        def f(omega: np.ndarray) -> np.ndarray:
+            return sign * self.evaluate(omega, self.x[_nearest(self.grid, omega)])[0]
+
+        return f
+
+    def _refine(self) -> np.ndarray:
+        """Golden-section refinement of every genuine local extremum (a dip beyond rounding).
+
+        Noise-level extrema (lossless networks: ``eps(w) ~ 1e-16 ||Z||`` everywhere) are left
+        out; each kept minimum is handed to :func:`refine_minima` as its own bracketing triple.
+        """
+        sign = 1.0 if self.kind == "eps" else -1.0
+        v = sign * self.values
+        a = self.allow
+        if v.size < 3:
+            return np.zeros(0)
+        mid = v[1:-1] + a[1:-1]
+        keep = np.flatnonzero(np.isfinite(mid) & (mid < v[:-2]) & (mid < v[2:])) + 1
+        if keep.size == 0:
+            return np.zeros(0)
+        tri = (keep[:, None] + np.arange(-1, 2)[None, :]).ravel()
+        wr, _ = refine_minima(self.objective(), self.grid[tri], v[tri], iters=_REFINE_ITERS)
+        return wr
+
+    def candidates(
+        self, extrapolate: bool, band: tuple[float, float]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, float]]:
+        """Samples the decision rests on: ``(omega, value, scale, allow, limits)``.
+
+        The grid points inside ``band`` (the grid's far end points, ten decades beyond the
+        features, carry no resolvable information about finite damping), the refined extrema,
+        three samples a factor 10 apart outward from each end of the band, and the two limits.
+        """
+        inside = (self.grid >= band[0]) & (self.grid <= band[1])
+        ws, vs, ss, al = (
+            [self.grid[inside]],
+            [self.values[inside]],
+            [self.scale[inside]],
+            [self.allow[inside]],
+        )
+        sign = 1.0 if self.kind == "eps" else -1.0
+        limits = {}
+        if extrapolate:
+            wr = self._refine()
+            if wr.size:
+                v, _, sc, a = self.evaluate(wr, self.x[_nearest(self.grid, wr)])
+                ws, vs, ss, al = ws + [wr], vs + [v], ss + [sc], al + [a]
+            outward = _EXTRAP ** np.arange(3)
+            for label, pts in (("0", band[0] / outward), ("inf", band[1] * outward)):
+                v, _, sc, a = self.evaluate(pts, self.x[_nearest(self.grid, pts)])
+                lim = sign * _aitken_limit(sign * v, float(np.max(a[np.isfinite(a)], initial=0.0)))
+                limits[label] = lim
+                ws += [pts, np.array([0.0 if label == "0" else np.inf])]
+                vs += [v, np.array([lim])]
+                ss += [sc, sc[-1:]]
+                al += [a, a[-1:]]
+        return np.concatenate(ws), np.concatenate(vs), np.concatenate(ss), np.concatenate(al), limits
+
+
+def _aitken_limit(vals: np.ndarray, noise: float) -> float:
+    """Limit of a sequence sampled outward at geometric frequencies (see module docstring).
+
+    ``vals`` are to be minimized; a monotone decrease beyond ``noise`` that converges
+    geometrically is extrapolated (Aitken's delta-squared), one that does not is ``-inf``.
+    """
+    if not np.all(np.isfinite(vals)):
+        return float(np.min(vals))
+    d1, d2 = vals[1] - vals[0], vals[2] - vals[1]
+    if d1 < -noise and d2 < -noise:
+        if d2 / d1 < 0.9:
+            return float(min(vals[2] - d2 * d2 / (d2 - d1), vals[2]))
+        return -np.inf
+    return float(np.min(vals))
+
+
+# ---------------------------------------------------------------------------- terminated stability
+class _Loop(NamedTuple):
+    """The unit-damper closed loop."""
+
+    stable: bool
+    assumed: bool
+    max_real: float | None
+    poles: np.ndarray | None  # from the descriptor pencil
+    guesses: np.ndarray | None  # Newton starting points where there is no realization
+    note: str
+
+
+def _terminated(net: NPort, grid: np.ndarray, system: cl.Descriptor | None) -> _Loop:
+    """Stability of the network closed by unit dampers (see the module docstring)."""
+    if net.has_delay:
+        rp = net.rational.poles()  # type: ignore[union-attr]
+        chars = net.characteristic_frequencies()
+        cmax = max(float(np.max(chars, initial=1.0)), 1.0)
+        tmax = float(np.max(net.rational.delay))  # type: ignore[union-attr]
+        top = 1e4 * cmax
+        dense = np.linspace(0.0, min(top, 4000.0 / tmax), 20001)[1:]
+        w = np.unique(np.concatenate([grid[grid <= top], dense, [top]]))
+        guesses = _root_guesses(net, w)
+        if rp.size and np.max(rp.real) > 0:  # the argument principle would need the pole count
+            note = "the rational part has an RHP pole; unit-damper stability not evaluated"
+            return _Loop(True, True, None, None, guesses, note)
+        sigma = 1e-9 * min(1.0, float(np.min(chars, initial=1.0)))
+        zeros, defect = cl.rhp_zeros_by_winding(lambda s: cl.return_difference(net, s), w, sigma=sigma)
+        note = f"argument principle on det(M + I) (numerical; integer defect {defect:.2g})"
+        return _Loop(zeros == 0, False, None, None, guesses, note)
+    if system is None:
+        return _Loop(True, True, None, None, None, "no model of the network: unit-damper stability assumed")
+    poles = cl.unit_damper_poles(net, system=system)
+    mr = float(np.max(poles.real)) if poles.size else None
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(poles), initial=1.0)))
+    return _Loop(mr is None or mr <= tol, False, mr, poles, None, "descriptor pencil")
+
+
+def _root_guesses(net: NPort, omega: np.ndarray, count: int = 8) -> np.ndarray:
+    """Starting points for Newton's method on ``det(M(s) + I)`` in the right half-plane.
+
+    The deepest local minima of ``|det(M(jw) + I)|`` and a log-spaced set of frequencies, each
+    moved right by 1, 10 and 30 % of its magnitude.
+    """
+    with np.errstate(all="ignore"):
+        g = np.abs(cl.return_difference(net, 1j * omega))
+    k = np.flatnonzero((g[1:-1] <= g[:-2]) & (g[1:-1] <= g[2:]) & (omega[1:-1] > 0)) + 1
+    k = k[np.argsort(g[k])][:count]
+    chars = net.characteristic_frequencies()
+    lo, hi = (chars.min() / 10.0, chars.max() * 10.0) if chars.size else (omega[1], omega[-1])
+    w = np.concatenate([omega[k], np.geomspace(lo, hi, 24)])
+    return (1j * w[:, None] + w[:, None] * np.array([0.01, 0.1, 0.3])[None, :]).ravel()
+
+
+def _stable_with_dampers(net: NPort, r: float, system: cl.Descriptor | None) -> bool | None:
+    if system is None:
+        return None
+    poles = cl.closed_loop_poles(net, [r] * net.n_ports, system=system)
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(poles), initial=1.0)))
+    return bool(poles.size == 0 or np.max(poles.real) <= tol)
+
+
+# ---------------------------------------------------------------------------- main entry
+def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float = 1e-9) -> ExactResult:
+    """Decide absolute stability of ``net`` exactly (up to three blocks) and measure its margins.
+
+    Parameters
+    ----------
+    net
+        The network in impedance, admittance, hybrid or scattering form; one parameter set
+        (use :func:`damping_margin_batch` for sweeps over parameter sets).
+    grid
+        Frequencies (rad/s, positive, increasing); default
+        ``frequency_grid(net.characteristic_frequencies())``, or the sampled frequencies.
+    tol
+        Relative tolerance of the zero decision: ``eps(w)`` counts as zero when
+        ``|eps(w)| <= max(tol * median_w ||Z(jw)||_F, 1e-13 ||Z(jw)||_F)``.
+
+    Returns
+    -------
+    ExactResult
+    """
+    if net.batch_shape:
+        raise NetworkError("absolute_stability takes one parameter set; use damping_margin_batch for sweeps")
+    ports = tuple(int(k) for k in net.ports)
+    exact = len(ports) <= 3
+    w = _grid(net, grid)
+    model = not net.is_sampled
+    system = None
+    if not net.has_delay and (net.rational is not None or net.statespace is not None):
+        system = cl.descriptor_of(net)
+
+    # ---- structured margin and mu over frequency (grid, refined extrema, limits)
+    eps_sw = _Sweep(net, w, "eps", ports)
+    band = _band(net, w) if model else (float(w[0]), float(w[-1]))
+    ew, ev, es, ea, elim = eps_sw.candidates(model, band)
+    # zero within max(tol * typical size, rounding allowance); the minimum chosen pessimistically
+    typical = np.median(eps_sw.scale[np.isfinite(eps_sw.scale)]) if np.any(np.isfinite(eps_sw.scale)) else 1.0
+    thr = np.maximum(tol * typical, np.where(np.isfinite(ea), ea, 0.0))
+    with np.errstate(invalid="ignore"):
+        rel = np.where(np.isnan(ev), 0.0, ev / thr)  # < -1: negative, <= 1: zero
+    k_min = int(np.argmin(np.where(np.isfinite(ea), ev + ea, ev)))
+    eps_min, omega_margin = float(ev[k_min]), float(ew[k_min])
+    negative = bool(np.min(rel) < -1.0)
+    touches_zero = bool(np.min(rel) <= 1.0)
+
+    mu_sw = _Sweep(net, w, "mu", ports)
+    mw, mv, _, ma, mlim = mu_sw.candidates(model, band)
+    k_pk = int(np.argmax(np.where(np.isfinite(mv), mv - ma, mv)))
+    mu_peak, omega_peak = float(mv[k_pk]), float(mw[k_pk])
+
+    # ---- terminated stability and the network's own poles
+    loop = _terminated(net, w, system)
+    net_poles = cl.network_poles(net, system=system) if model else None
+    rhp_net = bool(
+        net_poles is not None
+        and net_poles.size
+        and np.max(net_poles.real) > 1e-9 * max(1.0, float(np.max(np.abs(net_poles))))
+    )
+
+    # ---- mu lower bound at the peak and at the margin frequency
+    probe = np.array([x for x in (omega_peak, omega_margin) if np.isfinite(x) and x > 0] or [w[-1]])
+    s_probe, _ = _scattering(net, net.freqresp(probe))
+    ok = np.all(np.isfinite(s_probe), axis=(-1, -2))
+    mu_lower = 0.0
+    if ok.any():
+        _, xs = mumod.mu_upper_with_scalings(s_probe[ok], ports, mu_sw.x[_nearest(w, probe[ok])])
+        mu_lower = float(np.max(mumod.mu_lower_batch(s_probe[ok], ports, scalings=xs)[0]))
+
+    verdict, witness = "stable", None
+    if not loop.stable:
+        verdict = "unstable"
+        witness = wit.unit_damper_witness(net, loop.poles, system, _as_list(loop.guesses))
+        detail = f"the network closed by unit dampers is unstable ({loop.note})"
+    elif negative:
+        witness = _frequency_witness(net, ew, ev, es, rel, ports, system)
+        if witness is not None and witness.verified:
+            verdict = "unstable"
+            where = f"eps = {eps_min:.4g} N s/m at {omega_margin:.4g} rad/s"
+            detail = f"a passive termination gives an RHP closed-loop pole ({where})"
+        elif exact:
+            verdict = "unstable"
+            detail = "the structured margin is negative (mu > 1), but the witness could not be verified"
+        else:
+            verdict = "inconclusive"
+            detail = f"the D-scaled bound is negative but the mu lower bound is {mu_lower:.4g} <= 1"
+    elif rhp_net:
+        verdict = "unstable"
+        rhp = net_poles[net_poles.real > 0] if net_poles is not None else np.zeros(0)
+        witness = wit.large_damper_witness(net, max(float(typical), 1.0), system, _as_list(rhp))
+        detail = "the network has a pole in the open RHP: large dampers destabilize it"
+    elif touches_zero:
+        if exact or mu_lower >= 1.0 - 1e-6:
+            verdict = "marginal"
+            detail = "no passive termination destabilizes it, but the damping margin is zero"
+        else:
+            verdict = "inconclusive"
+            detail = "the D-scaled margin is zero but the mu lower bound is below 1 (more than three blocks)"
+    else:
+        detail = f"absolutely stable with a damping margin of {eps_min:.4g} N s/m at {omega_margin:.4g} rad/s"
+
+    # ---- the damping margin's value (largest eps with Z - eps I absolutely stable)
+    margin = 0.0 if verdict == "marginal" or (verdict == "inconclusive" and touches_zero) else eps_min
+    if np.isfinite(margin) and (not loop.stable or margin < 0):
+        if _stable_with_dampers(net, 1.0 - min(margin, 0.0), system) is False:
+            margin = -np.inf
+    if eps_sw.own_form:
+        detail += "; the impedance form does not exist there: margin taken on the network's own form"
+    if loop.assumed:
+        detail += f"; {loop.note}"
+
+    extra: dict[str, Any] = {
+        "grid_points": int(w.size),
+        "eps_limits": elim,
+        "mu_limits": mlim,
+        "terminated_method": loop.note,
+        "network_rhp_pole": rhp_net,
+        "mu_lower_at": probe,
+    }
+    if net_poles is not None and net_poles.size:
+        extra["network_poles_max_real"] = float(np.max(net_poles.real))
+    return ExactResult(
+        verdict=verdict,
+        mu_peak=mu_peak,
+        mu_peak_lower=min(mu_lower, mu_peak),
+        omega_peak=omega_peak,
+        damping_margin=float(margin),
+        omega_margin=omega_margin,
+        terminated_stable=bool(loop.stable),
+        terminated_stable_assumed=bool(loop.assumed),
+        terminated_poles_max_real=loop.max_real,
+        witness=witness if verdict == "unstable" else None,
+        exact=exact,
+        detail=detail,
+        extra=extra,
+    )
+
+
+def _band(net: NPort, w: np.ndarray) -> tuple[float, float]:
+    """The frequency band the decision samples: the base range of :func:`frequency_grid`.
+
+    Four decades beyond the outermost characteristic frequency (at least ``1e-3 .. 1e4``
+    rad/s), clipped to the grid. Beyond it ``|Z|`` can be so large that rounding hides finite
+    damping; the limit analysis samples outward from the band's ends instead.
+    """
+    lo, hi = base_range(net.characteristic_frequencies())
+    lo, hi = max(lo, float(w[0])), min(hi, float(w[-1]))
+    return (lo, hi) if lo < hi else (float(w[0]), float(w[-1]))
+
+
+def _as_list(x: np.ndarray | None) -> list[complex]:
+    return [] if x is None else [complex(v) for v in np.ravel(x)]
+
+
+def _grid(net: NPort, grid: np.ndarray | None) -> np.ndarray:
+    if net.is_sampled:
+        known = net.omega[net.omega > 0]  # type: ignore[index]
+        if grid is None:
+            return known
+        g = np.unique(np.asarray(grid, dtype=float))
+        if not np.all(np.isin(g, known)):
+            raise NetworkError("a sampled network is only known at its sampled frequencies")
+        return g
+    if grid is None:
+        return frequency_grid(net.characteristic_frequencies())
+    g = np.unique(np.asarray(grid, dtype=float))
+    if g.size < 3 or g[0] <= 0 or not np.all(np.isfinite(g)):
+        raise NetworkError("the frequency grid needs at least 3 positive finite frequencies")
+    return g
+
+
+def _frequency_witness(
+    net: NPort,
+    omega: np.ndarray,
+    value: np.ndarray,
+    scale: np.ndarray,
+    rel: np.ndarray,
+    ports: tuple[int, ...],
+    system: cl.Descriptor | None,
+) -> Witness | None:
+    """Try the most negative finite frequencies: D-scaling eigenvector first, then the mu lower bound."""
+    finite = np.isfinite(omega) & (omega > 0) & (rel < -1.0) & np.isfinite(scale) & (scale > 0)
+    # the strongest violation relative to the size of Z there (well-scaled terminations)
+    order = np.flatnonzero(finite)[np.argsort((value / np.where(finite, scale, 1.0))[finite])]
+    tried: list[float] = []
+    best: Witness | None = None
+    for k in order:
+        om = float(omega[k])
+        if any(abs(np.log(om / t)) < 1e-3 for t in tried):
+            continue
+        tried.append(om)
+        m = net.freqresp(np.array([om]))
+        z = _own_to_z(net, m)
+        options = []
+        if z is not None:
+            eps, x = mumod.damping_margin_batch(z, ports)
+            if eps[0] < 0:
+                options.append(lambda z=z, x=x: wit.blocks_from_eigvec(z[0], x[0], ports))
+        s, _ = _scattering(net, m)
+        if np.all(np.isfinite(s)):
+
+            def from_delta(s: np.ndarray = s) -> list[np.ndarray] | None:
+                low, delta = mumod.mu_lower_batch(s, ports)
+                return wit.blocks_from_delta(delta[0], ports, cl.dof_roles(net)) if low[0] > 1.0 else None
+
+            options.append(from_delta)
+        for make in options:
+            blocks = make()
+            if blocks is None:
+                continue
+            found = wit.frequency_witness(net, om, blocks, system)
+            if found is not None and found.verified:
+                return found
+            best = best or found
+        if len(tried) >= 6:
+            break
+    return best

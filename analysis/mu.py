@@ -1,0 +1,644 @@
+"""Batched structured singular value bounds and the D-scaled damping margin.
+
+Both quantities are extreme eigenvalues optimized over a block-scalar diagonal scaling
+``D = diag(exp(x_k) I_{m_k})`` (``x_0 = 0``; ``q = p - 1`` free variables for ``p`` blocks):
+
+* the frequency-wise structured damping margin
+  ``eps(w) = sup_x lambda_min(He(D Z(jw) D^-1))`` (concave in ``x``);
+* the mu upper bound ``mu_upper(S) = inf_x sigma_max(D S D^-1)`` (``log`` of it is convex in ``x``).
+
+For up to three blocks both are exact: ``eps(w) >= 0`` exactly when ``mu(S(jw)) <= 1`` for
+``S = (Z - I)(Z + I)^-1`` (a Cayley transform maps ``||D S D^-1|| <= 1`` onto
+``He(D Z D^-1) >= 0``). Any scaling gives a certified bound (a lower bound of ``eps``, an upper
+bound of ``mu``), so optimization error only makes a test conservative.
+
+The optimizer is a damped Newton ascent batched over every frequency and parameter set, with the
+analytic eigenvalue gradient and Hessian (first- and second-order perturbation theory),
+Armijo backtracking and per-point masking. Where the extreme eigenvalue coalesces at the optimum
+(a nonsmooth maximum) or Newton stalls, a derivative-free fallback takes over: golden section for
+one variable, a central-cut ellipsoid method on supergradients for more (both exact for concave
+functions). The starting point balances the off-diagonal block norms (least squares in ``log d``),
+which is the exact symmetrizer whenever the matrix is diagonally similar to a symmetric one.
+A scalar two-port uses the closed form (Llewellyn's bound written as a margin).
+
+The mu lower bound is the power iteration of Packard and Doyle for full complex blocks; each
+iterate yields a block-diagonal ``Delta`` with ``||Delta_k|| = 1``, and ``rho(S Delta)`` certifies
+``mu >= rho``; the scaled ``Delta / lambda`` makes ``I - S Delta`` singular with
+``||Delta|| = 1 / rho``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "LOG_D_BOUND",
+    "block_index",
+    "scaled",
+    "damping_margin_batch",
+    "eps_at_scaling",
+    "mu_upper_batch",
+    "mu_upper_with_scalings",
+    "mu_at_scaling",
+    "mu_lower_batch",
+    "two_port_margin",
+]
+
+LOG_D_BOUND = 60.0
+"""Box ``|x_k| <= LOG_D_BOUND`` for the log-scalings. A supremum approached only as some
+``d_k -> 0`` or ``infinity`` (triangular, unilateral couplings) is then reached within
+``exp(-60 / (p - 1))`` relative (``1e-13`` for three blocks)."""
+
+_GOLD = (np.sqrt(5.0) - 1.0) / 2.0
+
+
+def block_index(ports: Sequence[int]) -> np.ndarray:
+    """Block number of every DOF, e.g. ``[1, 2] -> [0, 1, 1]``."""
+    return np.repeat(np.arange(len(ports)), np.asarray(ports, dtype=int))
+
+
+def _indicators(ports: Sequence[int]) -> np.ndarray:
+    """``a[k, i] = [b_i == k + 1]``: the DOFs of the scaled blocks ``1 .. p - 1``, shape ``(q, n)``."""
+    b = block_index(ports)
+    return (b[None, :] == np.arange(1, len(ports))[:, None]).astype(float)
+
+
+def scaled(m: np.ndarray, x: np.ndarray, ports: Sequence[int]) -> np.ndarray:
+    """``D M D^-1`` for log-scalings ``x`` (shape ``(..., p - 1)``) broadcast against ``m``."""
+    ind = _indicators(ports)
+    if ind.shape[0] == 0:
+        return m
+    e = np.asarray(x) @ ind  # log d per DOF
+    return m * np.exp(e[..., :, None] - e[..., None, :])
+
+
+def _herm(m: np.ndarray) -> np.ndarray:
+    return 0.5 * (m + np.conj(np.swapaxes(m, -1, -2)))
+
+
+def _skew(m: np.ndarray) -> np.ndarray:
+    return 0.5 * (m - np.conj(np.swapaxes(m, -1, -2)))
+
+
+def _block_norms(m: np.ndarray, ports: Sequence[int]) -> np.ndarray:
+    """Frobenius norms of the ``p x p`` blocks, shape ``(N, p, p)``."""
+    b = block_index(ports)
+    p = len(ports)
+    a2 = np.abs(m) ** 2
+    out = np.zeros(m.shape[:-2] + (p, p))
+    for k in range(p):
+        for ll in range(p):
+            out[..., k, ll] = a2[..., b == k, :][..., :, b == ll].sum(axis=(-1, -2))
+    return np.sqrt(out)
+
+
+def _balance_start(m: np.ndarray, ports: Sequence[int]) -> np.ndarray:
+    """Log-scalings balancing ``||M_kl||`` against ``||M_lk||`` (least squares), shape ``(N, q)``.
+
+    With ``x_0 = 0`` the scaled block ``(k, l)`` is ``M_kl exp(x_k - x_l)``; equal norms of
+    ``(k, l)`` and ``(l, k)`` need ``x_k - x_l = log(||M_lk|| / ||M_kl||) / 2``.
+    """
+    p = len(ports)
+    q = p - 1
+    nrm = _block_norms(m, ports)
+    rows, cols = np.triu_indices(p, 1)
+    a = nrm[:, rows, cols]
+    b = nrm[:, cols, rows]
+    ok = (a > 0) & (b > 0) & np.isfinite(a) & np.isfinite(b)
+    tgt = np.where(ok, 0.5 * np.log(np.where(ok, b, 1.0) / np.where(ok, a, 1.0)), 0.0)
+    # incidence: x_k - x_l for pair (k, l); column j of x is block j + 1
+    inc = np.zeros((rows.size, q))
+    for r, (k, ll) in enumerate(zip(rows, cols, strict=True)):
+        if k > 0:
+            inc[r, k - 1] += 1.0
+        if ll > 0:
+            inc[r, ll - 1] -= 1.0
+    w = ok.astype(float)
+    ata = np.einsum("rk,nr,rl->nkl", inc, w, inc) + 1e-13 * np.eye(q)
+    atb = np.einsum("rk,nr->nk", inc, w * tgt)
+    x = np.linalg.solve(ata, atb[..., None])[..., 0]
+    return np.clip(x, -LOG_D_BOUND, LOG_D_BOUND)
+
+
+# ---------------------------------------------------------------------------- objective models
+@dataclass
+class _Model:
+    """``phi(x) = lambda_min(H(x))`` for ``H = He(D Z D^-1)`` (eps) or ``-(D S D^-1)^H (D S D^-1)`` (mu)."""
+
+    m: np.ndarray  # (N, n, n) complex
+    ports: tuple[int, ...]
+    kind: str  # "eps" | "mu"
+
+    def __post_init__(self) -> None:
+        self.ind = _indicators(self.ports)  # (q, n)
+
+    def _scaled(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        e = x @ self.ind
+        return self.m[idx] * np.exp(e[:, :, None] - e[:, None, :])
+
+    def matrix(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        ms = self._scaled(x, idx)
+        if self.kind == "eps":
+            return _herm(ms)
+        return -np.conj(np.swapaxes(ms, -1, -2)) @ ms
+
+    def value(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        return np.linalg.eigvalsh(self.matrix(x, idx))[..., 0]
+
+    def ceiling(self, idx: np.ndarray) -> np.ndarray:
+        """A scaling-independent upper bound of ``phi`` (optimality certificate when attained).
+
+        eps: ``min_k lambda_min(He Z_kk)`` (the diagonal blocks do not change under D);
+        mu: ``-max(rho(S), max_k ||S_kk||)^2`` (both are lower bounds of mu).
+        """
+        m = self.m[idx]
+        b = block_index(self.ports)
+        blocks = [m[:, b == k][:, :, b == k] for k in range(len(self.ports))]
+        if self.kind == "eps":
+            return np.min([np.linalg.eigvalsh(_herm(blk))[:, 0] for blk in blocks], axis=0)
+        low = np.max([np.linalg.norm(blk, ord=2, axis=(-1, -2)) for blk in blocks], axis=0)
+        low = np.maximum(low, np.max(np.abs(np.linalg.eigvals(m)), axis=-1))
+        return -(low**2)
+
+    def supergradient(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Value and a supergradient ``(d/dx_k) v^H H v`` for any unit eigenvector ``v`` of ``lambda_min``."""
+        ms = self._scaled(x, idx)
+        h = _herm(ms) if self.kind == "eps" else -np.conj(np.swapaxes(ms, -1, -2)) @ ms
+        lam, vec = np.linalg.eigh(h)
+        v0 = vec[..., 0]
+        if self.kind == "eps":
+            kv0 = _skew(ms) @ v0[..., None]
+            p0 = 2.0 * (np.conj(v0) * kv0[..., 0]).real
+        else:
+            t0 = (ms @ v0[..., None])[..., 0]
+            p0 = -2.0 * (np.abs(t0) ** 2 + lam[:, :1] * np.abs(v0) ** 2)
+        return lam[:, 0], p0 @ self.ind.T
+
+    def derivatives(
+        self, x: np.ndarray, idx: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Value, gradient ``(N, q)``, Hessian ``(N, q, q)`` and the gap to the next eigenvalue.
+
+        With ``a_k`` the indicator of block ``k``, ``d(D M D^-1)/dx_k = diag(a_k) M' - M' diag(a_k)``,
+        so every projection ``v0^H H_k V`` is a block sum ``sum_i a_k,i P_i`` of one ``n x n``
+        array ``P`` (no ``q``-fold products), and the pattern sums ``sum_ij C_k,ij C_l,ij G_ij``
+        of the second derivatives reduce to ``delta_kl a_k.(r + c) - X_kl - X_lk`` with the row
+        and column sums ``r``, ``c`` of ``G`` and ``X = A G A^T``.
+        """
+        ms = self._scaled(x, idx)
+        ind = self.ind  # (q, n)
+        if self.kind == "eps":
+            h = _herm(ms)
+        else:
+            h = -np.conj(np.swapaxes(ms, -1, -2)) @ ms
+        lam, vec = np.linalg.eigh(h)
+        v0 = vec[..., 0]
+        if self.kind == "eps":
+            k = _skew(ms)
+            kv = k @ vec  # K V, its first column K v0
+            p = np.conj(v0)[:, :, None] * kv + np.conj(kv[:, :, :1]) * vec
+            gmat = np.conj(v0)[:, :, None] * h * v0[:, None, :]
+            sign = 1.0
+        else:
+            t = ms @ vec  # S' V, its first column S' v0
+            t0 = t[:, :, 0]
+            p = -(
+                2.0 * np.conj(t0)[:, :, None] * t
+                + np.conj(v0)[:, :, None] * vec * (lam + lam[:, :1])[:, None, :]
+            )
+            gmat = np.conj(t0)[:, :, None] * ms * v0[:, None, :]
+            sign = -2.0
+        row = np.einsum("ki,nim->nkm", ind, p)  # v0^H H_k V, (N, q, n)
+        g = row[..., 0].real
+        rc = gmat.sum(axis=2) + gmat.sum(axis=1)
+        xg = np.einsum("ki,nij,lj->nkl", ind, gmat, ind)
+        first = (
+            sign
+            * (np.einsum("kl,ki,ni->nkl", np.eye(ind.shape[0]), ind, rc) - xg - np.swapaxes(xg, 1, 2)).real
+        )
+        if self.kind == "mu":  # + (d S'/dx_k v0)^H (d S'/dx_l v0) terms
+            akv = ind[None] * t0[:, None, :] - np.einsum("nij,kj,nj->nki", ms, ind, v0)
+            first -= 2.0 * np.einsum("nki,nli->nkl", np.conj(akv), akv).real
+        d = lam[:, None, 0] - lam[:, 1:]  # (N, n-1), <= 0
+        gap = -d[:, 0] if d.shape[1] else np.full(lam.shape[0], np.inf)
+        inv = np.where(d < 0, 1.0 / np.where(d < 0, d, -1.0), 0.0)
+        second = 2.0 * np.einsum("nkj,nlj,nj->nkl", row[..., 1:], np.conj(row[..., 1:]), inv).real
+        return lam[:, 0], g, first + second, gap
+
+
+def _newton(
+    model: _Model,
+    x0: np.ndarray,
+    scale: np.ndarray,
+    *,
+    iters: int = 40,
+    ftol: float = 1e-14,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batched damped Newton ascent of ``phi``; returns ``(x, phi, flagged)``.
+
+    A point stops when the Newton decrement falls below ``ftol * scale`` or the line search
+    fails; points where the extreme eigenvalue coalesces (the Hessian is meaningless there), that
+    stall or that exhaust the iterations are flagged (for a certificate or the fallback). Starts
+    that are already stationary (a simple extreme eigenvalue with a vanishing gradient, e.g. the
+    exact symmetrizer) stop before any Hessian is formed.
+    """
+    n_pts, q = x0.shape
+    x = x0.copy()
+    f, g0 = model.supergradient(x, np.arange(n_pts))
+    fallback = np.zeros(n_pts, dtype=bool)
+    active = np.max(np.abs(g0), axis=1) > 1e-13 * scale
+    for _ in range(iters):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        lam, g, hess, gap = model.derivatives(x[idx], idx)
+        f[idx] = lam
+        sc = scale[idx]
+        kink = gap <= 1e-12 * sc
+        # projected gradient at the box
+        frozen = ((x[idx] <= -LOG_D_BOUND) & (g < 0)) | ((x[idx] >= LOG_D_BOUND) & (g > 0))
+        g = np.where(frozen, 0.0, g)
+        hsym = 0.5 * (hess + np.swapaxes(hess, -1, -2))
+        hsym = np.where(np.isfinite(hsym) & ~kink[:, None, None], hsym, -np.eye(q))
+        top = np.linalg.eigvalsh(hsym)[:, -1] if q > 1 else hsym[:, 0, 0]
+        shift = np.maximum(top, 0.0) + 1e-10 * (sc + np.max(np.abs(hsym), axis=(1, 2))) + 1e-300
+        p = -np.linalg.solve(hsym - shift[:, None, None] * np.eye(q), g[..., None])[..., 0]
+        p = np.where(frozen, 0.0, p)
+        big = np.max(np.abs(p), axis=1)
+        p = p * np.minimum(1.0, 8.0 / np.maximum(big, 1e-300))[:, None]
+        dec = np.einsum("nk,nk->n", g, p)
+        done = (dec <= ftol * sc) | (np.max(np.abs(p), axis=1) < 1e-13)
+        fallback[idx[kink & ~done]] = True
+        done |= kink
+        active[idx[done]] = False
+        idx, p, dec = idx[~done], p[~done], dec[~done]
+        alpha = np.ones(idx.size)
+        pending = np.ones(idx.size, dtype=bool)
+        for _ls in range(30):
+            if not pending.any():
+                break
+            sel = np.flatnonzero(pending)
+            trial = np.clip(x[idx[sel]] + alpha[sel, None] * p[sel], -LOG_D_BOUND, LOG_D_BOUND)
+            ft = model.value(trial, idx[sel])
+            ok = ft >= f[idx[sel]] + 1e-4 * alpha[sel] * dec[sel]
+            x[idx[sel[ok]]] = trial[ok]
+            f[idx[sel[ok]]] = ft[ok]
+            pending[sel[ok]] = False
+            alpha[sel[~ok]] *= 0.5
+        # expansion: a full step that succeeds is doubled while it keeps improving (exponential
+        # tails towards a supremum at d -> 0 or infinity converge in a few iterations)
+        grow = np.flatnonzero(~pending & (alpha == 1.0))
+        step = 1.0
+        for _ex in range(6):
+            if grow.size == 0:
+                break
+            step *= 2.0
+            trial = np.clip(x[idx[grow]] + (step - step / 2.0) * p[grow], -LOG_D_BOUND, LOG_D_BOUND)
+            ft = model.value(trial, idx[grow])
+            ok = ft > f[idx[grow]]
+            x[idx[grow[ok]]] = trial[ok]
+            f[idx[grow[ok]]] = ft[ok]
+            grow = grow[ok]
+        fallback[idx[pending]] = True
+        active[idx[pending]] = False
+    fallback |= active  # iteration budget exhausted
+    return x, f, fallback
+
+
+def _golden_1d(model: _Model, x: np.ndarray, f: np.ndarray, idx: np.ndarray, iters: int = 72) -> None:
+    """Golden section over the whole box for one variable (concave: unimodal); updates in place."""
+    a = np.full(idx.size, -LOG_D_BOUND)
+    b = np.full(idx.size, LOG_D_BOUND)
+    x1 = b - _GOLD * (b - a)
+    x2 = a + _GOLD * (b - a)
+    f1 = model.value(x1[:, None], idx)
+    f2 = model.value(x2[:, None], idx)
+    for _ in range(iters):
+        right = f1 < f2  # maximum to the right of x1
+        a = np.where(right, x1, a)
+        b = np.where(right, b, x2)
+        xn = np.where(right, a + _GOLD * (b - a), b - _GOLD * (b - a))
+        fn = model.value(xn[:, None], idx)
+        x1, x2, f1, f2 = (
+            np.where(right, x2, xn),
+            np.where(right, xn, x1),
+            np.where(right, f2, fn),
+            np.where(right, fn, f1),
+        )
+    xb = np.where(f1 >= f2, x1, x2)
+    fb = np.maximum(f1, f2)
+    better = fb > f[idx]
+    x[idx[better], 0] = xb[better]
+    f[idx[better]] = fb[better]
+
+
+def _ellipsoid(
+    model: _Model, x: np.ndarray, f: np.ndarray, idx: np.ndarray, iters: int | None = None
+) -> None:
+    """Central-cut ellipsoid method on supergradients over the box (concave ``phi``); in place."""
+    q = x.shape[1]
+    if iters is None:
+        iters = int(np.ceil(2.0 * q * (q + 1) * np.log(2.0 * LOG_D_BOUND * np.sqrt(q) / 1e-11)))
+    c = np.zeros((idx.size, q))
+    r2 = q * LOG_D_BOUND**2
+    pmat = np.broadcast_to(r2 * np.eye(q), (idx.size, q, q)).copy()
+    for _ in range(iters):
+        outside = np.abs(c) > LOG_D_BOUND
+        # feasibility cut for centres outside the box, objective cut otherwise
+        g = np.zeros((idx.size, q))
+        inside = ~outside.any(axis=1)
+        if inside.any():
+            sel = np.flatnonzero(inside)
+            lam, gs = model.supergradient(c[sel], idx[sel])
+            better = lam > f[idx[sel]]
+            x[idx[sel[better]]] = c[sel[better]]
+            f[idx[sel[better]]] = lam[better]
+            g[sel] = -gs  # cut: keep {y: gs . (y - c) >= 0}  <=>  (-gs) . (y - c) <= 0
+        if (~inside).any():
+            sel = np.flatnonzero(~inside)
+            kk = np.argmax(np.abs(c[sel]) - LOG_D_BOUND, axis=1)
+            g[sel, kk] = np.sign(c[sel, kk])
+        pg = np.einsum("nkl,nl->nk", pmat, g)
+        gpg = np.einsum("nk,nk->n", g, pg)
+        ok = gpg > 1e-300
+        if not ok.any():
+            break
+        gt = np.where(ok[:, None], pg / np.sqrt(np.where(ok, gpg, 1.0))[:, None], 0.0)
+        if q == 1:
+            c = c - gt / 2.0
+            pmat = np.where(ok[:, None, None], pmat / 4.0, pmat)
+        else:
+            c = c - gt / (q + 1.0)
+            upd = q * q / (q * q - 1.0) * (pmat - 2.0 / (q + 1.0) * np.einsum("nk,nl->nkl", gt, gt))
+            pmat = np.where(ok[:, None, None], upd, pmat)
+
+
+def _optimize(
+    m: np.ndarray,
+    ports: Sequence[int],
+    kind: str,
+    x0: np.ndarray | None,
+    scale: np.ndarray,
+    atol: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Maximize ``phi`` for every matrix of ``m`` (``(N, n, n)``); returns ``(phi, x)``.
+
+    Flagged points (coalescing eigenvalues, stalls) that are within ``max(1e-12 scale, atol)`` of
+    the certified ceiling are optimal; the others go to the derivative-free fallback.
+    """
+    model = _Model(m, tuple(int(k) for k in ports), kind)
+    start = _balance_start(m, ports) if x0 is None else np.clip(x0, -LOG_D_BOUND, LOG_D_BOUND)
+    x, f, fb = _newton(model, start, scale)
+    if fb.any():
+        idx = np.flatnonzero(fb)
+        slack = 1e-12 * scale[idx] if atol is None else np.maximum(1e-12 * scale[idx], atol[idx])
+        idx = idx[f[idx] < model.ceiling(idx) - slack]
+    if fb.any() and idx.size:
+        if x.shape[1] == 1:
+            _golden_1d(model, x, f, idx)
+        else:
+            _ellipsoid(model, x, f, idx)
+        # polish from the fallback point (never worse: Newton only accepts increases)
+        sub = _Model(m[idx], model.ports, kind)
+        x2, f2, _ = _newton(sub, x[idx], scale[idx], iters=8)
+        better = f2 > f[idx]
+        x[idx[better]] = x2[better]
+        f[idx[better]] = f2[better]
+    return f, x
+
+
+def _flatten(values: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
+    v = np.asarray(values, dtype=complex)
+    if v.ndim < 3 or v.shape[-1] != v.shape[-2]:
+        raise ValueError("values must have shape batch + (F, n, n)")
+    return v.reshape((-1,) + v.shape[-2:]), v.shape[:-2]
+
+
+def _check_ports(ports: Sequence[int], n: int) -> tuple[int, ...]:
+    p = tuple(int(k) for k in ports)
+    if sum(p) != n or any(k < 1 for k in p):
+        raise ValueError(f"block sizes {list(p)} do not partition a {n}x{n} matrix")
+    return p
+
+
+def two_port_margin(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form structured margin of scalar two-ports (``(..., 2, 2)``) and its log-scaling.
+
+    ``eps = (r11 + r22)/2 - sqrt(((r11 - r22)/2)^2 + (|z12 z21| + Re(z12 z21))/2)``, attained at
+    ``exp(2 x) = |z21| / |z12|`` (clipped to the box when a coupling vanishes). The coupling term
+    is evaluated as ``(Re sqrt(z12 z21))^2``, free of the cancellation ``|p| + Re p`` suffers for
+    mostly reactive couplings (``Re p ~ -|p|``).
+    """
+    r11 = z[..., 0, 0].real
+    r22 = z[..., 1, 1].real
+    root = np.sqrt(z[..., 0, 1] * z[..., 1, 0])  # principal branch: Re >= 0
+    eps = 0.5 * (r11 + r22) - np.hypot(0.5 * (r11 - r22), root.real)
+    a = np.abs(z[..., 0, 1])
+    b = np.abs(z[..., 1, 0])
+    with np.errstate(divide="ignore"):
+        x = 0.5 * (np.log(b) - np.log(a))
+    x = np.where(np.isnan(x), 0.0, x)
+    # block 1 is scaled by exp(x1) relative to block 0: Z'_01 = z01 exp(-x1), Z'_10 = z10 exp(x1)
+    return eps, np.clip(-x, -LOG_D_BOUND, LOG_D_BOUND)[..., None]
+
+
+def damping_margin_batch(
+    values: np.ndarray, ports: Sequence[int], x0: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Frequency-wise structured damping margin ``eps(w) = sup_D lambda_min(He(D Z D^-1))``.
+
+    Parameters
+    ----------
+    values
+        Impedance values ``Z(jw)``, shape ``batch + (F, n, n)``.
+    ports
+        Block sizes ``[m_1, ..., m_p]``.
+    x0
+        Optional warm start for the log-scalings, shape ``batch + (F, p - 1)``.
+
+    Returns
+    -------
+    (eps, x)
+        ``eps`` with shape ``batch + (F,)`` (N s/m; exact for up to three blocks, a certified
+        lower bound beyond) and the optimal log-scalings ``x`` with shape ``batch + (F, p - 1)``
+        (``D = diag(1, exp(x_1), ...)`` per block).
+    """
+    z, lead = _flatten(values)
+    p = _check_ports(ports, z.shape[-1])
+    q = len(p) - 1
+    if q == 0:
+        eps = np.linalg.eigvalsh(_herm(z))[..., 0]
+        return eps.reshape(lead), np.zeros(lead + (0,))
+    if p == (1, 1):
+        eps, x = two_port_margin(z)
+        return eps.reshape(lead), x.reshape(lead + (1,))
+    scale = np.linalg.norm(z, axis=(-1, -2))
+    start = None if x0 is None else np.asarray(x0, dtype=float).reshape(-1, q)
+    eps, x = _optimize(z, p, "eps", start, scale)
+    return eps.reshape(lead), x.reshape(lead + (q,))
+
+
+def eps_at_scaling(values: np.ndarray, x: np.ndarray, ports: Sequence[int]) -> np.ndarray:
+    """``lambda_min(He(D Z D^-1))`` at given log-scalings (a certified lower bound of ``eps``)."""
+    return np.linalg.eigvalsh(_herm(scaled(np.asarray(values, dtype=complex), x, ports)))[..., 0]
+
+
+def mu_upper_batch(values: np.ndarray, ports: Sequence[int], x0: np.ndarray | None = None) -> np.ndarray:
+    """D-scaled upper bound ``inf_D sigma_max(D S D^-1)`` of the structured singular value.
+
+    Parameters
+    ----------
+    values
+        Matrices ``S`` (e.g. unit-reference scattering values), shape ``batch + (F, n, n)``.
+    ports
+        Block sizes; the uncertainty is block-diagonal with full complex blocks of these sizes.
+    x0
+        Optional warm start, shape ``batch + (F, p - 1)``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Upper bound per matrix, shape ``batch + (F,)`` (exact for up to three blocks).
+    """
+    return mu_upper_with_scalings(values, ports, x0)[0]
+
+
+def mu_upper_with_scalings(
+    values: np.ndarray, ports: Sequence[int], x0: np.ndarray | None = None, atol: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`mu_upper_batch` and the optimal log-scalings ``x`` (shape ``batch + (F, p - 1)``).
+
+    ``atol`` (per matrix, in units of ``sigma^2``) is an accuracy below which a coalesced optimum
+    needs no derivative-free polish (rounding of ``S`` itself where it is ill conditioned).
+    """
+    s, lead = _flatten(values)
+    p = _check_ports(ports, s.shape[-1])
+    q = len(p) - 1
+    if q == 0:
+        mu = np.linalg.norm(s, ord=2, axis=(-1, -2))
+        return mu.reshape(lead), np.zeros(lead + (0,))
+    scale = np.linalg.norm(s, axis=(-1, -2)) ** 2
+    start = None if x0 is None else np.asarray(x0, dtype=float).reshape(-1, q)
+    slack = None if atol is None else np.asarray(atol, dtype=float).reshape(-1)
+    phi, x = _optimize(s, p, "mu", start, scale, slack)
+    mu = np.sqrt(np.maximum(-phi, 0.0))
+    return mu.reshape(lead), x.reshape(lead + (q,))
+
+
+def mu_at_scaling(values: np.ndarray, x: np.ndarray, ports: Sequence[int]) -> np.ndarray:
+    """``sigma_max(D S D^-1)`` at given log-scalings (a certified upper bound of mu)."""
+    return np.linalg.norm(scaled(np.asarray(values, dtype=complex), x, ports), ord=2, axis=(-1, -2))
+
+
+def mu_lower_batch(
+    values: np.ndarray,
+    ports: Sequence[int],
+    *,
+    scalings: np.ndarray | None = None,
+    iters: int = 80,
+    restarts: int = 3,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Power-iteration lower bound of mu with its destabilizing perturbation.
+
+    Parameters
+    ----------
+    values
+        Matrices ``S``, shape ``batch + (F, n, n)``.
+    ports
+        Block sizes (full complex blocks).
+    scalings
+        Optimal log-scalings of the upper bound (``batch + (F, p - 1)``), computed when omitted;
+        the singular vectors there seed the first start.
+    iters, restarts, seed
+        Power iterations (each start stops once its bound has converged), and the random
+        starts tried where the seeded start falls short of the upper bound at ``scalings``.
+
+    Returns
+    -------
+    (mu_lower, delta)
+        ``mu_lower`` with shape ``batch + (F,)`` and block-diagonal ``delta`` with shape
+        ``batch + (F, n, n)`` such that ``det(I - S delta) = 0`` and
+        ``||delta|| = 1 / mu_lower`` (``delta = 0`` where ``mu_lower = 0``).
+
+    Notes
+    -----
+    Packard and Doyle's iteration for full complex blocks: ``beta a = S b``,
+    ``z_k = (|w_k| / |a_k|) a_k``, ``beta w = S^H z``, ``b_k = (|a_k| / |w_k|) w_k``. Every iterate
+    defines ``Delta = blkdiag(w_k a_k^H / (|w_k| |a_k|))`` of unit block norms, and
+    ``rho(S Delta) = rho(A^H S W)`` (a ``p x p`` eigenproblem) is a certified lower bound.
+    """
+    s0, lead = _flatten(values)
+    p = _check_ports(ports, s0.shape[-1])
+    n = s0.shape[-1]
+    nf = s0.shape[0]
+    b_of = block_index(p)
+    if scalings is None:
+        _, xs = mu_upper_with_scalings(s0, p)
+    else:
+        xs = np.asarray(scalings, dtype=float).reshape(nf, len(p) - 1)
+    d = np.exp(np.concatenate([np.zeros((nf, 1)), xs], axis=1))[:, b_of]  # (F, n)
+    u_, sv, vh = np.linalg.svd(s0 * d[:, :, None] / d[:, None, :])
+    best, best_delta = _power_iteration(s0, b_of, vh[:, 0, :].conj() / d, u_[:, :, 0] * d, iters)
+    # random restarts only where the seeded start falls short of the upper bound
+    short = np.flatnonzero(best < sv[:, 0] * (1.0 - 1e-9))
+    if short.size and restarts:
+        rng = np.random.default_rng(seed)
+        shp = (restarts * short.size, n)
+        b = rng.normal(size=shp) + 1j * rng.normal(size=shp)
+        z = rng.normal(size=shp) + 1j * rng.normal(size=shp)
+        sub = np.tile(s0[short], (restarts, 1, 1))
+        low, dl = _power_iteration(sub, b_of, b, z, iters)
+        low, dl = low.reshape(restarts, short.size), dl.reshape(restarts, short.size, n, n)
+        k = np.argmax(low, axis=0)
+        cand, cand_delta = low[k, np.arange(short.size)], dl[k, np.arange(short.size)]
+        better = cand > best[short]
+        best[short[better]] = cand[better]
+        best_delta[short[better]] = cand_delta[better]
+    return best.reshape(lead), best_delta.reshape(lead + (n, n))
+
+
+def _power_iteration(
+    s: np.ndarray, b_of: np.ndarray, b: np.ndarray, z: np.ndarray, iters: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Packard-Doyle iteration from the starts ``(b, z)``; the best certified bound and its ``Delta``."""
+    n = s.shape[-1]
+    ind = (b_of[None, :] == np.arange(int(b_of.max()) + 1)[:, None]).astype(float)  # (p, n)
+    sh = np.conj(np.swapaxes(s, -1, -2))
+
+    def bnorm(v: np.ndarray) -> np.ndarray:  # (N, n) -> (N, n): the norm of each DOF's block
+        return np.maximum(np.sqrt(np.einsum("kn,Nn->Nk", ind, np.abs(v) ** 2))[:, b_of], 1e-300)
+
+    def unit(v: np.ndarray) -> np.ndarray:
+        return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+
+    best = np.zeros(s.shape[0])
+    best_delta = np.zeros((s.shape[0], n, n), dtype=complex)
+    w = unit((sh @ z[..., None])[..., 0])
+    last = np.full(s.shape[0], -1.0)
+    live = np.arange(s.shape[0])
+    for _ in range(iters):
+        a = unit((s[live] @ b[..., None])[..., 0])
+        na = bnorm(a)
+        w = unit((sh[live] @ (a * (bnorm(w) / na))[..., None])[..., 0])
+        nw = bnorm(w)
+        b = w * (na / nw)
+        wmat = (w / nw)[:, :, None] * ind.T[None]  # (N, n, p)
+        amat = (a / na)[:, :, None] * ind.T[None]
+        ev = np.linalg.eigvals(np.conj(np.swapaxes(amat, -1, -2)) @ s[live] @ wmat)
+        lam = np.take_along_axis(ev, np.argmax(np.abs(ev), axis=-1)[:, None], -1)[:, 0]
+        rho = np.abs(lam)
+        upd = rho > best[live]
+        if upd.any():
+            delta = wmat[upd] @ np.conj(np.swapaxes(amat[upd], -1, -2))
+            best[live[upd]] = rho[upd]
+            best_delta[live[upd]] = delta / lam[upd, None, None]
+        going = np.abs(rho - last[live]) > 1e-14 * np.maximum(rho, 1e-300)
+        last[live] = rho
+        live, b, w = live[going], b[going], w[going]
+        if live.size == 0:
+            break
+    return best, best_delta
