@@ -1,0 +1,382 @@
+"""Pole and residue conditions shared by the criteria.
+
+A criterion that knows the network exactly (rational entries, or a state-space model turned
+into rational entries) checks
+
+* no poles in the open right half-plane (after pole-zero cancellation);
+* every imaginary-axis pole -- ``s = 0`` and ``s = infinity`` included -- simple in every entry;
+* a condition on the residue matrix there: Hermitian positive semidefinite for passivity, or
+  Hermitian positive semidefinite *after symmetrization* for the absolute-stability criteria
+  (:func:`symmetrized_residue`).
+
+Residue tests use :data:`RTOL_RESIDUE` relative to ``||K||_F`` (residues of entries whose
+multiple poles cancel are accurate to about 1e-8 only), both for the Hermitian residual
+``||K - K^H||_F`` and for the smallest eigenvalue of ``He K``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from analysis.criteria.sweep import NOISE_EVALUATED, NOISE_EXACT, default_grid
+from analysis.immittance import hermitian_part
+from analysis.laurent import ReducedMatrix, from_statespace
+from analysis.network import NetworkError, NPort
+
+__all__ = [
+    "RTOL_RESIDUE",
+    "Exact",
+    "AxisPole",
+    "exact_model",
+    "prepare",
+    "evaluator",
+    "Setup",
+    "setup",
+    "limit_matrices",
+    "check_psd",
+    "symmetrized_residue",
+    "block_norms",
+    "block_similarity",
+    "coupling_components",
+    "spanning_tree",
+]
+
+RTOL_RESIDUE = 1e-7
+"""Relative tolerance of the residue tests (Hermitian residual and smallest eigenvalue)."""
+
+
+@dataclass(frozen=True)
+class AxisPole:
+    """An imaginary-axis pole (or ``s = infinity``) with the behaviour of every entry there.
+
+    Attributes
+    ----------
+    s
+        The pole (``complex('inf')`` stands for infinity).
+    omega
+        ``|Im s|`` (``inf`` for infinity).
+    label
+        ``"s=0"``, ``"s=j5"``, ``"s=inf"``.
+    orders
+        Pole order of every entry (negative: a zero; ``-inf``: identically zero entry).
+    residue
+        Residue matrix (leading coefficient of the entries with a simple pole, 0 elsewhere); at
+        infinity the coefficient of ``s`` of the polynomial part.
+    """
+
+    s: complex
+    omega: float
+    label: str
+    orders: np.ndarray
+    residue: np.ndarray
+
+
+@dataclass(frozen=True)
+class Exact:
+    """Exact pole information of a network: the reduced matrix and its poles."""
+
+    reduced: ReducedMatrix
+    rhp: np.ndarray
+    axis: tuple[AxisPole, ...]
+    has_delay: bool
+
+    def freqs(self) -> np.ndarray:
+        """Magnitudes of the reduced poles and zeros (rad/s), for grid design."""
+        p, _ = self.reduced.poles()
+        z = self.reduced.zeros()
+        w = np.abs(np.concatenate([p, z, 1j * p.imag, 1j * z.imag]))
+        return w[np.isfinite(w) & (w > 0)]
+
+
+def _label(s: complex) -> str:
+    return "s=0" if s == 0 else f"s=j{s.imag:.6g}"
+
+
+def exact_model(net: NPort) -> Exact | None:
+    """Pole information of ``net``, or None when it has none (callable, sampled, converted)."""
+    if net.batch_shape:
+        raise NetworkError("the criteria take one parameter set; index the batch first")
+    if net.rational is not None:
+        rm = net.rational
+    elif net.statespace is not None:
+        ss = net.statespace
+        rm = from_statespace(ss.a, ss.b, ss.c, ss.d)
+    else:
+        return None
+    red = ReducedMatrix(rm)
+    axis = []
+    for s in red.imaginary_axis_poles():
+        if s.imag < 0:
+            continue
+        o, c = red.leading(s)
+        axis.append(AxisPole(s, abs(s.imag), _label(s), o, np.where(o == 1, c, 0j)))
+    has_delay = bool(np.any(red.delay != 0))
+    if not has_delay:
+        o, c = red.leading_at_infinity()
+        axis.append(AxisPole(complex(np.inf), np.inf, "s=inf", o, np.where(o == 1, c, 0.0).astype(complex)))
+    return Exact(red, red.rhp_poles(), tuple(axis), has_delay)
+
+
+def prepare(net: NPort) -> tuple[NPort, Exact | None]:
+    """Immittance form of ``net`` (scattering is converted to impedance) and its pole information."""
+    if net.form == "scattering":
+        net = net.to("impedance")
+    return net, exact_model(net)
+
+
+def evaluator(net: NPort, exact: Exact | None) -> Callable[[np.ndarray], np.ndarray]:
+    """``omega -> M(j omega)``: the reduced zero-pole-gain form when known, else the network itself."""
+    if exact is not None:
+        return lambda w: exact.reduced(1j * np.asarray(w, dtype=float))
+    return lambda w: net(1j * np.asarray(w, dtype=float))
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What every criterion starts from.
+
+    Attributes
+    ----------
+    net
+        The network in an immittance form (scattering converted to impedance).
+    exact
+        Its pole information, or None.
+    ev
+        ``omega -> M(j omega)`` (reduced zero-pole-gain form when exact).
+    grid
+        Sweep frequencies (rad/s).
+    noise
+        Rounding-noise floor of the evaluation (:data:`~analysis.criteria.sweep.NOISE_EXACT` or
+        :data:`~analysis.criteria.sweep.NOISE_EVALUATED`).
+    refine
+        Whether minima may be refined between grid points (not for sampled data).
+    """
+
+    net: NPort
+    exact: Exact | None
+    ev: Callable[[np.ndarray], np.ndarray]
+    grid: np.ndarray
+    noise: float
+    refine: bool
+
+
+def setup(net: NPort, grid: np.ndarray | None) -> Setup:
+    """Prepare ``net`` for a criterion: form, pole information, evaluator, grid, noise floor."""
+    net, exact = prepare(net)
+    if grid is None:
+        w = default_grid(net, exact is not None, exact.freqs() if exact is not None else None)
+    else:
+        w = np.asarray(grid, dtype=float)
+    noise = NOISE_EXACT if exact is not None else NOISE_EVALUATED
+    return Setup(net, exact, evaluator(net, exact), w, noise, not net.is_sampled)
+
+
+def check_psd(k: np.ndarray) -> tuple[bool, float, float]:
+    """Is ``k`` Hermitian positive semidefinite (to :data:`RTOL_RESIDUE`)?
+
+    Returns
+    -------
+    (ok, min_eig, herm_residual)
+        ``min_eig`` is the smallest eigenvalue of ``He k``; ``herm_residual`` is
+        ``||k - k^H||_F / ||k||_F``.
+    """
+    scale = float(np.linalg.norm(k))
+    if scale == 0.0:
+        return True, 0.0, 0.0
+    herm = float(np.linalg.norm(k - k.conj().T)) / scale
+    lam = float(np.linalg.eigvalsh(hermitian_part(k))[0])
+    return bool(herm <= RTOL_RESIDUE and lam >= -RTOL_RESIDUE * scale), lam, herm
+
+
+def block_norms(m: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Frobenius norms of the port blocks of ``m`` (``(..., n, n)`` -> ``(..., p, p)``)."""
+    p = offsets.size - 1
+    out = np.zeros(m.shape[:-2] + (p, p))
+    for k in range(p):
+        for ll in range(p):
+            blk = m[..., offsets[k] : offsets[k + 1], offsets[ll] : offsets[ll + 1]]
+            out[..., k, ll] = np.sqrt(np.sum(np.abs(blk) ** 2, axis=(-2, -1)))
+    return out
+
+
+def coupling_components(coupled: np.ndarray) -> np.ndarray:
+    """Strongly connected components of the directed port-coupling graph.
+
+    ``coupled[k, l]`` is True when block ``Z_kl`` is not identically zero. Blocks between
+    different components can be ordered block-triangular, so they do not enter ``det(Z + T)``
+    for block-diagonal ``T`` and the symmetrized matrix has zero blocks there.
+
+    Returns
+    -------
+    numpy.ndarray
+        Component label of every port (``(p,)`` ints).
+    """
+    p = coupled.shape[0]
+    reach = coupled.astype(bool) | np.eye(p, dtype=bool)
+    for _ in range(max(p.bit_length(), 1)):
+        reach = reach | ((reach.astype(int) @ reach.astype(int)) > 0)
+    same = reach & reach.T
+    return np.argmax(same, axis=1)
+
+
+def spanning_tree(weights: np.ndarray) -> list[tuple[int, int]]:
+    """Edges ``(parent, child)`` of a maximum-weight spanning forest of the port graph (Prim), in tree order.
+
+    ``weights[k, l]`` is the coupling strength between ports ``k`` and ``l`` (0: no edge).
+    """
+    p = weights.shape[0]
+    w = np.maximum(weights, weights.T)
+    seen = np.zeros(p, bool)
+    edges: list[tuple[int, int]] = []
+    for root in range(p):
+        if seen[root]:
+            continue
+        seen[root] = True
+        while True:
+            cand = np.where(seen[:, None] & ~seen[None, :], w, 0.0)
+            k, ll = np.unravel_index(int(np.argmax(cand)), cand.shape)
+            if cand[k, ll] <= 0.0:
+                break
+            seen[ll] = True
+            edges.append((int(k), int(ll)))
+    return edges
+
+
+_ONE_SIDED = 1e-13
+"""A coupling block smaller than this fraction of its partner counts as zero (one-sided coupling)."""
+
+
+def _subtree(edges: list[tuple[int, int]], root: int) -> set[int]:
+    out, todo = {root}, [root]
+    while todo:
+        k = todo.pop()
+        for parent, child in edges:
+            if parent == k and child not in out:
+                out.add(child)
+                todo.append(child)
+    return out
+
+
+def block_similarity(
+    m: np.ndarray, ports: tuple[int, ...], edges: list[tuple[int, int]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Block-scalar similarity ``D = diag(d_k I_{m_k})`` that best symmetrizes ``m`` along ``edges``.
+
+    For every tree edge ``(k, l)`` the ratio ``rho = (d_k / d_l)^2`` solves
+    ``rho M_kl = M_lk^T`` in the least-squares sense (from the larger of the two blocks).
+    A one-sided edge (one block zero, the other not) is the limit ``rho -> 0`` or ``infinity``:
+    the network is block-triangular across that tree edge, ``det(M + T)`` factors, and the
+    symmetrized matrix has zero blocks across the cut -- provided every block across the cut
+    vanishes in the same direction; otherwise the result is NaN there (not symmetrizable).
+
+    Parameters
+    ----------
+    m
+        Stacked matrices ``(..., n, n)``.
+    ports
+        Block sizes.
+    edges
+        ``(parent, child)`` pairs from :func:`spanning_tree`.
+
+    Returns
+    -------
+    (m_sym, d)
+        ``D m D^-1`` and the per-DOF scalings ``(..., n)``.
+    """
+    offsets = np.concatenate([[0], np.cumsum(ports)]).astype(int)
+    p = len(ports)
+    d = np.ones(m.shape[:-2] + (p,), complex)
+    cuts = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k, ll in edges:
+            a = m[..., offsets[k] : offsets[k + 1], offsets[ll] : offsets[ll + 1]]
+            b = np.swapaxes(m[..., offsets[ll] : offsets[ll + 1], offsets[k] : offsets[k + 1]], -1, -2)
+            na = np.sum(np.abs(a) ** 2, axis=(-2, -1))
+            nb = np.sum(np.abs(b) ** 2, axis=(-2, -1))
+            big = np.maximum(na, nb)
+            one = (np.minimum(na, nb) <= _ONE_SIDED**2 * big) & (big > 0)
+            inner = np.sum(np.conj(a) * b, axis=(-2, -1))
+            # rho = <a, b> / |a|^2 if |a| >= |b| else |b|^2 / <b, a>; no coupling: rho = 1
+            rho = np.where(na >= nb, inner / na, nb / np.conj(inner))
+            rho = np.where((big == 0) | one, 1.0, rho)
+            rho = np.where(np.isfinite(rho) & (rho != 0), rho, np.nan)
+            d[..., ll] = d[..., k] / np.sqrt(rho)
+            if np.any(one):
+                cuts.append((ll, one))
+        dd = np.repeat(d, np.diff(offsets), axis=-1)
+        out = dd[..., :, None] * m / dd[..., None, :]
+    for ll, one in cuts:
+        inside = np.zeros(offsets[-1], bool)
+        for k in _subtree(edges, ll):
+            inside[offsets[k] : offsets[k + 1]] = True
+        up = np.linalg.norm(m[..., inside, :][..., :, ~inside], axis=(-2, -1))
+        down = np.linalg.norm(m[..., ~inside, :][..., :, inside], axis=(-2, -1))
+        big = np.maximum(up, down)
+        consistent = np.minimum(up, down) <= _ONE_SIDED * big
+        cross = inside[:, None] ^ inside[None, :]
+        out = np.where((one & consistent)[..., None, None] & cross, 0.0, out)
+        out = np.where((one & ~consistent)[..., None, None], np.nan, out)
+    return out, dd
+
+
+def symmetrized_residue(pole: AxisPole, ports: tuple[int, ...]) -> tuple[np.ndarray | None, str]:
+    """The residue of the block-scalar symmetrization ``Z' = D Z D^-1`` at an imaginary-axis pole.
+
+    Near the pole ``Z ~ K / (s - p)`` (entries simple). The symmetrizing ratios there are those of
+    ``K``: a block pair with both residue blocks non-zero gets the ratio from ``K``; a pair with
+    both zero does not couple the residue; a pair with only ``K_kl`` non-zero is consistent only
+    when the opposite block ``Z_lk`` vanishes at the pole (then the product ``Z_kl Z_lk`` has no
+    pole and the symmetrized residue block is zero), otherwise ``Z'`` has a branch point there
+    and no symmetric residue exists.
+
+    Returns
+    -------
+    (K', reason)
+        ``K'`` (``(n, n)``), or None with a sentence saying why.
+    """
+    k = pole.residue.copy()
+    offsets = np.concatenate([[0], np.cumsum(ports)]).astype(int)
+    p = len(ports)
+    norms = block_norms(k, offsets)
+    tol = RTOL_RESIDUE * max(float(np.linalg.norm(k)), np.finfo(float).tiny)
+    for a in range(p):
+        for b in range(p):
+            if a == b or norms[a, b] <= tol or norms[b, a] > tol:
+                continue
+            opposite = pole.orders[offsets[b] : offsets[b + 1], offsets[a] : offsets[a + 1]]
+            if np.all(opposite < 0):
+                k[offsets[a] : offsets[a + 1], offsets[b] : offsets[b + 1]] = 0.0
+            else:
+                return None, (
+                    f"at {pole.label} the residue couples port {a} to port {b} but not back, while "
+                    f"the opposite entries do not vanish there: no symmetric residue exists"
+                )
+    norms = block_norms(k, offsets)
+    w = np.where(norms > tol, norms, 0.0)
+    ks, _ = block_similarity(k, ports, spanning_tree(w))
+    res = float(np.linalg.norm(ks - ks.T)) / max(float(np.linalg.norm(ks)), np.finfo(float).tiny)
+    if not np.isfinite(res) or res > RTOL_RESIDUE:
+        return None, f"the residue at {pole.label} is not symmetrizable by a block-scalar similarity"
+    return 0.5 * (ks + ks.T), ""
+
+
+def limit_matrices(exact: Exact) -> list[tuple[float, np.ndarray]]:
+    """Constant terms of the expansions at ``s = 0`` and ``s = infinity``.
+
+    Where the residue there is Hermitian, ``He M(j omega)`` tends to ``He`` of these constants:
+    the Laurent coefficient of ``s^0`` at the origin, and the constant of the polynomial part at
+    infinity (the proper remainder vanishes). Empty for networks with delays.
+
+    Returns
+    -------
+    list of (omega, constant)
+        ``omega`` is 0 and ``inf``.
+    """
+    if exact.has_delay:
+        return []
+    red = exact.reduced
+    _, c0 = red.laurent_at_zero(0)
+    return [(0.0, c0[-1]), (np.inf, red.polynomial_part()[0])]
