@@ -148,7 +148,7 @@ coef = st.floats(-2.0, 2.0).map(lambda v: round(v, 3))
     st.lists(st.booleans(), min_size=3, max_size=3),
 )
 def test_diagonally_similar_networks(r, lk, d, signs):
-    """Z = D S D^-1 with S = L L^T s + R + L L^T / s symmetric: margin lambda_min(R), whatever D."""
+    """Z = D S D^-1, S = L L^T s + R + (L L^T + I) / s symmetric: margin lambda_min(R), whatever D."""
     dd = np.array(d) * np.where(signs, -1.0, 1.0)
     rr = _sym(r) + np.eye(3)
     lm = np.array(lk).reshape(3, 3)
@@ -158,8 +158,8 @@ def test_diagonally_similar_networks(r, lk, d, signs):
     res = three_port(net)
     expected = np.linalg.eigvalsh(rr)[0]
     assert res.applicable
-    assert res.holds == (expected >= -1e-9)
-    if abs(expected) > 1e-6:
+    if abs(expected) > 1e-6:  # away from the tolerance band around a singular R
+        assert res.holds == (expected > 0)
         assert res.margin == pytest.approx(expected, rel=1e-6)
     blk = block_two_port(NPort.from_rational(net.rational, ports=[1, 1, 1]))
     assert blk.verdict == res.verdict

@@ -128,10 +128,22 @@ def prepare(net: NPort) -> tuple[NPort, Exact | None]:
 
 
 def evaluator(net: NPort, exact: Exact | None) -> Callable[[np.ndarray], np.ndarray]:
-    """``omega -> M(j omega)``: the reduced zero-pole-gain form when known, else the network itself."""
-    if exact is not None:
-        return lambda w: exact.reduced(1j * np.asarray(w, dtype=float))
-    return lambda w: net(1j * np.asarray(w, dtype=float))
+    """``omega -> M(j omega)``: the reduced zero-pole-gain form when known, else the network itself.
+
+    The last evaluation is remembered, so that a criterion that looks at the grid before sweeping
+    it does not evaluate it twice.
+    """
+    last: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def ev(w: np.ndarray) -> np.ndarray:
+        w = np.asarray(w, dtype=float)
+        if last and last[0][0].shape == w.shape and np.array_equal(last[0][0], w):
+            return last[0][1]
+        m = exact.reduced(1j * w) if exact is not None else net(1j * w)
+        last[:] = [(w.copy(), m)]
+        return m
+
+    return ev
 
 
 @dataclass(frozen=True)
@@ -167,7 +179,7 @@ def setup(net: NPort, grid: np.ndarray | None) -> Setup:
     """Prepare ``net`` for a criterion: form, pole information, evaluator, grid, noise floor."""
     net, exact = prepare(net)
     if grid is None:
-        w = default_grid(net, exact is not None, exact.freqs() if exact is not None else None)
+        w = default_grid(net, exact.freqs() if exact is not None else None)
     else:
         w = np.asarray(grid, dtype=float)
     noise = NOISE_EXACT if exact is not None else NOISE_EVALUATED

@@ -20,8 +20,9 @@ With ``g = v / tol``:
 * otherwise it holds **strictly**, with margin ``min v``.
 
 The grid is :func:`analysis.frequency.frequency_grid` of the network's characteristic
-frequencies. For a rational network the two far end points that stand in for ``s -> 0`` and
-``s -> infinity`` are left out (``extremes=1``): there the limits are treated from the Laurent
+frequencies (for an exactly known network: the magnitudes of its reduced poles and zeros). For a
+rational network the two far end points that stand in for ``s -> 0`` and ``s -> infinity`` are
+left out (``extremes=1``): there the limits are treated from the Laurent
 coefficients (pole and residue conditions, and the constant terms where a criterion is linear in
 the matrix), and the noise floor against ``||M||`` would wrongly call, e.g., ``R + M s``
 marginal at ``omega = 1e10``. A sampled network is swept on its own frequencies, without
@@ -74,25 +75,28 @@ def tolerance(tested: np.ndarray, full: np.ndarray, noise: float) -> np.ndarray:
     return RTOL * np.asarray(tested) + noise * np.asarray(full)
 
 
-def default_grid(net: NPort, exact_limits: bool, extra_freqs: np.ndarray | None = None) -> np.ndarray:
+def default_grid(net: NPort, exact_freqs: np.ndarray | None = None) -> np.ndarray:
     """The default sweep frequencies of ``net`` (rad/s).
 
     Parameters
     ----------
     net
         The network.
-    exact_limits
-        True when the limits ``s -> 0`` and ``s -> infinity`` are treated from Laurent
-        coefficients: the far end points of the grid are then left out.
-    extra_freqs
-        More characteristic frequencies (e.g. reduced poles and zeros).
+    exact_freqs
+        Magnitudes of the reduced poles and zeros when the network is known exactly; they replace
+        ``net.characteristic_frequencies()`` (which keeps cancelled roots), and the far end points
+        of the grid are left out (the limits ``s -> 0`` and ``s -> infinity`` are treated from
+        Laurent coefficients).
     """
     if net.is_sampled:
         return np.asarray(net.omega, dtype=float)
-    c = net.characteristic_frequencies()
-    if extra_freqs is not None and extra_freqs.size:
-        c = np.concatenate([c, extra_freqs])
-    return frequency_grid(c, extremes=1.0) if exact_limits else frequency_grid(c)
+    if exact_freqs is None:
+        return frequency_grid(net.characteristic_frequencies())
+    c = exact_freqs
+    if net.has_delay:
+        d = net.rational.delay
+        c = np.concatenate([c, np.pi / d[d > 0].ravel()])
+    return frequency_grid(c, extremes=1.0)
 
 
 @dataclass
@@ -143,7 +147,7 @@ def _refine_lowest(
     # refine_minima sees exactly the centres as interior minima.
     g3 = np.stack([grid[inner - 1], grid[inner], grid[inner + 1]], axis=1).ravel()
     v3 = np.stack([np.full(inner.size, np.inf), v[inner], np.full(inner.size, np.inf)], axis=1).ravel()
-    return refine_minima(lambda w: _sanitize(f(w)), g3, v3, iters=30)
+    return refine_minima(lambda w: _sanitize(f(w)), g3, v3, iters=24)
 
 
 def run_sweep(
