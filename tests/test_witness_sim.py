@@ -34,14 +34,13 @@ def test_witness_terminations_make_the_simulation_diverge(name: str) -> None:
         f"ports.{p}.termination={_toml(t)}"
         for p, t in zip(system.port_names, witness.to_json()["terminations"], strict=True)
     ]
-    scn = load_scenario(
-        name, sets + ["duration=12", "bounds.max_abs_position=1e6", "bounds.max_abs_energy=1e12"]
-    )
-    res = Simulation(build_system(scn)).run()
+    # tiny inputs keep the run in the linear regime while the unstable mode grows out of them
+    sets += ["ports.m1.input.amplitude=[1e-6]", "ports.m2.input.amplitude=[1e-6, 1e-6]", "duration=15"]
+    sets += ["bounds.max_abs_position=0.1"]
+    res = Simulation(build_system(load_scenario(name, sets))).run()
+    assert res.diverged
     x = np.abs(res.position[: res.steps]).max(axis=1)
-    assert res.diverged or x[-1] > 1e3 * max(x[: res.steps // 4].max(), 1e-12)
-    # growth rate of the simulated amplitude over its last seconds = the witness pole's real part
     t = res.time[: res.steps]
-    late = (t > t[-1] - 3.0) & (x > 0)
-    rate = np.polyfit(t[late], np.log(x[late]), 1)[0]
-    assert rate == pytest.approx(pole, rel=0.05)
+    grown = (x > 1e-4) & (x < 1e-2)  # past the forced response, before the bound
+    rate = np.polyfit(t[grown], np.log(x[grown]), 1)[0]
+    assert rate == pytest.approx(pole, rel=0.01)
