@@ -123,10 +123,14 @@ def _law_entries(law: LinearLaw) -> dict[tuple[int, int], list[tuple[np.ndarray,
         m = t.d.shape[1] // 3
         rows = law.dofs(t.dst)
         cols = law.dofs(t.src)
+        if t.n_states:
+            # one denominator per term: det(sI - a_entry) = s (s + w_c)^nf det(sI - a_term) for every entry
+            den_t, err_t = poly.charpoly(_entry_system(law, t, 0, 0)[0])
         for i, r in enumerate(rows):
             for j, q in enumerate(cols):
                 if t.n_states:
-                    num, den = poly.siso_rational(*_entry_system(law, t, i, j))
+                    den = den_t
+                    num = poly.siso_numerator(*_entry_system(law, t, i, j), den_t, err_t)
                 else:
                     kx, kv = t.d[i, j], t.d[i, m + j]
                     if wc is None:

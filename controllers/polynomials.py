@@ -12,7 +12,19 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pad", "mul", "add", "shift", "cancel_s", "monic", "rational_add", "minimal_siso", "siso_rational"]
+__all__ = [
+    "pad",
+    "mul",
+    "add",
+    "shift",
+    "cancel_s",
+    "monic",
+    "rational_add",
+    "minimal_siso",
+    "siso_rational",
+    "charpoly",
+    "siso_numerator",
+]
 
 _EPS = np.finfo(float).eps
 
@@ -193,3 +205,31 @@ def siso_rational(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> tupl
     num = cp + (d - 1.0) * den
     err = cp_err + abs(d - 1.0) * den_err
     return np.where(np.abs(num) <= err, 0.0, num), den
+
+
+def charpoly(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Monic characteristic polynomial of ``m`` (highest power first) with structural zeros exact.
+
+    Returns the coefficients and their rounding-error bounds (see :func:`siso_numerator`).
+    """
+    if m.shape[0] == 0:
+        return np.ones(1), np.zeros(1)
+    den, err = _charpoly(m)
+    den = np.where(np.abs(den) <= err, 0.0, den)
+    den[0] = 1.0
+    return den, err
+
+
+def siso_numerator(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float, den: np.ndarray, den_err: np.ndarray
+) -> np.ndarray:
+    """Numerator of ``c (sI - a)^-1 b + d`` over the given ``den = det(sI - a)`` (not reduced).
+
+    Entries that share one state matrix then share one denominator exactly, so their poles coincide
+    and their residues keep the symmetry of the system (the criteria test He Z next to lightly damped
+    poles, where separately rounded poles would not cancel).
+    """
+    cp, cp_err = _charpoly(a - np.outer(b, c))
+    num = cp + (d - 1.0) * den
+    err = cp_err + abs(d - 1.0) * den_err
+    return np.where(np.abs(num) <= err, 0.0, num)

@@ -72,14 +72,22 @@ def test_table1_physical_impedance(case: str) -> None:
 
 def test_table_a_poles_are_the_clamped_node_modes() -> None:
     """With the masters held, the symmetric mesh of Table 1 (A) has the common mode (K_m + K_0) / M_0 and
-    a double mode (K_m + K_0 + 3 K_ij) / M_0; every entry of Z must see each mode once (simple poles)."""
+    a double mode (K_m + K_0 + 3 K_ij) / M_0. Every entry carries the one denominator s det(sI - A_mesh)
+    (so that entries share their poles exactly), and after cancellation every entry sees each mode once
+    (simple poles)."""
+    from analysis.laurent import pole_orders
+
     zc = close_loop(devices(), virtual_environment(**TABLE1["A"]))
     w1, w2 = (260 + 15) / 0.4, (260 + 15 + 3 * 6) / 0.4
-    expected = np.polymul([1, 0], np.polymul([1, 0, w1], [1, 0, w2]))
-    den = np.trim_zeros(zc.rational.den[0, 0], "f")
-    np.testing.assert_allclose(den, expected, rtol=1e-12)
-    # exact structure: the odd coefficients of the lossless mesh are exactly zero
-    assert np.all(den[1::2] == 0)
+    expected = np.polymul([1, 0], np.polymul([1, 0, w1], np.polymul([1, 0, w2], [1, 0, w2])))
+    dens = zc.rational.den.reshape(-1, zc.rational.den.shape[-1])
+    for den in dens:
+        den = np.trim_zeros(den, "f")
+        np.testing.assert_allclose(den, expected, rtol=1e-12)
+        # exact structure: the odd coefficients of the lossless mesh are exactly zero
+        assert np.all(den[1::2] == 0)
+    for pole in (1j * np.sqrt(w1), 1j * np.sqrt(w2), 0.0):
+        assert np.max(pole_orders(zc.rational, pole)) == 1
 
 
 def test_damped_mesh_and_masses() -> None:
