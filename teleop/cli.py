@@ -16,6 +16,8 @@ _COMMANDS: tuple[str, ...] = (
     "teleop.cmd_linearize",
     "teleop.cmd_scenarios",
     "teleop.cmd_run",
+    "teleop.cmd_reproduce",
+    "teleop.cmd_batch",
 )
 
 

@@ -105,19 +105,42 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 1
+    task = contact = None
+    if scn.task:  # a scripted task (teleop.peg): its operator, and the gate in contact
+        from teleop.peg import PegTask, contact_gate
+
+        contact = contact_gate(scn)
+        if contact.decision == "refuse" and not args.allow_unstable:
+            print(f"teleop: the gate refuses {scn.name} in contact: {contact.reason}", file=sys.stderr)
+            return 1
     sim = Simulation(system)
+    if scn.task:
+        task = PegTask.attach(system, sim)
     enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
     bar = Progress(sys.stderr, scn.dt, enabled)
     try:
-        result = sim.run(progress=bar)
+        result = sim.run(progress=bar, operator=task.operator if task is not None else None)
     finally:
         bar.close()
     summary = summarize(result, system.law, report)
+    if task is not None and contact is not None:
+        summary["task"] = task.metrics(result)
+        summary["gate_contact"] = {
+            "decision": contact.decision,
+            "verdict": contact.verdict,
+            "reason": contact.reason,
+        }
     if args.record is not None:
         write_recording(args.record, result)
     if args.summary is not None:
         write_json(args.summary, summary)
     print(format_summary(summary))
+    if task is not None:
+        from teleop.peg import format_metrics
+
+        gc = summary["gate_contact"]
+        print(f"gate      in contact: {gc['decision']} ({gc['reason']})")
+        print(format_metrics(summary["task"]))
     if result.status == "diverged":
         print(f"teleop: {result.message}", file=sys.stderr)
         return 3

@@ -27,12 +27,13 @@ from typing import Any
 import numpy as np
 from scipy.linalg import block_diag
 
+from analysis.exact import ExactResult
 from analysis.results import jsonable
 from analysis.verdicts import Analysis, analyze
 from controllers.discrete import DiscreteLaw
 from teleop.system import System
 
-__all__ = ["SampledCheck", "GateReport", "sampled_step_matrix", "sampled_check", "evaluate_gate"]
+__all__ = ["SampledCheck", "GateReport", "sampled_step_matrix", "sampled_check", "decide", "evaluate_gate"]
 
 _RHO_TOL = 1e-9
 _GROWTH_TOL = 1.01
@@ -258,20 +259,24 @@ class GateReport:
         return out
 
 
+def decide(exact: ExactResult, samp: SampledCheck) -> tuple[str, str]:
+    """The gate's decision and its reason from the exact verdict and the sampled-loop check."""
+    verdict = exact.verdict
+    if verdict in ("unstable", "inconclusive"):
+        return "refuse", f"the teleoperator is {verdict}: {exact.detail}"
+    if not samp.acceptable:
+        return "refuse", samp.detail
+    if verdict == "marginal":
+        return "pass-marginal", "marginally stable: no damping margin (lossless or free modes)"
+    return "pass", f"strictly stable, damping margin {exact.damping_margin:.6g} N s/m"
+
+
 def evaluate_gate(system: System) -> GateReport:
     """Decide whether ``system`` may run (see the module docstring)."""
     ana = analyze(system.teleoperator)
     samp = sampled_check(system)
-    verdict = ana.exact.verdict
     warnings = [] if samp.stable or not samp.acceptable else [samp.detail]
-    if verdict in ("unstable", "inconclusive"):
-        decision, reason = "refuse", f"the teleoperator is {verdict}: {ana.exact.detail}"
-    elif not samp.acceptable:
-        decision, reason = "refuse", samp.detail
-    elif verdict == "marginal":
-        decision, reason = "pass-marginal", "marginally stable: no damping margin (lossless or free modes)"
-    else:
-        decision, reason = "pass", f"strictly stable, damping margin {ana.exact.damping_margin:.6g} N s/m"
+    decision, reason = decide(ana.exact, samp)
     return GateReport(
         system.scenario.name, ana, samp, decision, reason, system.scenario.expect, tuple(warnings)
     )

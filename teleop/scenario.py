@@ -29,6 +29,9 @@ Schema (unknown keys, missing fields and bad values are one-line errors naming t
     max_abs_position = 10.0
     max_abs_energy = 1e6
 
+    [task]                               # optional: a scripted task run by `teleop run` (teleop.peg)
+    mode = "two-handed"
+
 Termination types are documented in :mod:`teleop.terminations`, input types in :mod:`teleop.inputs`.
 
 Port names. A port is addressed ``ports.<port>`` when its name is unique in the scenario. When
@@ -111,6 +114,7 @@ _TOP = (
     "controller",
     "ports",
     "bounds",
+    "task",
 )
 _TOP_REQUIRED = ("name", "description", "duration", "devices", "controller", "ports")
 _DEVICE = ("name", "model", "ports", "lock", "qpos")
@@ -170,6 +174,8 @@ class Scenario:
     bounds: Bounds
     path: Path | None
     raw: dict[str, Any] = field(repr=False)
+    task: dict[str, Any] = field(default_factory=dict)
+    """The scenario's ``[task]`` table (a scripted task, e.g. :mod:`teleop.peg`; validated there)."""
 
     @property
     def n_steps(self) -> int:
@@ -399,6 +405,7 @@ def validate(raw: dict[str, Any], *, path: Path | None = None, check_models: boo
         bounds=_bounds(raw.get("bounds")),
         path=path,
         raw=raw,
+        task=copy.deepcopy(table(raw["task"], "task")) if "task" in raw else {},
     )
 
 

@@ -67,7 +67,7 @@ import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -84,6 +84,7 @@ __all__ = [
     "CHECK_EVERY",
     "DEFAULT_MAX_ABS_POSITION",
     "DEFAULT_MAX_ABS_ENERGY",
+    "Operator",
     "SimResult",
     "Simulation",
     "simulate",
@@ -319,6 +320,7 @@ class Simulation:
         self._W[: self.n_steps, cols["in"]] = scn.input_series()
         self._W[:, cols["one"]] = 1.0
         self._gather(self._W[0])
+        self._op_x, self._op_v, self._op_f = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
         self._warn0 = self._warning_counts()
         self._ports = port_matrix(system.port_sizes)
         b = scn.bounds
@@ -482,11 +484,24 @@ class Simulation:
                 np.dot(jac, dv.data.qvel, out=self._vtmp)
                 row[vel] = self._vtmp
 
-    def advance(self, start: int, stop: int) -> int:
+    def device_data(self, name: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """The simulated model and data of device ``name`` (for an operator that reads contacts)."""
+        for dv in self._devs:
+            if dv.name == name:
+                return dv.model, dv.data
+        raise KeyError(name)
+
+    def advance(self, start: int, stop: int, operator: Operator | None = None) -> int:
         """Run steps ``start .. stop - 1`` (the per-step path; allocates nothing).
+
+        With an ``operator``, step ``k`` first calls ``operator.step(t_k, x_k, v_k, out)`` with the
+        port positions and velocities at ``t_k`` (preallocated arrays) and uses ``out`` (prefilled
+        with the scenario's input) as the exogenous force ``F*_k`` of every port.
 
         Returns the number of steps completed (``stop`` unless interrupted by Ctrl-C).
         """
+        if operator is not None:
+            return self._advance_operated(start, stop, operator)
         W, R, gdot = self._W, self._R, self._G.dot  # the bound method skips numpy's dispatch
         delays = self._delays
         plain = [
@@ -515,6 +530,46 @@ class Simulation:
                 for lag, dcols, rcols in delays:
                     if k >= lag - 1:
                         row[dcols] = W[k - lag + 1, rcols]
+                nxt = W[k + 1]
+                gdot(row, out=nxt[:R])
+                for m, d, qfrc, qpos, qvel, cf, cq, cv in plain:
+                    qfrc[:] = nxt[cf]
+                    step(m, d)
+                    nxt[cq] = qpos
+                    nxt[cv] = qvel
+                for dv in with_sites:
+                    self._site_step(dv, nxt)
+            return stop
+        except KeyboardInterrupt:
+            return k
+
+    def _advance_operated(self, start: int, stop: int, operator: Operator) -> int:
+        """:meth:`advance` with an operator writing ``F*_k`` into the row before each step."""
+        W, R, gdot, dt = self._W, self._R, self._G.dot, self.dt
+        xcol, vcol, xoff = self._xcol, self._vcol, self._xoff
+        ox, ov, of = self._op_x, self._op_v, self._op_f
+        cin = self._cols["in"]
+        add = np.add
+        plain = [
+            (dv.model, dv.data, dv.data.qfrc_applied, dv.data.qpos, dv.data.qvel, dv.qfrc, dv.qpos, dv.qvel)
+            for dv in self._devs
+            if not dv.sites
+        ]
+        with_sites = [dv for dv in self._devs if dv.sites]
+        step = mujoco.mj_step
+        k = start
+        try:
+            for k in range(start, stop):
+                row = W[k]
+                for lag, dcols, rcols in self._delays:
+                    if k >= lag - 1:
+                        row[dcols] = W[k - lag + 1, rcols]
+                row.take(xcol, out=ox)
+                add(ox, xoff, out=ox)
+                row.take(vcol, out=ov)
+                of[:] = row[cin]
+                operator.step(k * dt, ox, ov, of)
+                row[cin] = of
                 nxt = W[k + 1]
                 gdot(row, out=nxt[:R])
                 for m, d, qfrc, qpos, qvel, cf, cq, cv in plain:
@@ -563,14 +618,21 @@ class Simulation:
                     out.append(f"{dv.name}: MuJoCo warning {mujoco.mjtWarning(i).name} ({a - b}x)")
         return out
 
-    def run(self, progress: Callable[[int, int], None] | None = None) -> SimResult:
+    def run(
+        self, progress: Callable[[int, int], None] | None = None, operator: Operator | None = None
+    ) -> SimResult:
         """Simulate the whole scenario (or until divergence or Ctrl-C).
 
         Parameters
         ----------
         progress
             Called as ``progress(steps_done, n_steps)`` after every :data:`CHECK_EVERY` steps.
+        operator
+            Turns the port state into the exogenous forces every step (see :meth:`advance`);
+            ``operator.reset()`` is called first. The recorded history holds the forces it wrote.
         """
+        if operator is not None:
+            operator.reset()
         N, n, P = self.n_steps, self.n, len(self.system.port_sizes)
         x = np.zeros((N + 1, n))
         v = np.zeros((N + 1, n))
@@ -583,7 +645,7 @@ class Simulation:
         try:
             while done < N:
                 stop = min(done + CHECK_EVERY, N)
-                reached = self.advance(done, stop)
+                reached = self.advance(done, stop, operator)
                 rows = W[done + 1 : reached + 1]
                 x[done + 1 : reached + 1] = rows[:, xcol] + xoff
                 v[done + 1 : reached + 1] = rows[:, vcol]
@@ -664,6 +726,17 @@ class Simulation:
         if warn:
             found.append((self._reset_row(base, base + rows.shape[0]), "; ".join(warn)))
         return min(found) if found else None
+
+
+class Operator(Protocol):
+    """A scripted operator: every step it turns the port state into the exogenous forces ``F*``."""
+
+    def reset(self) -> None:
+        """Return to the initial state (called at the start of :meth:`Simulation.run`)."""
+
+    def step(self, t: float, x: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+        """Write ``F*`` of every port DOF at time ``t`` into ``out`` (prefilled with the scenario's
+        input) from the port positions ``x`` and velocities ``v``; must not keep the arrays."""
 
 
 def _block(mats: list[np.ndarray]) -> np.ndarray:

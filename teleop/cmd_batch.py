@@ -1,0 +1,364 @@
+"""``teleop batch SCENARIO --samples N``: one design against many sampled operators, simulated together.
+
+The variants and the batched loop are :mod:`teleop.batch`. A sweep is split into chunks of
+``--chunk`` samples; each chunk is gated and simulated by :func:`teleop.batch.run_chunk`, in this
+process (``--workers 1``) or on Dask ``distributed`` workers: an embedded ``LocalCluster`` of
+``--workers`` single-threaded workers, or a running cluster at ``--scheduler ADDRESS``. Chunks stream
+back as they finish (progress bar on stderr); a chunk that raises is resubmitted up to ``--retries``
+times, every retry is reported, and a chunk that still fails makes the command fail (exit 4) with
+its samples listed, never dropped silently. The variants are drawn once, here, so the result does not
+depend on the chunking or on the workers.
+
+Exit status: 0 every sample simulated and the gate agrees with every run; 1 the gate refuses some
+variants (they are not simulated unless ``--allow-unstable``); 2 bad input; 3 a sample the gate passes
+diverged or its energy went negative (a disagreement, reported loudly), or, with ``--allow-unstable``,
+some sample diverged; 4 a chunk failed after its retries.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+from analysis.results import jsonable
+from teleop.batch import (
+    aggregate,
+    disagreements,
+    draw_overrides,
+    parse_vary,
+    rerun_command,
+    run_chunk,
+    worst_samples,
+)
+from teleop.errors import UserError
+from teleop.scenario import load_scenario
+
+__all__ = ["register", "run", "ChunkFailure", "run_sweep"]
+
+ChunkFn = Callable[[str, list[list[str]], bool, int], list[dict[str, Any]]]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``batch`` subcommand."""
+    p = sub.add_parser("batch", help="simulate a scenario against many sampled operators at once")
+    p.add_argument("scenario", help="bundled scenario name or path to a scenario TOML file")
+    p.add_argument("--samples", type=int, required=True, metavar="N", help="number of variants")
+    p.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=DIST",
+        help="distribution, e.g. ports.h1.termination.m=uniform:0.05:2 or controller.alpha=uniform:0.3:0.7",
+    )
+    p.add_argument("--no-default-vary", action="store_true", help="vary only the --vary keys")
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="base override"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    p.add_argument("--json", type=Path, metavar="OUT.json", help="write every sample and the aggregate")
+    p.add_argument("--allow-unstable", action="store_true", help="simulate the variants the gate refuses too")
+    p.add_argument("--workers", type=int, default=1, metavar="W", help="Dask workers (LocalCluster when > 1)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask scheduler")
+    p.add_argument(
+        "--chunk", type=int, metavar="C", help="samples per chunk (default: N / (2 W), at least 16)"
+    )
+    p.add_argument("--retries", type=int, default=2, help="resubmissions of a failed chunk (default 2)")
+    p.add_argument("--threads", type=int, default=1, help="MuJoCo batch threads per chunk (default 1)")
+    p.add_argument("--worst", type=int, default=5, metavar="K", help="how many worst samples to print")
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress bar on stderr (default: when stderr is a terminal)",
+    )
+    p.set_defaults(func=run)
+
+
+class ChunkFailure(RuntimeError):
+    """Chunks that still failed after their retries: ``failed`` maps a chunk index to its error."""
+
+    def __init__(self, failed: dict[int, str], retried: list[str]) -> None:
+        super().__init__("; ".join(f"chunk {c}: {e}" for c, e in failed.items()))
+        self.failed, self.retried = failed, retried
+
+
+class _Bar:
+    def __init__(self, stream: TextIO, enabled: bool, total: int, width: int = 30) -> None:
+        self.stream, self.enabled, self.total, self.width = stream, enabled, total, width
+        self.start, self.shown = time.perf_counter(), False
+
+    def __call__(self, done: int) -> None:
+        if not self.enabled:
+            return
+        frac = done / self.total if self.total else 1.0
+        fill = int(round(frac * self.width))
+        wall = time.perf_counter() - self.start
+        self.stream.write(
+            f"\r[{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total} samples  {wall:.1f} s"
+        )
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def run_sweep(
+    scenario: str,
+    overrides: Sequence[Sequence[str]],
+    *,
+    chunk: int,
+    allow_unstable: bool = False,
+    nthread: int = 1,
+    client: Any = None,
+    retries: int = 2,
+    progress: Callable[[int], None] | None = None,
+    chunk_fn: ChunkFn = run_chunk,
+) -> tuple[list[dict[str, Any]], list[str]]:
+    """Run the variants in chunks, in this process (``client`` None) or on a Dask client.
+
+    Parameters
+    ----------
+    scenario, overrides
+        The base scenario and one override list per sample (:func:`teleop.batch.draw_overrides`).
+    chunk
+        Samples per chunk.
+    allow_unstable, nthread
+        Passed to ``chunk_fn``.
+    client
+        A ``distributed.Client``, or ``None`` to run the chunks here, one after the other.
+    retries
+        How many times a chunk that raises is resubmitted.
+    progress
+        Called with the number of samples done after every chunk.
+    chunk_fn
+        The chunk function (default :func:`teleop.batch.run_chunk`).
+
+    Returns
+    -------
+    (samples, retried)
+        One dict per sample in sample order, and one line per retry.
+
+    Raises
+    ------
+    ChunkFailure
+        A chunk failed ``retries + 1`` times (the other chunks are still completed).
+    """
+    parts = [[list(o) for o in overrides[i : i + chunk]] for i in range(0, len(overrides), chunk)]
+    results: dict[int, list[dict[str, Any]]] = {}
+    retried: list[str] = []
+    failed: dict[int, str] = {}
+    tries = dict.fromkeys(range(len(parts)), 0)
+    done = 0
+
+    def finish(c: int, recs: list[dict[str, Any]]) -> None:
+        nonlocal done
+        results[c] = recs
+        done += len(recs)
+        if progress is not None:
+            progress(done)
+
+    if client is None:
+        for c, part in enumerate(parts):
+            while c not in results and c not in failed:
+                try:
+                    finish(c, chunk_fn(scenario, part, allow_unstable, nthread))
+                except UserError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - a chunk's failure is reported, not dropped
+                    _failed_try(c, exc, tries, retries, retried, failed)
+    else:
+        from distributed import as_completed
+
+        def submit(c: int) -> Any:
+            fut = client.submit(chunk_fn, scenario, parts[c], allow_unstable, nthread, pure=False)
+            index[fut.key] = c
+            return fut
+
+        index: dict[str, int] = {}
+        queue = as_completed([submit(c) for c in range(len(parts))])
+        for fut in queue:
+            c = index[fut.key]
+            if fut.status == "finished":
+                finish(c, fut.result())
+                continue
+            exc = fut.exception()
+            if isinstance(exc, UserError):
+                raise exc
+            if _failed_try(c, exc, tries, retries, retried, failed):
+                queue.add(submit(c))
+    if failed:
+        raise ChunkFailure(failed, retried)
+    return [r for c in range(len(parts)) for r in results[c]], retried
+
+
+def _failed_try(
+    c: int,
+    exc: BaseException,
+    tries: dict[int, int],
+    retries: int,
+    retried: list[str],
+    failed: dict[int, str],
+) -> bool:
+    """Count a failed try of chunk ``c``; True when it is to be retried."""
+    tries[c] += 1
+    msg = f"{type(exc).__name__}: {exc}"
+    if tries[c] > retries:
+        failed[c] = msg
+        return False
+    retried.append(f"chunk {c} failed ({msg}); retry {tries[c]} of {retries}")
+    return True
+
+
+def _client(args: argparse.Namespace) -> tuple[Any, Any]:
+    """``(client, cluster)`` for the arguments, or ``(None, None)`` to run in this process."""
+    if args.scheduler is None and args.workers <= 1:
+        return None, None
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:  # pragma: no cover - a dependency
+        raise UserError("--workers/--scheduler need Dask distributed (pip install distributed)") from None
+    if args.scheduler is not None:
+        return Client(args.scheduler), None
+    cluster = LocalCluster(
+        n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40
+    )
+    return Client(cluster), cluster
+
+
+def _g(x: Any, fmt: str = ".4g") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """The terminal summary of a sweep."""
+    a = report["aggregate"]
+    lines = [
+        f"batch     {report['scenario']}: {a['samples']} samples (seed {report['seed']}), "
+        f"{a['simulated']} simulated in {report['wall_time']:.3g} s, "
+        f"{a['refused']} not simulated (refused by the gate)",
+        f"gate      {', '.join(f'{k} {v}' for k, v in sorted(a['decisions'].items()))}",
+        f"runs      {a['completed']} completed, {a['diverged']} diverged; energy negative in "
+        f"{a['negative_energy']} ({_g(a['negative_energy_fraction'], '.1%')})",
+        f"sampled   the sampled loop with its own terminations is bounded for {a['sampled_bounded']} "
+        f"variants; {a['sampled_bounded_but_diverged']} of them diverged",
+    ]
+    for key, label in (
+        ("energy_min", "E min"),
+        ("energy_final", "E final"),
+        ("max_position_error", "err max"),
+    ):
+        st = a[key]
+        if st:
+            lines.append(
+                f"{label:<10}min {_g(st['min'])}  p05 {_g(st['p05'])}  median {_g(st['median'])}  "
+                f"p95 {_g(st['p95'])}  max {_g(st['max'])}"
+            )
+    if report["disagreements"]:
+        lines.append(
+            f"DISAGREEMENT: the gate passes {len(report['disagreements'])} sample(s) that diverged "
+            f"or lost energy: {report['disagreements'][:20]}"
+        )
+    elif a["simulated"]:
+        passed = a["decisions"].get("pass", 0) + a["decisions"].get("pass-marginal", 0)
+        if passed:
+            lines.append(
+                f"agree     every one of the {passed} samples the gate passes stayed bounded and passive"
+            )
+    if report["worst"]:
+        lines.append("worst samples (re-run one alone with the line shown):")
+        for w in report["worst"]:
+            head = f"  #{w['index']:<5} {w['status']:<10} E min {_g(w['energy_min'])}"
+            lines.append(f"{head}  {w['message']}" if w["message"] else head)
+            lines.append(f"         {w['command']}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit status."""
+    from teleop.summary import write_json
+
+    if args.samples < 1:
+        raise UserError("--samples must be at least 1")
+    if args.workers < 1 or args.retries < 0 or (args.chunk is not None and args.chunk < 1):
+        raise UserError("--workers and --chunk must be at least 1, --retries at least 0")
+    if args.json is not None and not args.json.resolve().parent.is_dir():
+        raise UserError(f"--json {args.json}: directory {args.json.resolve().parent} does not exist")
+    base = load_scenario(args.scenario, args.overrides)
+    vary = [parse_vary(v) for v in args.vary]
+    drawn = draw_overrides(base, vary, args.samples, args.seed, defaults=not args.no_default_vary)
+    overrides = [list(args.overrides) + d for d in drawn]
+    load_scenario(args.scenario, overrides[0])  # bad --vary keys fail here, before any worker starts
+    workers = max(args.workers, 1)
+    chunk = args.chunk or max(16, -(-args.samples // (2 * workers)))
+    enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
+    bar = _Bar(sys.stderr, enabled, args.samples)
+    start = time.perf_counter()
+    client, cluster = _client(args)
+    try:
+        samples, retried = run_sweep(
+            args.scenario,
+            overrides,
+            chunk=chunk,
+            allow_unstable=args.allow_unstable,
+            nthread=args.threads,
+            client=client,
+            retries=args.retries,
+            progress=bar,
+        )
+    except ChunkFailure as exc:
+        bar.close()
+        for line in exc.retried:
+            print(f"teleop: {line}", file=sys.stderr)
+        print(f"teleop: chunks failed after {args.retries} retries: {exc}", file=sys.stderr)
+        return 4
+    finally:
+        bar.close()
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    wall = time.perf_counter() - start
+    for line in retried:
+        print(f"teleop: {line}", file=sys.stderr)
+    for i, rec in enumerate(samples):
+        rec["index"] = i
+        rec["command"] = rerun_command(args.scenario, rec["overrides"], rec["decision"] == "refuse")
+    dis = disagreements(samples)
+    worst = [samples[i] for i in worst_samples(samples, args.worst)]
+    report = {
+        "scenario": base.name,
+        "seed": args.seed,
+        "vary": {k: str(d) for k, d in vary},
+        "default_vary": not args.no_default_vary,
+        "chunk": chunk,
+        "workers": workers if args.scheduler is None else args.scheduler,
+        "retried": retried,
+        "wall_time": wall,
+        "aggregate": aggregate(samples),
+        "disagreements": dis,
+        "worst": worst,
+        "samples": samples,
+    }
+    report = jsonable(report)
+    if args.json is not None:
+        write_json(args.json, report)
+    print(format_report(report))
+    a = report["aggregate"]
+    if dis:
+        print(f"teleop: DISAGREEMENT between the gate and the runs: samples {dis}", file=sys.stderr)
+        return 3
+    if a["refused"] and not args.allow_unstable:
+        print(
+            f"teleop: the gate refuses {a['refused']} of {a['samples']} variants "
+            "(--allow-unstable runs them)",
+            file=sys.stderr,
+        )
+        return 1
+    return 3 if a["diverged"] else 0

@@ -1,0 +1,331 @@
+"""Paper 002's two-handed planar peg-in-hole task (Sec. 3, Fig. 2): operators, metrics, gate, comparison.
+
+A scenario with a ``[task]`` table (``assets/scenarios/peg-in-hole.toml``) is run by ``teleop run``
+with the scripted operator of :mod:`teleop.operators` writing the hands' forces every step:
+
+``[task]`` keys
+    ``mode`` (``"two-handed"`` or ``"single"``, default ``"two-handed"``) and any field of
+    :class:`teleop.operators.Procedure` (e.g. ``crosstalk``, ``insert_speed``).
+
+Metrics of a run (:meth:`PegTask.metrics`)
+    ``success`` (the tip reached the bottom, ``depth - tolerance`` below the mouth), ``time_to_bottom``
+    (from ``t = 0``), ``insertion_time`` (from the first contact to the bottom), ``peak_contact_force``
+    (N, ``|(F_y, F_z)|`` of the contacts' generalized force on the slave's y and z joints),
+    ``contact_force_p99`` (its 99th percentile over the steps in contact: the peak is a one-step
+    impulse at an impact or a wedging), ``peak_contact_moment`` (N m, on its phi joint, about the
+    wrist), ``jams`` (events, defined in
+    :mod:`teleop.operators`), ``energy`` (J, per port, at the end).
+
+Gate in contact (:func:`contact_gate`)
+    The scenario's gate (:func:`teleop.gate.evaluate_gate`) sees the slave in free space, linearized at
+    home. The contact version re-linearizes the slave at the contact configuration of the procedure
+    (tilted by ``tilt``, the tip on the mouth) and closes its port by a stiff environment at the tip:
+    ``T(s) = (b + k/s) J^T J`` with ``J = d(tip_y, tip_z)/d(phi, y, z)`` there, ``k`` = 1e5 N/m and
+    ``b`` = 100 N s/m (the stiff wall of ``reference/devices.md``). The exact verdict is for every
+    passive termination, so it holds in contact too; what the contact changes is the sampled loop at
+    the scenario's ``dt``, which is checked with that spring. MuJoCo's own contact is far stiffer
+    (``~ m_eff / ((1 - d) timeconst^2)`` ~ 1e6-1e7 N/m) but is integrated implicitly by its
+    constraint solver; the explicit-spring check is the linear estimate the brief asks for.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, fields
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from teleop.errors import UserError
+from teleop.gate import GateReport, evaluate_gate
+from teleop.operators import MODES, HandImpedance, PegGeometry, PegOperator, Procedure
+from teleop.scenario import Scenario, load_scenario, validate
+from teleop.sim import SimResult, Simulation
+from teleop.system import System, build_system
+
+__all__ = [
+    "CONTACT_STIFFNESS",
+    "CONTACT_DAMPING",
+    "PegTask",
+    "task_procedure",
+    "hand_impedance",
+    "PEG_HALF_WIDTH",
+    "EDGE_CENTRE",
+    "EDGE_RADIUS",
+    "contact_configuration",
+    "contact_scenario",
+    "contact_gate",
+    "format_metrics",
+    "run_peg",
+    "compare_modes",
+]
+
+CONTACT_STIFFNESS = 1e5
+"""Stiffness of the environment estimate at the tip in contact (N/m)."""
+
+CONTACT_DAMPING = 100.0
+"""Its damping (N s/m)."""
+
+PEG_HALF_WIDTH = 0.01
+"""Half width of the peg (m)."""
+
+EDGE_CENTRE = (-0.0118, -0.0015)
+"""World ``(y, z)`` of the axis of the hole's rounded left edge (m)."""
+
+EDGE_RADIUS = 0.0015
+"""Its radius (m)."""
+
+_MASTER_PORTS = (("m1", 0), ("m2", 0), ("m2", 1))  # phi, y, z
+_SLAVE_PORT = "slave"
+_SLAVE_JOINTS = ("slave_phi", "slave_y", "slave_z")
+
+
+def task_procedure(scn: Scenario) -> tuple[str, Procedure]:
+    """The mode and the procedure of the scenario's ``[task]`` table."""
+    task = dict(scn.task)
+    mode = task.pop("mode", "two-handed")
+    if mode not in MODES:
+        raise UserError(f"task.mode: must be one of {', '.join(MODES)} (got {mode!r})")
+    names = {f.name for f in fields(Procedure)}
+    for key, val in task.items():
+        if key not in names:
+            raise UserError(f"task.{key}: unknown key (expected mode or one of {', '.join(sorted(names))})")
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+            raise UserError(f"task.{key}: must be a number")
+    return mode, Procedure(**{k: float(v) for k, v in task.items()})
+
+
+def _port_offsets(system: System) -> dict[str, int]:
+    off = np.concatenate([[0], np.cumsum(system.port_sizes)]).astype(int)
+    return {name: int(off[i]) for i, name in enumerate(system.port_names)}
+
+
+def hand_impedance(system: System) -> HandImpedance:
+    """The hands' ``k`` and ``b`` on the master DOFs (phi, y, z), from the scenario's ``msd`` terminations.
+
+    For ``T(s) = m s + b + k/s``: ``T(j) = b + j (m - k)`` and ``T(2j) = b + j (2 m - k/2)``, so
+    ``k = (Im T(2j) - 2 Im T(j)) / 1.5`` and ``b = Re T(j)``.
+    """
+    k, b = np.zeros(3), np.zeros(3)
+    for i, (port, r) in enumerate(_MASTER_PORTS):
+        term = system.scenario.ports[port].termination
+        t1, t2 = term.freqresp(np.array([1.0, 2.0]))[:, r]
+        if term.kind != "msd" or np.any(np.delete(t1, r)) or np.any(np.delete(t2, r)):
+            raise UserError(f"ports.{port}.termination: the peg task needs a diagonal msd hand")
+        k[i] = (t2[r].imag - 2.0 * t1[r].imag) / 1.5
+        b[i] = t1[r].real
+    return HandImpedance(k=k, b=b)
+
+
+@dataclass(eq=False)
+class PegTask:
+    """The scripted operator attached to a simulation, and the metrics of its run."""
+
+    system: System
+    operator: PegOperator
+    mode: str
+    procedure: Procedure
+
+    @classmethod
+    def attach(cls, system: System, sim: Simulation, procedure: Procedure | None = None) -> PegTask:
+        """Build the operator of ``system``'s ``[task]`` for ``sim`` (ports ``m1``, ``m2``, ``slave``);
+        ``procedure`` replaces the ``[task]`` table's when given (the mode stays the table's)."""
+        for name in ("m1", "m2", _SLAVE_PORT):
+            if name not in system.port_names:
+                raise UserError(f"task: the peg task needs the ports m1, m2 and slave (missing {name})")
+        mode, proc = task_procedure(system.scenario)
+        proc = procedure or proc
+        off = _port_offsets(system)
+        master = (off["m1"], off["m2"], off["m2"] + 1)
+        slave = (off[_SLAVE_PORT], off[_SLAVE_PORT] + 1, off[_SLAVE_PORT] + 2)
+        dev = next(d for d in system.devices if _SLAVE_PORT in d.port_names)
+        model, data = sim.device_data(dev.spec.name)
+        ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in _SLAVE_JOINTS]
+        dofs = (int(model.jnt_dofadr[ids[0]]), int(model.jnt_dofadr[ids[1]]), int(model.jnt_dofadr[ids[2]]))
+        q = np.asarray(dev.qpos, dtype=float)
+        home = (
+            float(q[model.jnt_qposadr[ids[0]]]),
+            float(q[model.jnt_qposadr[ids[1]]]),
+            float(q[model.jnt_qposadr[ids[2]]]),
+        )
+        op = PegOperator(
+            mode, proc, hand_impedance(system), master, slave, data, dofs, sim.dt, sim.n_steps, home
+        )
+        return cls(system, op, mode, proc)
+
+    def metrics(self, result: SimResult) -> dict[str, Any]:
+        """The task's metrics of ``result`` (see the module docstring)."""
+        op, p = self.operator, self.procedure
+        K = result.steps
+        s = _port_offsets(self.system)[_SLAVE_PORT]
+        h = op.home
+        phi, y, z = (h[i] + result.position[: K + 1, s + i] for i in range(3))
+        _, tip_z = op.geometry.tip(phi, y, z)
+        bottom = tip_z <= -(p.depth - p.tolerance)
+        success = bool(bottom.any())
+        t = result.time[: K + 1]
+        t_bottom = float(t[int(np.argmax(bottom))]) if success else None
+        phases = op.phase_log[:K]
+        touched = np.flatnonzero(phases >= 2)
+        t_contact = float(t[touched[0]]) if touched.size else None
+        c = op.contact_log[:K]
+        fmag = np.hypot(c[:, 1], c[:, 2])
+        return {
+            "mode": self.mode,
+            "success": success,
+            "time_to_bottom": t_bottom,
+            "first_contact": t_contact,
+            "insertion_time": t_bottom - t_contact if success and t_contact is not None else None,
+            "final_depth": float(-tip_z[-1]),
+            "peak_contact_force": float(fmag.max(initial=0.0)),
+            "contact_force_p99": float(np.percentile(fmag[fmag > 0], 99)) if np.any(fmag > 0) else 0.0,
+            "peak_contact_moment": float(np.abs(c[:, 0]).max(initial=0.0)),
+            "jams": int(op.jam_log[:K].sum()),
+            "energy": {n: float(result.energy[-1, i]) for i, n in enumerate(result.port_names)},
+        }
+
+
+def format_metrics(m: dict[str, Any]) -> str:
+    """The metrics as lines for the run summary."""
+
+    def g(x: Any, unit: str) -> str:
+        return "-" if x is None else f"{x:.4g} {unit}"
+
+    energy = ", ".join(f"{k} {v:.4g} J" for k, v in m["energy"].items())
+    return "\n".join(
+        [
+            f"task      peg-in-hole ({m['mode']}): {'success' if m['success'] else 'FAILED'}, "
+            f"bottom at {g(m['time_to_bottom'], 's')}, "
+            f"insertion {g(m['insertion_time'], 's')} after contact, "
+            f"depth {m['final_depth'] * 1e3:.2f} mm",
+            f"contact   peak force {m['peak_contact_force']:.4g} N "
+            f"(99th percentile in contact {m['contact_force_p99']:.4g} N), "
+            f"peak moment {m['peak_contact_moment']:.4g} N m, "
+            f"jams {m['jams']}",
+            f"energy    {energy}",
+        ]
+    )
+
+
+def contact_configuration(
+    proc: Procedure, geometry: PegGeometry | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where step 1 ends: the peg tilted by ``tilt`` (tip at ``tip_y``) lowered until its -y face
+    touches the rounded left edge of the hole (a circle of radius :data:`EDGE_RADIUS` about
+    :data:`EDGE_CENTRE`, ``assets/peg_slave/peg_in_hole.xml``).
+
+    With the lower -y corner ``P`` and the face's outward normal ``n = (-cos phi, -sin phi)``, the
+    face touches the edge when ``(c - P) . n = r``, which fixes ``P_z``.
+
+    Returns
+    -------
+    q, point, normal
+        Slave joint coordinates ``(phi, y, z)``, the contact point (world ``y, z``) and the normal
+        on the peg (pointing out of the peg).
+    """
+    g = geometry or PegGeometry()
+    phi = proc.tilt
+    cy, cz = EDGE_CENTRE
+    c, s = math.cos(phi), math.sin(phi)
+    py = proc.tip_y - PEG_HALF_WIDTH * c
+    if s <= 0.0:
+        raise UserError("task.tilt: the approach needs a positive tilt")
+    pz = cz + (EDGE_RADIUS + (cy - py) * c) / s  # (c - P) . n = r
+    tip_z = pz + PEG_HALF_WIDTH * s
+    y = g.joint_y(proc.tip_y, phi)
+    z = tip_z - (g.wrist_height + y * g.sin_a - g.length * c)
+    normal = np.array([-c, -s])
+    point = np.array([cy, cz]) - EDGE_RADIUS * normal
+    return np.array([phi, y, z]), point, normal
+
+
+def _point_jacobian(q: np.ndarray, point: np.ndarray, g: PegGeometry) -> np.ndarray:
+    """``d(p_y, p_z) / d(phi, y, z)`` of a point ``p`` fixed on the peg (world ``y, z`` at ``q``)."""
+    wy = q[1] * g.cos_a
+    wz = g.wrist_height + q[2] + q[1] * g.sin_a
+    return np.array([[-(point[1] - wz), g.cos_a, 0.0], [point[0] - wy, g.sin_a, 1.0]])
+
+
+def contact_scenario(
+    scn: Scenario, stiffness: float = CONTACT_STIFFNESS, damping: float = CONTACT_DAMPING
+) -> Scenario:
+    """``scn`` with the slave at the contact configuration and its port closed by the environment
+    estimate ``(damping + stiffness/s) J^T J``, ``J`` the contact point's Jacobian (module docstring)."""
+    _, proc = task_procedure(scn)
+    g = PegGeometry()
+    q, point, _ = contact_configuration(proc, g)
+    J = _point_jacobian(q, point, g)
+    JtJ = (J.T @ J).tolist()
+    dev = next(i for i, d in enumerate(scn.devices) if _SLAVE_PORT in d.ports)
+    raw = copy.deepcopy(scn.raw)
+    raw["devices"][dev]["qpos"] = [float(q[2]), float(q[1]), float(q[0])]  # model order z, y, phi
+    raw["ports"][_SLAVE_PORT]["termination"] = {
+        "type": "spring_wall",
+        "k": [[stiffness * v for v in row] for row in JtJ],
+        "b": [[damping * v for v in row] for row in JtJ],
+    }
+    return validate(raw, path=scn.path)
+
+
+def contact_gate(
+    scn: Scenario, stiffness: float = CONTACT_STIFFNESS, damping: float = CONTACT_DAMPING
+) -> GateReport:
+    """The gate (:func:`teleop.gate.evaluate_gate`) of :func:`contact_scenario`."""
+    return evaluate_gate(build_system(contact_scenario(scn, stiffness, damping)))
+
+
+def run_peg(
+    scenario: str = "peg-in-hole", overrides: Sequence[str] = (), procedure: Procedure | None = None
+) -> tuple[SimResult, dict[str, Any]]:
+    """Build, simulate and measure one peg-in-hole run (no gate; see :func:`contact_gate`).
+
+    ``procedure`` replaces the one of the scenario's ``[task]`` table when given.
+    """
+    system = build_system(load_scenario(scenario, overrides))
+    sim = Simulation(system)
+    task = PegTask.attach(system, sim, procedure)
+    result = sim.run(operator=task.operator)
+    return result, task.metrics(result)
+
+
+def compare_modes(
+    seeds: Iterable[int], scenario: str = "peg-in-hole", scale: float = 0.2, duration: float | None = 20.0
+) -> dict[str, Any]:
+    """Both modes over several seeds of operator variability.
+
+    ``duration`` (s) is the simulated time per run (``None``: the scenario's); the default leaves a
+    slow, jamming operator time to finish, so that a failure is a failure and not a cut-off.
+
+    Per seed, the nominal :class:`teleop.operators.Procedure` of the scenario is perturbed
+    (:meth:`Procedure.perturbed`, factors ``1 +- scale``) and the same perturbed operator runs in both
+    modes (paired comparison). Returns ``{"seeds": [...], "runs": {mode: [metrics...]}, "summary":
+    {mode: {success_rate, mean/max time_to_bottom, mean jams, mean peak force and moment}}}``.
+    """
+    base = load_scenario(scenario)
+    _, nominal = task_procedure(base)
+    extra = [] if duration is None else [f"duration={duration!r}"]
+    seeds = list(seeds)
+    runs: dict[str, list[dict[str, Any]]] = {m: [] for m in MODES}
+    for seed in seeds:
+        proc = nominal.perturbed(np.random.default_rng(seed), scale)
+        for mode in MODES:
+            _, met = run_peg(scenario, [f'task.mode="{mode}"', *extra], procedure=proc)
+            met["seed"] = seed
+            runs[mode].append(met)
+    summary = {}
+    for mode, ms in runs.items():
+        times = [m["time_to_bottom"] for m in ms if m["success"]]
+        summary[mode] = {
+            "success_rate": sum(m["success"] for m in ms) / len(ms) if ms else None,
+            "mean_time_to_bottom": float(np.mean(times)) if times else None,
+            "max_time_to_bottom": float(np.max(times)) if times else None,
+            "mean_jams": float(np.mean([m["jams"] for m in ms])) if ms else None,
+            "mean_peak_contact_force": float(np.mean([m["peak_contact_force"] for m in ms])) if ms else None,
+            "mean_peak_contact_moment": float(np.mean([m["peak_contact_moment"] for m in ms]))
+            if ms
+            else None,
+        }
+    return {"seeds": seeds, "scale": scale, "runs": runs, "summary": summary}

@@ -1,0 +1,278 @@
+"""Paper 002's peg-in-hole task: the scripted operators, the metrics, the gate in contact.
+
+References are derived independently of the code under test: MuJoCo's own kinematics and geometry
+distances for the peg's pose and contact, the scenario's hand values (reference/devices.md), the
+Tustin-mapped frequency of a spring on the slave's mass matrix, and a vectorized re-count of jams.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import tracemalloc
+from contextlib import redirect_stdout
+from functools import cache
+
+import mujoco
+import numpy as np
+import pytest
+
+from teleop.cli import main
+from teleop.errors import UserError
+from teleop.gate import sampled_step_matrix
+from teleop.operators import PHASES, PegGeometry, Procedure
+from teleop.peg import (
+    PegTask,
+    compare_modes,
+    contact_configuration,
+    contact_gate,
+    contact_scenario,
+    hand_impedance,
+    task_procedure,
+)
+from teleop.scenario import ASSETS, load_scenario
+from teleop.sim import SimResult, Simulation
+from teleop.system import build_system
+
+PEG_XML = ASSETS / "peg_slave" / "peg_in_hole.xml"
+
+
+@cache
+def peg_run(mode: str) -> tuple[SimResult, PegTask, dict]:
+    system = build_system(load_scenario("peg-in-hole", [f'task.mode="{mode}"']))
+    sim = Simulation(system)
+    task = PegTask.attach(system, sim)
+    result = sim.run(operator=task.operator)
+    return result, task, task.metrics(result)
+
+
+def _mj_tip(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+    """World (y, z) of the site peg_tip by MuJoCo's kinematics, for each row of ``qpos``."""
+    data = mujoco.MjData(model)
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "peg_tip")
+    out = np.empty((qpos.shape[0], 2))
+    for i, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        out[i] = data.site_xpos[sid, 1:]
+    return out
+
+
+# ---------------------------------------------------------------------- the task succeeds
+@pytest.mark.parametrize("mode", ["two-handed", "single"])
+def test_nominal_operator_inserts_the_peg_in_both_modes(mode: str) -> None:
+    """Within the scenario's 10 s, the tip reaches the hole's bottom (floor at z = -40 mm), checked by
+    MuJoCo's kinematics on the recorded joint positions of the slave."""
+    result, task, met = peg_run(mode)
+    assert result.status == "completed" and result.n_steps * result.dt <= 10.0
+    assert met["success"] and met["time_to_bottom"] < 10.0
+    slave = result.device_names.index("peg")
+    tip = _mj_tip(result.models[slave], result.qpos[slave][::10])
+    assert tip[:, 1].min() <= -0.039  # within the 1 mm tolerance of the bottom
+    assert tip[:, 1].min() >= -0.0401  # and not through the floor (penetration < 0.1 mm)
+    k = int(round(met["time_to_bottom"] / result.dt))
+    assert _mj_tip(result.models[slave], result.qpos[slave][k : k + 1])[0, 1] == pytest.approx(
+        -0.039, abs=2e-4
+    )
+    # the phases ran in order: approach, contact (align), insertion, done
+    seen = [PHASES[p] for p in np.unique(task.operator.phase_log[: result.steps])]
+    assert {"pre", "approach", "align", "insert", "done"} <= set(seen)
+    assert met["first_contact"] < met["time_to_bottom"]
+    # energies per port: the masters receive the hands' work, the slave port (no termination) none
+    assert set(met["energy"]) == {"m1", "m2", "slave"}
+    assert met["energy"]["slave"] == 0.0
+    assert np.isclose(met["energy"]["m2"], result.energy[-1, 1])
+
+
+def test_single_hand_is_slower_and_jams_in_the_nominal_case() -> None:
+    """Paper 002 (Sec. 3): with one hand the z commands leak into phi and the peg jams more easily."""
+    *_, two = peg_run("two-handed")
+    *_, one = peg_run("single")
+    assert two["jams"] == 0 and one["jams"] >= 1
+    assert one["time_to_bottom"] > two["time_to_bottom"]
+
+
+@pytest.mark.parametrize("mode", ["two-handed", "single"])
+def test_jams_recounted_from_the_logs(mode: str) -> None:
+    """A vectorized second count of the jam definition (stalled progress with high contact force)."""
+    result, task, met = peg_run(mode)
+    op, p = task.operator, task.procedure
+    K, w = result.steps, int(round(p.jam_window / result.dt))
+    phase, tip_z = op.phase_log[:K], op.tip_log[:K, 1]
+    force = np.hypot(op.contact_log[:K, 1], op.contact_log[:K, 2])
+    k = np.arange(w, K - 1)
+    insert = PHASES.index("insert")
+    # a jam is the step whose phase (logged after the step's decision) turns from insert to backoff;
+    # the condition must hold there
+    turns = k[(phase[k] == insert) & (phase[k + 1] == PHASES.index("backoff"))] + 1
+    assert met["jams"] == turns.size
+    if turns.size:
+        assert np.all(force[turns] > p.jam_force)
+        assert np.all(tip_z[turns - w] - tip_z[turns] < p.jam_progress)
+
+
+# ---------------------------------------------------------------------- geometry and hands
+def test_tip_kinematics_match_mujoco() -> None:
+    model = mujoco.MjModel.from_xml_path(str(PEG_XML))
+    rng = np.random.default_rng(3)
+    q = rng.uniform([-0.05, -0.02, -0.3], [0.05, 0.02, 0.3], size=(20, 3))  # (z, y, phi) model order
+    ref = _mj_tip(model, q)
+    ty, tz = PegGeometry().tip(q[:, 2], q[:, 1], q[:, 0])
+    np.testing.assert_allclose(np.c_[ty, tz], ref, atol=1e-12)
+
+
+def test_contact_configuration_touches_the_edge() -> None:
+    """At the returned pose the peg box and the left edge capsule are at distance 0 (MuJoCo's
+    ``mj_geomDistance``), the normal is the face's, and the pose is tilted as asked."""
+    model = mujoco.MjModel.from_xml_path(str(PEG_XML))
+    data = mujoco.MjData(model)
+    for tilt in (0.03, 0.05, 0.08):
+        q, point, normal = contact_configuration(Procedure(tilt=tilt))
+        data.qpos[:] = [q[2], q[1], q[0]]
+        mujoco.mj_forward(model, data)
+        peg = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "peg")
+        edge = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "edge_left")
+        fromto = np.zeros(6)
+        dist = mujoco.mj_geomDistance(model, data, peg, edge, 0.01, fromto)
+        assert abs(dist) < 1e-6
+        np.testing.assert_allclose(fromto[1:3], point, atol=1e-5)  # the point on the peg
+        np.testing.assert_allclose(normal, [-math.cos(tilt), -math.sin(tilt)], atol=1e-15)
+        assert q[0] == tilt
+
+
+def test_contact_configuration_is_where_the_simulation_first_touches() -> None:
+    """At the step the approach reports its first MuJoCo contact, the tip is where the edge-contact
+    geometry puts it for the peg's actual tilt and lateral position then (the contact depth is
+    ``~ 1/tan(tilt)`` times as sensitive to y, so the prediction uses the actual pose)."""
+    result, task, met = peg_run("two-handed")
+    op = task.operator
+    k = int(np.argmax(op.phase_log[: result.steps] >= PHASES.index("align")))
+    phi = op.home[0] + result.position[k, 3]
+    q, _, _ = contact_configuration(Procedure(tilt=phi, tip_y=op.tip_log[k, 0]))
+    _, z_pred = PegGeometry().tip(q[0], q[1], q[2])
+    assert abs(op.tip_log[k, 1] - z_pred) < 2e-4
+
+
+def test_hand_impedance_read_from_the_terminations() -> None:
+    hand = hand_impedance(build_system(load_scenario("peg-in-hole")))
+    np.testing.assert_allclose(hand.k, [200.0, 200.0, 200.0], rtol=1e-12)
+    np.testing.assert_allclose(hand.b, [5.0, 5.0, 5.0], rtol=1e-12)
+    odd = build_system(load_scenario("peg-in-hole", ["ports.m2.termination.k=[150.0, 350.0]"]))
+    np.testing.assert_allclose(hand_impedance(odd).k, [200.0, 150.0, 350.0], rtol=1e-12)
+
+
+def test_procedure_perturbation_stays_in_its_band() -> None:
+    nominal = Procedure()
+    p = nominal.perturbed(np.random.default_rng(7), 0.2)
+    assert p.depth == nominal.depth and p.tip_y == nominal.tip_y
+    for name in ("tilt", "insert_speed", "crosstalk", "press_z", "rotate_rate"):
+        ratio = getattr(p, name) / getattr(nominal, name)
+        assert 0.8 <= ratio <= 1.2
+    assert p != nominal
+
+
+# ---------------------------------------------------------------------- the operator hook
+def test_constant_operator_equals_the_same_step_input() -> None:
+    """An operator writing a constant F* drives the loop exactly as the scenario's step input does."""
+
+    class Push:
+        def reset(self) -> None:
+            pass
+
+        def step(self, t: float, x: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+            out[:3] = (0.3, -0.2, 0.5)
+
+    inp = ['ports.m1.input={type="step", amplitude=[0.3], t0=0.0}']
+    inp += ['ports.m2.input={type="step", amplitude=[-0.2, 0.5], t0=0.0}']
+    stepped = Simulation(build_system(load_scenario("two-handed-3dof-fixed", ["duration=1.0", *inp]))).run()
+    free = build_system(load_scenario("two-handed-3dof-fixed", ["duration=1.0"]))
+    operated = Simulation(free).run(operator=Push())
+    np.testing.assert_array_equal(operated.position, stepped.position)
+    np.testing.assert_array_equal(operated.energy, stepped.energy)
+
+
+def test_operated_path_allocates_nothing() -> None:
+    system = build_system(load_scenario("peg-in-hole", ["duration=3"]))
+    sim = Simulation(system)
+    task = PegTask.attach(system, sim)
+    task.operator.reset()
+    sim.advance(0, 200, task.operator)
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        assert sim.advance(200, 2200, task.operator) == 2200
+        after = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    assert after - before == 0
+
+
+# ---------------------------------------------------------------------- gate in contact
+def test_contact_gate_adds_the_contact_spring_at_the_contact_pose() -> None:
+    """The stiffest mode of the sampled loop in contact is the spring on the slave's inertia: its
+    frequency, un-warped from the Tustin map, is ``sqrt`` of the largest eigenvalue of
+    ``M^-1 k J^T J`` (M from MuJoCo at the contact pose, J the contact point's Jacobian)."""
+    scn = load_scenario("peg-in-hole")
+    k = 1e5
+    report = contact_gate(scn, k, 0.0)
+    assert report.decision == "pass" and report.verdict == "stable"
+    assert report.sampled.stable
+    q, point, _ = contact_configuration(task_procedure(scn)[1])
+    model = mujoco.MjModel.from_xml_path(str(PEG_XML))
+    data = mujoco.MjData(model)
+    data.qpos[:] = [q[2], q[1], q[0]]
+    mujoco.mj_forward(model, data)
+    M = np.zeros((3, 3))
+    mujoco.mj_fullM(model, data, M)
+    M = M[::-1, ::-1]  # model order (z, y, phi) -> (phi, y, z)
+    # the contact point's Jacobian by finite differences of MuJoCo's kinematics (a second method)
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "peg")
+    local = data.xmat[body].reshape(3, 3).T @ (np.r_[0.0, point] - data.xpos[body])
+    J = np.zeros((2, 3))
+    for i, a in enumerate((2, 1, 0)):
+        for sgn in (1, -1):
+            d2 = mujoco.MjData(model)
+            d2.qpos[:] = data.qpos
+            d2.qpos[a] += sgn * 1e-7
+            mujoco.mj_kinematics(model, d2)
+            p = d2.xpos[body] + d2.xmat[body].reshape(3, 3) @ local
+            J[:, i] += sgn * p[1:] / 2e-7
+    ev = np.linalg.eigvals(sampled_step_matrix(build_system(contact_scenario(scn, k, 0.0))))
+    theta = np.sort(np.abs(np.angle(ev)))[::-2][:2]  # the two contact modes (conjugate pairs)
+    omega = 2.0 / scn.dt * np.tan(theta / 2.0)
+    lam = np.sort(np.linalg.eigvals(np.linalg.solve(M, k * J.T @ J)).real)[::-1][:2]
+    # at omega dt ~ 0.15 the mapping of the discrete scheme and the controller's 200 N/m, 50 N s/m
+    # shift the frequencies by well under 1 %; a spring on the wrong point or pose moves them by more
+    np.testing.assert_allclose(omega, np.sqrt(lam), rtol=1e-2)
+
+
+# ---------------------------------------------------------------------- task table, CLI, comparison
+def test_task_table_is_validated() -> None:
+    with pytest.raises(UserError, match="task.mode"):
+        task_procedure(load_scenario("peg-in-hole", ['task.mode="three-handed"']))
+    with pytest.raises(UserError, match="task.speed"):
+        task_procedure(load_scenario("peg-in-hole", ["task.speed=1.0"]))
+    mode, proc = task_procedure(load_scenario("peg-in-hole", ['task.mode="single"', "task.crosstalk=0.1"]))
+    assert mode == "single" and proc.crosstalk == 0.1
+
+
+def test_cli_runs_one_mode_and_prints_the_metrics() -> None:
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        rc = main(["run", "peg-in-hole", "--set", "task.mode=single", "--no-progress"])
+    out = buf.getvalue()
+    assert rc == 0
+    assert "peg-in-hole (single): success" in out
+    assert "gate      in contact: pass" in out
+    assert "jams" in out and "peak force" in out
+
+
+def test_compare_modes_pairs_the_perturbed_operators() -> None:
+    res = compare_modes([1], duration=1.0)
+    assert res["seeds"] == [1]
+    assert set(res["runs"]) == {"two-handed", "single"}
+    a, b = res["runs"]["two-handed"][0], res["runs"]["single"][0]
+    assert a["seed"] == b["seed"] == 1 and a["mode"] == "two-handed" and b["mode"] == "single"
+    # 1 s is before any contact: both modes moved identically so far (cross-talk acts from contact on)
+    assert a["first_contact"] is None and not a["success"]
+    assert res["summary"]["two-handed"]["success_rate"] == 0.0
