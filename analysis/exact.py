@@ -56,6 +56,8 @@ __all__ = [
     "ExactResult",
     "Witness",
     "absolute_stability",
+    "unit_damper_loop",
+    "TerminatedLoop",
     "damping_margin_batch",
     "mu_upper_batch",
     "closed_loop_poles",
@@ -292,7 +294,7 @@ def _aitken_limit(vals: np.ndarray, noise: float) -> float:
 
 
 # ---------------------------------------------------------------------------- terminated stability
-class _Loop(NamedTuple):
+class TerminatedLoop(NamedTuple):
     """The unit-damper closed loop."""
 
     stable: bool
@@ -303,8 +305,18 @@ class _Loop(NamedTuple):
     note: str
 
 
-def _terminated(net: NPort, grid: np.ndarray, system: cl.Descriptor | None) -> _Loop:
-    """Stability of the network closed by unit dampers (see the module docstring)."""
+def unit_damper_loop(net: NPort, grid: np.ndarray, system: cl.Descriptor | None) -> TerminatedLoop:
+    """Stability of the network closed by unit dampers on every DOF (see the module docstring).
+
+    Parameters
+    ----------
+    net
+        The network; delays are handled by the argument principle on ``det(M + I)``.
+    grid
+        Frequencies (rad/s) for the winding count.
+    system
+        Its descriptor realization, or ``None`` when there is no model (stability then assumed).
+    """
     if net.has_delay:
         rp = net.rational.poles()  # type: ignore[union-attr]
         chars = net.characteristic_frequencies()
@@ -316,17 +328,19 @@ def _terminated(net: NPort, grid: np.ndarray, system: cl.Descriptor | None) -> _
         guesses = _root_guesses(net, w)
         if rp.size and np.max(rp.real) > 0:  # the argument principle would need the pole count
             note = "the rational part has an RHP pole; unit-damper stability not evaluated"
-            return _Loop(True, True, None, None, guesses, note)
+            return TerminatedLoop(True, True, None, None, guesses, note)
         sigma = 1e-9 * min(1.0, float(np.min(chars, initial=1.0)))
         zeros, defect = cl.rhp_zeros_by_winding(lambda s: cl.return_difference(net, s), w, sigma=sigma)
         note = f"argument principle on det(M + I) (numerical; integer defect {defect:.2g})"
-        return _Loop(zeros == 0, False, None, None, guesses, note)
+        return TerminatedLoop(zeros == 0, False, None, None, guesses, note)
     if system is None:
-        return _Loop(True, True, None, None, None, "no model of the network: unit-damper stability assumed")
+        return TerminatedLoop(
+            True, True, None, None, None, "no model of the network: unit-damper stability assumed"
+        )
     poles = cl.unit_damper_poles(net, system=system)
     mr = float(np.max(poles.real)) if poles.size else None
     tol = 1e-9 * max(1.0, float(np.max(np.abs(poles), initial=1.0)))
-    return _Loop(mr is None or mr <= tol, False, mr, poles, None, "descriptor pencil")
+    return TerminatedLoop(mr is None or mr <= tol, False, mr, poles, None, "descriptor pencil")
 
 
 def _root_guesses(net: NPort, omega: np.ndarray, count: int = 8) -> np.ndarray:
@@ -403,7 +417,7 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
     mu_peak, omega_peak = float(mv[k_pk]), float(mw[k_pk])
 
     # ---- terminated stability and the network's own poles
-    loop = _terminated(net, w, system)
+    loop = unit_damper_loop(net, w, system)
     net_poles = cl.network_poles(net, system=system) if model else None
     rhp_net = bool(
         net_poles is not None

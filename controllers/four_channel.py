@@ -122,12 +122,13 @@ def peb(
     Kv: Sequence[object],
     alpha: float,
     *,
+    Bd: Sequence[object] = (0.0, 0.0, 0.0),
     dof: int = 1,
     delay: float = 0.0,
     velocity_cutoff: float | None = None,
 ) -> LinearLaw:
     """Position-error-based dual-user control: the four-channel law with ``C_3 = C_5 = C_2mi = C_6mi = 0``,
-    ``C_1 = C_s`` and ``C_4mi = -C_mi`` (paper 001, Section 4.1).
+    ``C_1 = C_s`` and ``C_4mi = -C_mi`` (paper 001, Section 4.1), plus optional local damping.
 
     Parameters
     ----------
@@ -135,6 +136,9 @@ def peb(
         ``(master 1, master 2, slave)`` position and velocity gains of eq. (48).
     alpha
         Authority in ``[0, 1]``.
+    Bd
+        ``(master 1, master 2, slave)`` local damping (N s/m): extra force ``-Bd_i V_i`` injected on
+        each robot's own velocity (added to ``C_mi`` and ``C_s`` only, not to the compensators).
     dof, delay, velocity_cutoff
         See :func:`four_channel`.
 
@@ -146,12 +150,13 @@ def peb(
     labels = ("_m1", "_m2", "_s")
     kp = per_robot(Kp, "Kp", labels, dof)
     kv = per_robot(Kv, "Kv", labels, dof)
+    bd = per_robot(Bd, "Bd", labels, dof)
     return four_channel(
         alpha,
         Kp_m=kp[:2],
-        Kv_m=kv[:2],
+        Kv_m=[kv[0] + bd[0], kv[1] + bd[1]],
         Kp_s=kp[2],
-        Kv_s=kv[2],
+        Kv_s=kv[2] + bd[2],
         Kp_1=kp[2],
         Kv_1=kv[2],
         Kp_4m=[-k for k in kp[:2]],

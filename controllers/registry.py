@@ -6,8 +6,8 @@ other key is a one-line :class:`~controllers.errors.GainError` naming ``controll
 ==========================  =================================================================
 ``law``                     keys
 ==========================  =================================================================
-``peb``                     ``alpha``, ``Kp``, ``Kv`` (per robot ``[m1, m2, s]``), ``delay``,
-                            ``velocity_cutoff``
+``peb``                     ``alpha``, ``Kp``, ``Kv``, ``Bd`` (local damping; per robot
+                            ``[m1, m2, s]``), ``delay``, ``velocity_cutoff``
 ``four_channel``            ``alpha``, ``Kp_m``, ``Kv_m``, ``Kp_s``, ``Kv_s``, ``Kp_1``, ``Kv_1``,
                             ``Kp_4m``, ``Kv_4m``, ``C_2m``, ``C_3``, ``C_5``, ``C_6m``, ``delay``,
                             ``velocity_cutoff``
@@ -35,7 +35,7 @@ _COMMON = ("delay", "velocity_cutoff")
 
 
 def _peb(t: Mapping[str, Any], sizes: Sequence[int]) -> LinearLaw:
-    return peb(t["Kp"], t["Kv"], t["alpha"], dof=sizes[0], **_opt(t, _COMMON))
+    return peb(t["Kp"], t["Kv"], t["alpha"], dof=sizes[0], **_opt(t, ("Bd",) + _COMMON))
 
 
 def _four_channel(t: Mapping[str, Any], sizes: Sequence[int]) -> LinearLaw:
@@ -69,7 +69,7 @@ def _opt(t: Mapping[str, Any], keys: Sequence[str]) -> dict[str, Any]:
 LAWS: dict[
     str, tuple[Callable[[Mapping[str, Any], Sequence[int]], LinearLaw], tuple[str, ...], tuple[str, ...], int]
 ] = {
-    "peb": (_peb, ("alpha", "Kp", "Kv"), _COMMON, 3),
+    "peb": (_peb, ("alpha", "Kp", "Kv"), ("Bd",) + _COMMON, 3),
     "four_channel": (
         _four_channel,
         ("alpha", "Kp_m", "Kv_m", "Kp_s", "Kv_s", "Kp_1", "Kv_1", "Kp_4m", "Kv_4m"),

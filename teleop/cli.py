@@ -16,6 +16,7 @@ _COMMANDS: tuple[str, ...] = (
     "teleop.cmd_linearize",
     "teleop.cmd_scenarios",
     "teleop.cmd_run",
+    "teleop.cmd_design",
     "teleop.cmd_reproduce",
     "teleop.cmd_batch",
 )

@@ -1,0 +1,393 @@
+"""Stability maps: the exact verdict and damping margin of many control laws on one set of devices.
+
+Every cell of a sweep is one :class:`~controllers.linear.LinearLaw` closed around the same device
+impedance ``Z_dev`` (``Z = (I + G)^-1 (Z_dev + C)``, as :func:`controllers.closed_loop.close_loop`).
+The per-cell work is small (stacking the law's realization, two small pencils); the analysis over
+frequency is batched over cells:
+
+1. **Pencils** per cell (delay-free, since ``exp(-sT)`` moves no pole of ``Z``): the device
+   descriptor, the position integrators and the law's realization closed by a unit damper on every
+   DOF (its finite eigenvalues: the unit-damper loop), and the same with ``V = 0`` (the poles of
+   ``Z``). See :func:`_pencils`.
+2. **Grid.** One shared grid: ``points`` log-spaced frequencies over
+   :func:`analysis.frequency.base_range` of the union of every cell's characteristic frequencies
+   (device and law frequencies, magnitudes and imaginary parts of the unit-damper poles), merged to
+   1/10 decade, each with a cluster at ``+-3 %``.
+3. **Values.** ``Z(jw)`` of every cell from the stacked realizations of the laws,
+   shape ``(cells, F, n, n)``, delays exactly as ``exp(-s T)``.
+4. **Margin.** One call of :func:`analysis.mu.damping_margin_batch` over ``(cells, F, n, n)``;
+   per cell the four deepest local minima and the grid minimum are refined by one batched golden
+   section in ``log w`` over ``(cells, 5)`` brackets.
+5. **Terminated stability** per cell, as :func:`analysis.exact.absolute_stability` decides it:
+   the unit-damper pencil (no delay) or, for cells with delays, the exact test's own argument
+   principle on ``det(Z + I)`` (its ``unit_damper_loop``, on the cell's closed loop); an RHP pole of
+   ``Z`` itself makes the cell unstable too.
+
+Verdict per cell: ``unstable`` when the unit-damper loop is unstable, ``Z`` has an RHP pole, or the
+margin is negative beyond the zero threshold; ``marginal`` when the margin is zero within
+``max(tol * median_w ||Z||_F, 1e-13 ||Z||_F)`` (the threshold of the exact test); ``stable``
+otherwise, with the median taken over the cell's own band of the shared grid. For up to three
+port blocks the D-scaled margin is exact, so these are the exact test's verdicts on the shared grid
+(no witness is constructed, and the limits ``s -> 0, inf`` are represented by the band's end points
+rather than extrapolated). The exact test's median runs over its own grid (clusters of 25 points at
+every pole and zero), so a margin within about ``1e-6`` of zero can be called ``marginal`` here and
+``unstable`` there (or the reverse): a tolerance call, not a different value.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+
+from analysis import closedloop as cl
+from analysis import mu as mumod
+from analysis.exact import unit_damper_loop
+from analysis.frequency import base_range
+from analysis.network import NetworkError, NPort
+from analysis.results import jsonable
+from controllers.closed_loop import close_loop
+from controllers.linear import LinearLaw
+
+__all__ = ["CellStack", "MapResult", "stability_map", "union_grid", "VERDICTS"]
+
+VERDICTS: tuple[str, str, str] = ("stable", "marginal", "unstable")
+_CLUSTER = np.log10(1.0 + np.array([-0.03, 0.0, 0.03]))
+_REFINE_ITERS = 20
+_CANDIDATES = 4  # local minima refined per cell (plus the global grid minimum)
+_ROUNDING = 1e-13
+
+
+@dataclass(frozen=True)
+class CellStack:
+    """The laws of all cells as one batch of realizations (padded to common sizes).
+
+    Attributes
+    ----------
+    a, b
+        ``(N, k, k)`` and ``(N, k, 3n)`` (padding states are decoupled, ``a = -1``).
+    c, d
+        ``(N, G, n, k)`` and ``(N, G, n, 3n)``, one group per delay (unused groups are zero).
+    delays
+        ``(N, G)`` seconds.
+    force
+        Whether any cell has a force channel.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+    delays: np.ndarray
+    force: bool
+
+    @classmethod
+    def of(cls, laws: Sequence[LinearLaw]) -> CellStack:
+        """Stack the realizations of ``laws`` (all on the same port layout)."""
+        reals = [law.realization() for law in laws]
+        n = laws[0].n
+        if any(law.n != n for law in laws):
+            raise NetworkError("every cell's law must act on the same number of DOFs")
+        k = max(r.n_states for r in reals)
+        g = max(r.delays.size for r in reals)
+        N = len(reals)
+        a = np.broadcast_to(-np.eye(k), (N, k, k)).copy()
+        b = np.zeros((N, k, 3 * n))
+        c = np.zeros((N, g, n, k))
+        d = np.zeros((N, g, n, 3 * n))
+        t = np.zeros((N, g))
+        for i, r in enumerate(reals):
+            ks, gs = r.n_states, r.delays.size
+            a[i, :ks, :ks], b[i, :ks] = r.a, r.b
+            c[i, :gs, :, :ks], d[i, :gs], t[i, :gs] = r.c, r.d, r.delays
+        return cls(a, b, c, d, t, any(law.has_force_channel for law in laws))
+
+    def closed_loop(self, z_dev: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """``Z = (I + G)^-1 (Z_dev + C)`` at per-cell frequencies.
+
+        Parameters
+        ----------
+        z_dev
+            Device impedance at ``s``, shape ``(N, F, n, n)`` (or broadcastable).
+        s
+            Complex frequencies, shape ``(N, F)``.
+        """
+        n = self.d.shape[-2]
+        k = self.a.shape[-1]
+        if k:
+            pencil = s[..., None, None] * np.eye(k) - self.a[:, None]
+            x = np.linalg.solve(pencil, np.broadcast_to(self.b[:, None], pencil.shape[:-1] + (3 * n,)))
+        z = np.array(np.broadcast_to(z_dev, s.shape + (n, n)), dtype=complex)
+        hf = np.zeros_like(z) if self.force else None
+        for j in range(self.delays.shape[1]):
+            t = self.delays[:, j, None]
+            e = np.exp(-s * t) if np.any(t) else np.ones(s.shape)
+            d = self.d[:, j, None]
+            z -= (e / s)[..., None, None] * d[..., :n] + e[..., None, None] * d[..., n : 2 * n]
+            if k:
+                cx = self.c[:, j, None] @ x
+                z -= e[..., None, None] * (cx[..., :n] / s[..., None, None] + cx[..., n : 2 * n])
+            if hf is not None:
+                hf += e[..., None, None] * (d[..., 2 * n :] + (cx[..., 2 * n :] if k else 0.0))
+        return z if hf is None else np.linalg.solve(np.eye(n) + hf, z)
+
+
+@dataclass
+class MapResult:
+    """Outcome of :func:`stability_map` (arrays of the sweep's shape).
+
+    Attributes
+    ----------
+    verdict
+        ``"stable" | "marginal" | "unstable"`` per cell.
+    margin
+        Structured damping margin ``min_w eps(w)`` (N s/m; 0 where marginal).
+    omega_margin
+        Where it is attained (rad/s).
+    terminated_stable
+        The unit-damper loop is stable.
+    network_rhp_pole
+        ``Z`` has a pole in the open right half-plane.
+    grid_points
+        Size of the shared frequency grid.
+    """
+
+    verdict: np.ndarray
+    margin: np.ndarray
+    omega_margin: np.ndarray
+    terminated_stable: np.ndarray
+    network_rhp_pole: np.ndarray
+    grid_points: int
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-able dict of the arrays."""
+        return jsonable(
+            {
+                "verdict": self.verdict.tolist(),
+                "margin": self.margin,
+                "omega_margin": self.omega_margin,
+                "terminated_stable": self.terminated_stable,
+                "network_rhp_pole": self.network_rhp_pole,
+                "grid_points": self.grid_points,
+            }
+        )
+
+
+def union_grid(chars: np.ndarray, *, points: int = 240) -> np.ndarray:
+    """The shared grid: ``points`` log-spaced over the base band of ``chars`` plus short clusters.
+
+    ``chars`` (rad/s) are merged to 1/20 decade before each gets its cluster of
+    ``+-1, 3, 10 %``.
+    """
+    c = np.asarray(chars, dtype=float)
+    c = c[np.isfinite(c) & (c > 0)]
+    lo, hi = base_range(c)
+    base = np.logspace(np.log10(lo), np.log10(hi), points)
+    bins = np.unique(np.round(np.log10(c) * 10.0)) / 10.0 if c.size else np.zeros(0)
+    cl_pts = 10.0 ** (bins[:, None] + _CLUSTER[None, :]).ravel()
+    g = np.unique(np.concatenate([base, cl_pts]))
+    return g[(g >= lo) & (g <= hi)]
+
+
+def _pencils(dev: cl.Descriptor, stack: CellStack, i: int) -> tuple[np.ndarray, ...]:
+    """The delay-free pencils of cell ``i``: unit-damper loop ``(A, E)`` and ``Z``'s poles ``(A0, E0)``.
+
+    Unknowns ``[x_dev, x, x_law, V]`` with the device ``E x_dev' = A x_dev + B V``,
+    ``F_dev = C x_dev + D V``, position integrators ``x' = V``, the law
+    ``x_law' = a x_law + b [x; V; F]``, ``U = c x_law + d [x; V; F]`` (all delay groups summed,
+    since ``exp(-sT)`` moves no pole of ``Z``) and the port balance ``F_dev = F + U``. The unit
+    damper sets ``F = -V``; for the poles of ``Z`` the last unknown is ``F`` with ``V = 0``.
+    """
+    n = dev.b.shape[1]
+    k = stack.a.shape[-1]
+    a, b = stack.a[i], stack.b[i]
+    c, d = stack.c[i].sum(axis=0), stack.d[i].sum(axis=0)
+    bx, bv, bf = b[:, :n], b[:, n : 2 * n], b[:, 2 * n :]
+    dx, dv, df = d[:, :n], d[:, n : 2 * n], d[:, 2 * n :]
+    nd = dev.nx
+    eye = np.eye(n)
+    z_nn, z_dn = np.zeros((n, n)), np.zeros((nd, n))
+    e = sla.block_diag(dev.e, eye, np.eye(k), z_nn)
+    top = [
+        np.hstack([dev.a, z_dn, np.zeros((nd, k))]),
+        np.hstack([np.zeros((n, nd)), z_nn, np.zeros((n, k))]),
+        np.hstack([np.zeros((k, nd)), bx, a]),
+        np.hstack([dev.c, -dx, -c]),
+    ]
+    damper = np.vstack(
+        [np.hstack([t, c2]) for t, c2 in zip(top, [dev.b, eye, bv - bf, dev.d - dv + df + eye], strict=True)]
+    )
+    free = np.vstack([np.hstack([t, col]) for t, col in zip(top, [z_dn, z_nn, bf, -(eye + df)], strict=True)])
+    return damper, free, e
+
+
+def _rhp(poles: np.ndarray) -> bool:
+    return bool(poles.size and np.max(poles.real) > 1e-9 * max(1.0, float(np.max(np.abs(poles)))))
+
+
+def stability_map(
+    z_dev: NPort,
+    laws: Sequence[LinearLaw],
+    shape: tuple[int, ...] | None = None,
+    *,
+    tol: float = 1e-9,
+    points: int = 240,
+    progress: Callable[[int, int], None] | None = None,
+) -> MapResult:
+    """Exact verdicts and damping margins of ``laws`` closed around ``z_dev`` (see the module docstring).
+
+    Parameters
+    ----------
+    z_dev
+        Device impedance at the port DOFs (single parameter set).
+    laws
+        One law per cell (same port layout), in C order of ``shape``.
+    shape
+        The sweep's shape (default ``(len(laws),)``).
+    tol
+        Relative zero threshold of the margin (as :func:`analysis.exact.absolute_stability`).
+    points
+        Base points of the shared grid.
+    progress
+        Called as ``progress(done, total)`` while the per-cell loops run.
+
+    Returns
+    -------
+    MapResult
+    """
+    shape = (len(laws),) if shape is None else tuple(shape)
+    if int(np.prod(shape)) != len(laws) or not laws:
+        raise NetworkError(f"{len(laws)} laws do not fill a sweep of shape {shape}")
+    if z_dev.batch_shape:
+        raise NetworkError("the device network must be a single parameter set")
+    ports = tuple(int(m) for m in laws[0].ports)
+    N = len(laws)
+    stack = CellStack.of(laws)
+    dev = cl.descriptor_of(z_dev)
+    dev_chars = z_dev.characteristic_frequencies()
+    term = np.ones(N, dtype=bool)
+    rhp = np.zeros(N, dtype=bool)
+    band = np.zeros((N, 2))
+    chars = []
+    delayed = []
+    for i in range(N):
+        damper, free, e = _pencils(dev, stack, i)
+        p_loop = cl.finite_eigenvalues(damper, e)
+        p_net = cl.finite_eigenvalues(free, e)
+        mags = np.concatenate([np.abs(p_loop), np.abs(p_loop.imag)])
+        own = np.concatenate(
+            [
+                dev_chars,
+                laws[i].characteristic_frequencies(),
+                mags[mags > 1e-9 * max(1.0, float(np.max(mags, initial=0.0)))],
+            ]
+        )
+        chars.append(own)
+        band[i] = base_range(own)
+        rhp[i] = _rhp(p_net)
+        if np.any(stack.delays[i] > 0):
+            delayed.append(i)
+        else:
+            term[i] = not _rhp(p_loop)
+        if progress is not None and i % 50 == 0:
+            progress(i, N + len(delayed))
+    grid = union_grid(np.concatenate(chars), points=points)
+    for j, i in enumerate(delayed):  # the argument principle on det(Z + I), as the exact test
+        term[i] = unit_damper_loop(close_loop(z_dev, laws[i]), grid, None).stable
+        if progress is not None:
+            progress(N + j, N + len(delayed))
+    F = grid.size
+    s = np.broadcast_to(1j * grid, (N, F))
+    zd = z_dev(1j * grid)[None]
+    z = stack.closed_loop(zd, s)
+    eps, _ = mumod.damping_margin_batch(z, ports)
+    scale = np.linalg.norm(z, axis=(-1, -2))
+    allow = _ROUNDING * scale
+    k = _candidates(eps + allow, _CANDIDATES)
+    e0, a0 = np.take_along_axis(eps, k, axis=1), np.take_along_axis(allow, k, axis=1)
+    w_min, e_min, a_min = _refine(stack, z_dev, ports, grid, k, e0, a0)
+    # the typical size of Z over each cell's own band (as the exact test's grid would see it)
+    inside = (grid[None, :] >= band[:, :1]) & (grid[None, :] <= band[:, 1:])
+    typical = np.nanmedian(np.where(inside, scale, np.nan), axis=1)
+    thr = np.maximum(tol * typical, a_min)
+    verdict = np.where(e_min > thr, "stable", "marginal").astype(object)
+    verdict[(e_min < -thr) | ~term | rhp] = "unstable"
+    margin = np.where(verdict == "marginal", 0.0, e_min)
+    if progress is not None:
+        progress(N + len(delayed), N + len(delayed))
+    return MapResult(
+        verdict=verdict.astype(str).reshape(shape),
+        margin=margin.reshape(shape),
+        omega_margin=w_min.reshape(shape),
+        terminated_stable=term.reshape(shape),
+        network_rhp_pole=rhp.reshape(shape),
+        grid_points=int(F),
+    )
+
+
+def _candidates(v: np.ndarray, count: int) -> np.ndarray:
+    """Per cell, the grid indices of the ``count`` deepest interior local minima of ``v`` ``(N, F)``
+    and of the global minimum (last column); missing minima repeat the global one."""
+    glob = np.argmin(v, axis=1)
+    inner = v[:, 1:-1]
+    is_min = (inner <= v[:, :-2]) & (inner <= v[:, 2:])
+    score = np.where(is_min, inner, np.inf)
+    order = np.argsort(score, axis=1)[:, :count]
+    picked = np.where(np.isfinite(np.take_along_axis(score, order, axis=1)), order + 1, glob[:, None])
+    return np.concatenate([picked, glob[:, None]], axis=1)
+
+
+def _refine(
+    stack: CellStack,
+    z_dev: NPort,
+    ports: tuple[int, ...],
+    grid: np.ndarray,
+    k: np.ndarray,
+    e0: np.ndarray,
+    a0: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Golden section in ``log w`` on the brackets ``[grid[k-1], grid[k+1]]``, ``k`` of shape ``(N, K)``
+    (all cells and candidates in one batch), and the best of each cell.
+
+    Returns per cell the refined ``(omega, eps, rounding allowance)`` minimizing ``eps + allowance``
+    over the candidates, each candidate keeping its grid value where refinement does not improve it.
+    """
+    lo = np.log(grid[np.clip(k - 1, 0, grid.size - 1)])
+    hi = np.log(grid[np.clip(k + 1, 0, grid.size - 1)])
+    n = z_dev.n
+
+    def f(logw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = np.exp(logw)
+        z = stack.closed_loop(z_dev(1j * w.ravel()).reshape(w.shape + (n, n)), 1j * w)
+        e, _ = mumod.damping_margin_batch(z, ports)
+        return e, _ROUNDING * np.linalg.norm(z, axis=(-1, -2))
+
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    f1, f2 = f(x1)[0], f(x2)[0]
+    for _ in range(_REFINE_ITERS):
+        left = f1 <= f2  # the minimum lies in [lo, x2]: shrink from the right, else from the left
+        hi = np.where(left, x2, hi)
+        lo = np.where(left, lo, x1)
+        x1, x2, f1, f2 = (
+            np.where(left, hi - g * (hi - lo), x2),
+            np.where(left, x1, lo + g * (hi - lo)),
+            np.where(left, f1, f2),  # placeholder where left (evaluated below)
+            np.where(left, f1, f2),  # placeholder where right
+        )
+        fn = f(np.where(left, x1, x2))[0]
+        f1 = np.where(left, fn, f1)
+        f2 = np.where(left, f2, fn)
+    xm = 0.5 * (lo + hi)
+    em, am = f(xm)
+    better = em + am < e0 + a0
+    w = np.where(better, np.exp(xm), grid[k])
+    e = np.where(better, em, e0)
+    a = np.where(better, am, a0)
+    best = np.argmin(e + a, axis=1)[:, None]
+    pick = (np.take_along_axis(x, best, axis=1)[:, 0] for x in (w, e, a))
+    return tuple(pick)  # type: ignore[return-value]

@@ -1,0 +1,132 @@
+"""``teleop design`` and ``teleop sweep`` (teleop.cmd_design) on the paper-001 dual-user PEB design.
+
+The bisection is checked against a boundary derived by hand: with equal PEB gains (Kp = 5,
+Kv = 10 N s/m, alpha = 1/2) the teleoperator is reciprocal and
+``He Z(jw) = diag(Bd) + Kv (I - W)`` at every frequency (``W`` the law's symmetric coupling, see
+tests/test_sweep.py), so the damping margin is ``lambda_min(diag(Bd) + Kv (I - W))``; the smallest
+slave damping ``Bd_s`` (masters undamped) giving a margin of 0.5 N s/m solves
+``lambda_min(diag(0, 0, x) + 10 (I - W)) = 0.5`` (brentq on eigvalsh: 1.61111 N s/m).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from analysis.exact import absolute_stability
+from teleop.cli import main
+from teleop.cmd_design import bisect, key_value, parse_grid, unit_of
+from teleop.errors import UserError
+from teleop.scenario import load_scenario
+from teleop.sim import simulate
+from teleop.system import build_system
+
+W = np.array([[0.0, 0.5, 0.5], [0.5, 0.0, 0.5], [0.5, 0.5, 0.0]])
+
+
+def test_keys_and_grids() -> None:
+    ax = parse_grid("controller.Kp.1=0.5:100:50")
+    assert ax.key == "controller.Kp.1" and ax.values.size == 50
+    assert ax.values[0] == 0.5 and ax.values[-1] == 100.0 and ax.values[1] == pytest.approx(0.5 + 99.5 / 49)
+    raw = load_scenario("dual-user-peb").raw
+    assert key_value(raw, "controller.Kp.1") == 5.0 and key_value(raw, "controller.Kv.1") == 10.0
+    assert key_value(raw, "controller.Bd.0") is None
+    assert (unit_of("controller.Kp.1"), unit_of("controller.Kv.0"), unit_of("controller.delay")) == (
+        "N/m",
+        "N s/m",
+        "s",
+    )
+    for bad in ("controller.Kp.1=1:2", "controller.Kp.1=a:2:3", "=1:2:3", "controller.Kp.1=1:2:1"):
+        with pytest.raises(UserError):
+            parse_grid(bad)
+
+
+def test_bisection_finds_the_hand_boundary_of_the_slave_damping() -> None:
+    def excess(x: float) -> float:
+        return float(np.linalg.eigvalsh(np.diag([0.0, 0.0, x]) + 10.0 * (np.eye(3) - W))[0]) - 0.5
+
+    x_star = brentq(excess, 0.0, 10.0, xtol=1e-12)
+    assert x_star == pytest.approx(29.0 / 18.0, rel=1e-9)  # closed form of the 3x3 eigenproblem
+    out = bisect(
+        "dual-user-peb", ["controller.Bd=[0.0,0.0,0.0]"], "controller.Bd.2", 0.0, 5.0, 0.5, maximize=False
+    )
+    assert out["found"]
+    assert out["value"] == pytest.approx(x_star, abs=1e-5)
+    assert out["value"] >= x_star - 1e-9  # the reported value is on the feasible side
+    r = out["result"]
+    assert r.verdict == "stable" and r.damping_margin == pytest.approx(0.5, abs=1e-5)
+
+
+def test_design_command_finds_a_strictly_stable_design_whose_simulation_is_passive(tmp_path, capsys) -> None:
+    js = tmp_path / "design.json"
+    sets = ["--set", "controller.Bd=[1.0,1.0,1.0]"]
+    argv = ["design", "dual-user-peb", *sets, "--maximize", "controller.Kp.1", "--subject-to", "margin>=0.5"]
+    assert main([*argv, "--range", "5:100", "--json", str(js)]) == 0
+    doc = json.loads(js.read_text())
+    value, infeasible = doc["value"], doc["infeasible"]
+    assert doc["exact"]["verdict"] == "stable" and doc["exact"]["damping_margin"] >= 0.5
+    assert 5.0 < value < infeasible < value + 1e-4 * 100
+    line = capsys.readouterr().out.splitlines()[-1]
+    assert line.strip().startswith("--set controller.Bd=[1.0,1.0,1.0] --set controller.Kp.1=")
+    over = [s for s in line.split("--set ") if s.strip()]
+    system = build_system(load_scenario("dual-user-peb", [s.strip() for s in over]))
+    # a second, independent look at the boundary: just beyond it the margin is below 0.5
+    beyond = build_system(
+        load_scenario("dual-user-peb", ["controller.Bd=[1.0,1.0,1.0]", f"controller.Kp.1={infeasible}"])
+    )
+    assert absolute_stability(beyond.teleoperator).damping_margin < 0.5
+    run = simulate(system)
+    assert run.status == "completed"
+    assert np.min(run.total_energy) >= -1e-9
+    assert run.total_energy[-1] > 0.0
+
+
+def test_design_reports_an_infeasible_range() -> None:
+    argv = [
+        "design",
+        "dual-user-peb",
+        "--maximize",
+        "controller.Kp.1",
+        "--subject-to",
+        "margin>=0.5",
+        "--range",
+        "5:100",
+    ]
+    assert main(argv) == 1  # no local damping: the nominal design is only marginal
+    assert main(["design", "dual-user-peb", "--maximize", "controller.Kp.1", "--subject-to", "gain>1"]) == 2
+
+
+def test_sweep_command_writes_map_and_numbers(tmp_path, capsys) -> None:
+    png, js = tmp_path / "map.png", tmp_path / "map.json"
+    argv = [
+        "sweep",
+        "dual-user-peb",
+        "--set",
+        "controller.Bd=[1.0,1.0,1.0]",
+        "--grid",
+        "controller.Kp.1=2:40:4",
+    ]
+    assert main([*argv, "--grid", "controller.Kv.1=4:20:3", "--png", str(png), "--json", str(js)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    doc = json.loads(js.read_text())
+    assert [a["key"] for a in doc["axes"]] == ["controller.Kp.1", "controller.Kv.1"]
+    assert doc["nominal"] == [5.0, 10.0]
+    verdict = np.array(doc["verdict"])
+    assert verdict.shape == (4, 3)
+    # cell (Kp.1 = 2, Kv.1 = 12) against the exact test of the same scenario
+    ref = absolute_stability(
+        build_system(
+            load_scenario(
+                "dual-user-peb",
+                ["controller.Bd=[1.0,1.0,1.0]", "controller.Kp.1=2.0", "controller.Kv.1=12.0"],
+            )
+        ).teleoperator
+    )
+    assert verdict[0, 1] == ref.verdict
+    assert doc["margin"][0][1] == pytest.approx(ref.damping_margin, rel=1e-6)
+    assert "sweep [" in capsys.readouterr().err
+    assert main(["sweep", "dual-user-peb", "--grid", "controller.Kp.1=1:2"]) == 2
+    assert main(["sweep", "dual-user-peb", "--grid", "controller.nope=1:2:3"]) == 2

@@ -1,0 +1,152 @@
+"""Stability maps (analysis.sweep): cell values, verdicts and margins against independent references.
+
+References: the per-cell closed loop of ``controllers.closed_loop.close_loop`` (a second evaluation
+path), the exact test ``analysis.exact.absolute_stability`` run cell by cell (its own grid,
+refinement, limit extrapolation and pencil), and hand-derived margins of the symmetric PEB law on
+the paper-001 masses: with equal gains and ``alpha = 1/2`` the law's coupling is
+``W = [[0, .5, .5], [.5, 0, .5], [.5, .5, 0]]`` (symmetric), so
+
+``He Z(jw) = diag(Bd) + Kv (I - W cos wT) + (Kp / w) W sin wT``
+
+(the masses and the undelayed ``Kp / jw`` terms are skew-Hermitian). For a reciprocal network the
+damping margin is ``min_w lambda_min(He Z)``; with equal ``Bd = b`` every term shares ``W``'s
+eigenvectors (eigenvalues 1, -1/2, -1/2), which gives the scalar curves used below and, at low
+frequency, ``b + 1.5 Kv - Kp T / 2``: stability is lost at ``T* = 2 (b + 1.5 Kv) / Kp``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.closedloop import unit_damper_poles
+from analysis.exact import absolute_stability
+from analysis.sweep import CellStack, stability_map
+from controllers.closed_loop import close_loop
+from controllers.four_channel import four_channel
+from controllers.registry import build_law
+from teleop.scenario import load_scenario
+from teleop.sim import simulate
+from teleop.system import build_system
+
+W = np.array([[0.0, 0.5, 0.5], [0.5, 0.0, 0.5], [0.5, 0.5, 0.0]])
+DELAYED = ["controller.Kp=[100.0,100.0,100.0]", "controller.Kv=[1.0,1.0,1.0]", "controller.Bd=[1.0,1.0,1.0]"]
+T_STAR = 2.0 * (1.0 + 1.5 * 1.0) / 100.0  # 0.05 s
+
+
+@pytest.fixture(scope="module")
+def peb_system():
+    return build_system(load_scenario("dual-user-peb"))
+
+
+def _laws(system, tables):
+    return [build_law({**system.scenario.controller, **t}, system.port_sizes) for t in tables]
+
+
+def test_batched_cell_values_equal_close_loop(peb_system) -> None:
+    laws = _laws(
+        peb_system,
+        [
+            {"Kp": [5.0, 40.0, 5.0], "Kv": [10.0, 3.0, 10.0]},
+            {"delay": 0.013, "Bd": [1.0, 2.0, 0.5]},
+            {"velocity_cutoff": 30.0, "alpha": 0.2},
+        ],
+    )
+    # a four-channel law with force channels (Z = (I + G)^-1 (Z_dev + C))
+    laws.append(
+        four_channel(
+            0.3,
+            Kp_m=[5, 6],
+            Kv_m=[10, 9],
+            Kp_s=5,
+            Kv_s=10,
+            Kp_1=5,
+            Kv_1=10,
+            Kp_4m=[-5, -6],
+            Kv_4m=[-10, -9],
+            C_3=0.4,
+            C_5=0.2,
+            C_6m=[0.1, 0.3],
+            delay=0.004,
+        )
+    )
+    stack = CellStack.of(laws)
+    rng = np.random.default_rng(3)
+    w = np.sort(10.0 ** rng.uniform(-2, 3, (len(laws), 7)), axis=1)
+    zd = peb_system.device_impedance(1j * w.ravel()).reshape(w.shape + (3, 3))
+    got = stack.closed_loop(zd, 1j * w)
+    for i, law in enumerate(laws):
+        ref = close_loop(peb_system.device_impedance, law).freqresp(w[i])
+        np.testing.assert_allclose(got[i], ref, rtol=1e-11, atol=1e-11)
+
+
+def test_map_agrees_with_the_exact_test_cell_by_cell(peb_system) -> None:
+    kp1 = np.array([2.0, 5.0, 10.0, 30.0])
+    kv1 = np.array([4.0, 10.0, 25.0])
+    tables = [{"Kp": [5.0, a, 5.0], "Kv": [10.0, b, 10.0], "Bd": [1.0, 1.0, 1.0]} for a in kp1 for b in kv1]
+    laws = _laws(peb_system, tables)
+    res = stability_map(peb_system.device_impedance, laws, (4, 3))
+    ref = [absolute_stability(close_loop(peb_system.device_impedance, law)) for law in laws]
+    verdicts = np.array([r.verdict for r in ref]).reshape(4, 3)
+    margins = np.array([r.damping_margin for r in ref]).reshape(4, 3)
+    np.testing.assert_array_equal(res.verdict, verdicts)
+    assert {"stable", "unstable"} <= set(res.verdict.ravel())  # the map crosses a boundary
+    np.testing.assert_allclose(res.margin, margins, rtol=1e-6, atol=1e-8)
+
+
+def test_symmetric_margin_is_the_hand_eigenvalue(peb_system) -> None:
+    bds = [[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.0, 0.0, 2.5], [0.3, 1.7, 0.9]]
+    res = stability_map(peb_system.device_impedance, _laws(peb_system, [{"Bd": b} for b in bds]))
+    hand = np.array([np.linalg.eigvalsh(np.diag(b) + 10.0 * (np.eye(3) - W))[0] for b in bds])
+    assert hand[0] == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(res.margin, hand, rtol=1e-7, atol=1e-9)
+    assert list(res.verdict) == ["marginal", "stable", "stable", "stable"]
+
+
+def _delay_margin(t: float) -> float:
+    """min over w, lam of b + Kv (1 - lam cos wT) + (Kp / w) lam sin wT (b = Kv = 1, Kp = 100)."""
+    w = np.logspace(-4, 5, 1_000_001)
+    th = w * t
+    return float(
+        min(np.min(1.0 + (1.0 - lam * np.cos(th)) + (100.0 / w) * lam * np.sin(th)) for lam in (1.0, -0.5))
+    )
+
+
+def test_delay_sweep_loses_stability_at_the_hand_boundary(peb_system) -> None:
+    scn = load_scenario("dual-user-peb", DELAYED)
+    system = build_system(scn)
+    delays = [0.0, 0.01, 0.03, 0.99 * T_STAR, 1.01 * T_STAR, 0.12]
+    laws = [build_law({**scn.controller, "delay": t}, system.port_sizes) for t in delays]
+    res = stability_map(system.device_impedance, laws)
+    hand = np.array([_delay_margin(t) for t in delays])
+    np.testing.assert_allclose(res.margin, hand, rtol=1e-6, atol=1e-8)
+    assert hand[4] == pytest.approx(2.5 - 50.0 * 1.01 * T_STAR, rel=1e-9)
+    assert list(res.verdict) == ["stable"] * 4 + ["unstable"] * 2
+    # unit dampers add 1 N s/m to the low-frequency curve: 3.5 - 50 T, negative beyond 0.07 s only
+    assert list(res.terminated_stable) == [True] * 5 + [False]
+
+
+def test_simulation_beyond_the_delay_boundary_diverges() -> None:
+    short = ["duration=14.0"]
+    below = simulate(
+        build_system(load_scenario("dual-user-peb", DELAYED + short + ["controller.delay=0.04"]))
+    )
+    beyond = simulate(
+        build_system(load_scenario("dual-user-peb", DELAYED + short + ["controller.delay=0.2"]))
+    )
+    assert below.status == "completed"
+    assert np.max(np.abs(below.position)) < 1.0
+    assert beyond.status == "diverged"
+
+
+def test_unit_damper_check_matches_the_pencil_of_the_closed_loop(peb_system) -> None:
+    tables = [{"Kv": [-20.0, 10.0, 10.0]}, {"Kv": [-5.0, 10.0, 10.0]}, {"Kp": [5.0, 5.0, -30.0]}, {}]
+    laws = _laws(peb_system, tables)
+    res = stability_map(peb_system.device_impedance, laws)
+    ref = []
+    for law in laws:
+        poles = unit_damper_poles(close_loop(peb_system.device_impedance, law))
+        ref.append(bool(np.max(poles.real) <= 1e-9 * max(1.0, np.max(np.abs(poles)))))
+    np.testing.assert_array_equal(res.terminated_stable, ref)
+    assert not all(ref) and any(ref)
+    assert all(v == "unstable" for v, ok in zip(res.verdict, ref, strict=True) if not ok)
