@@ -105,6 +105,10 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 1
+    if report.decision == "pass-marginal":
+        print(f"teleop: warning: {scn.name} is only marginally stable: {report.reason}", file=sys.stderr)
+    for warning in report.warnings:
+        print(f"teleop: warning: {warning}", file=sys.stderr)
     task = contact = None
     if scn.task:  # a scripted task (teleop.peg): its operator, and the gate in contact
         from teleop.peg import PegTask, contact_gate
