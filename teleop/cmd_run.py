@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         )
         return 1
     if report.decision == "pass-marginal":
-        print(f"teleop: warning: {scn.name} is only marginally stable: {report.reason}", file=sys.stderr)
+        print(f"teleop: warning: {scn.name} is {report.reason}", file=sys.stderr)
     for warning in report.warnings:
         print(f"teleop: warning: {warning}", file=sys.stderr)
     task = contact = None
