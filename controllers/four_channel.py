@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controllers.gains import as_alpha, as_delay, per_robot
+from controllers.gains import as_alpha, as_delays, per_robot
 from controllers.linear import LinearLaw
 
 __all__ = ["four_channel", "peb", "ROBOTS", "PEB_TABLE1"]
@@ -53,7 +53,7 @@ def four_channel(
     C_5: object = 0.0,
     C_6m: Sequence[object] = (0.0, 0.0),
     dof: int = 1,
-    delay: float = 0.0,
+    delay: object = 0.0,
     velocity_cutoff: float | None = None,
 ) -> LinearLaw:
     """The four-channel dual-master / single-slave law of paper 001, eqs. (46)-(47).
@@ -77,7 +77,8 @@ def four_channel(
     dof
         DOFs per robot; every gain is a number (times the identity) or a ``dof x dof`` matrix.
     delay
-        Communication delay (s) of every signal that travels between robots.
+        Communication delay (s) of every signal that travels between robots, or a 3 x 3 matrix of
+        per-channel delays ([r][q]: from robot q to robot r; robots master1, master2, slave).
     velocity_cutoff
         Velocity filter cutoff (rad/s) or ``None``.
 
@@ -87,7 +88,7 @@ def four_channel(
         Robots ``master1, master2, slave``.
     """
     a = as_alpha(alpha)
-    delay = as_delay(delay, "delay")
+    delay = as_delays(delay, "delay", 3)
     m2 = ("_m1", "_m2")
     kpm, kvm = per_robot(Kp_m, "Kp", m2, dof), per_robot(Kv_m, "Kv", m2, dof)
     kp4, kv4 = per_robot(Kp_4m, "Kp_4", m2, dof), per_robot(Kv_4m, "Kv_4", m2, dof)
@@ -124,7 +125,7 @@ def peb(
     *,
     Bd: Sequence[object] = (0.0, 0.0, 0.0),
     dof: int = 1,
-    delay: float = 0.0,
+    delay: object = 0.0,
     velocity_cutoff: float | None = None,
 ) -> LinearLaw:
     """Position-error-based dual-user control: the four-channel law with ``C_3 = C_5 = C_2mi = C_6mi = 0``,

@@ -58,6 +58,24 @@ def as_delay(value: object, name: str) -> float:
     return t
 
 
+def as_delays(value: object, name: str, robots: int) -> np.ndarray:
+    """Communication delays between robots: a scalar (every channel) or an ``R x R`` matrix whose entry
+    ``[r][q]`` is the delay (s) of the signals of robot ``q`` reaching robot ``r`` (zero diagonal)."""
+    if np.ndim(value) == 0:
+        return np.full((robots, robots), as_delay(value, name)) * (1.0 - np.eye(robots))
+    try:
+        t = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise GainError(f"{name} must be a number of seconds or a {robots}x{robots} matrix") from None
+    if t.shape != (robots, robots):
+        raise GainError(f"{name} must be a number or a {robots}x{robots} matrix, got shape {list(t.shape)}")
+    if not np.all(np.isfinite(t)) or np.any(t < 0):
+        raise GainError(f"{name} must be finite and >= 0 s")
+    if np.any(np.diag(t) != 0):
+        raise GainError(f"{name}: a robot's own signals are local (zero diagonal)")
+    return t
+
+
 def as_alpha(value: object, name: str = "alpha") -> float:
     """An authority weight in ``[0, 1]``."""
     try:

@@ -26,7 +26,7 @@ import numpy as np
 
 from controllers.discrete import DiscreteLaw
 from controllers.errors import GainError
-from controllers.gains import as_cutoff, as_delay
+from controllers.gains import as_cutoff, as_delay, as_delays
 from controllers.realization import Realization
 
 __all__ = ["Term", "LinearLaw", "split_channels"]
@@ -249,14 +249,15 @@ class LinearLaw:
         kv: object = None,
         kf: object = None,
         *,
-        delay: float = 0.0,
+        delay: object = 0.0,
         velocity_cutoff: float | None = None,
         names: Sequence[str] | None = None,
     ) -> LinearLaw:
         """A static law ``U = Kx x + Kv v + Kf f`` from full ``n x n`` gain matrices.
 
         The matrices are split into one term per (destination, source) robot pair with a nonzero
-        block; a robot's own block is local (no delay), every other block reaches it after ``delay``.
+        block; a robot's own block is local (no delay), every other block reaches it after its
+        channel's delay.
 
         Parameters
         ----------
@@ -265,13 +266,14 @@ class LinearLaw:
         kx, kv, kf
             ``n x n`` gain matrices (``None`` = zero).
         delay
-            Communication delay (s) of every inter-robot block.
+            Communication delay (s) of every inter-robot block, or an ``R x R`` matrix of per-channel
+            delays (``[r][q]``: from robot ``q`` to robot ``r``; see :func:`controllers.gains.as_delays`).
         velocity_cutoff, names
             See :class:`LinearLaw`.
         """
         ports = tuple(int(m) for m in ports)
         n = sum(ports)
-        delay = as_delay(delay, "delay")
+        delays = as_delays(delay, "delay", len(ports))
         mats = [
             np.zeros((n, n)) if k is None else _finite(k, name, 2)
             for k, name in ((kx, "Kx"), (kv, "Kv"), (kf, "Kf"))
@@ -289,7 +291,7 @@ class LinearLaw:
                 if not any(np.any(b) for b in blocks):
                     continue
                 label = f"{names[r]} <- {names[q]}" if names is not None else f"{r} <- {q}"
-                terms.append(Term.static((r,), (q,), *blocks, delay=0.0 if r == q else delay, name=label))
+                terms.append(Term.static((r,), (q,), *blocks, delay=float(delays[r, q]), name=label))
         return cls(ports, tuple(terms), velocity_cutoff, None if names is None else tuple(names))
 
     # ------------------------------------------------------------------ structure

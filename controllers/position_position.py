@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.errors import GainError
-from controllers.gains import as_delay, as_matrix
+from controllers.gains import as_delays, as_matrix
 from controllers.linear import LinearLaw
 
 __all__ = ["position_position", "position_position_named", "ROBOTS", "PORTS", "TABLE1", "GAIN_NAMES"]
@@ -61,7 +61,7 @@ def position_position(
     Kp_4: object,
     Kv_4: object,
     *,
-    delay: float = 0.0,
+    delay: object = 0.0,
     velocity_cutoff: float | None = None,
 ) -> LinearLaw:
     """Position-position law of eq. (15) from ``3 x 3`` PD gain matrices.
@@ -78,7 +78,8 @@ def position_position(
     Kp_4, Kv_4
         Masters' gains on the slave's motion (``C_4``).
     delay
-        Communication delay (s) of every signal between robots.
+        Communication delay (s) of every signal between robots, or a 3 x 3 matrix of per-channel
+        delays ([r][q]: from robot q to robot r; robots master1, master2, slave).
     velocity_cutoff
         Velocity filter cutoff (rad/s) or ``None``.
 
@@ -94,14 +95,14 @@ def position_position(
             ("Kp_1", Kp_1), ("Kv_1", Kv_1), ("Kp_4", Kp_4), ("Kv_4", Kv_4),
         )
     }  # fmt: skip
-    delay = as_delay(delay, "delay")
+    delay = as_delays(delay, "delay", 3)
     kx = np.block([[-g["Kp_m"], g["Kp_4"]], [g["Kp_1"], -g["Kp_s"]]])
     kv = np.block([[-g["Kv_m"], g["Kv_4"]], [g["Kv_1"], -g["Kv_s"]]])
     return LinearLaw.from_gains(PORTS, kx, kv, delay=delay, velocity_cutoff=velocity_cutoff, names=ROBOTS)
 
 
 def position_position_named(
-    *, delay: float = 0.0, velocity_cutoff: float | None = None, **gains: float
+    *, delay: object = 0.0, velocity_cutoff: float | None = None, **gains: float
 ) -> LinearLaw:
     """Position-position law from the paper's named scalars (eq. (16), ERRATA reading).
 

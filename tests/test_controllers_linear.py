@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from analysis.network import NPort, RationalMatrix
 from controllers.closed_loop import close_loop
+from controllers.errors import GainError
 from controllers.linear import LinearLaw, Term
 
 S = 1j * np.array([0.3, 1.0, 4.0, 25.0, 300.0])
@@ -190,3 +192,23 @@ def test_force_channel_closes_with_inverse() -> None:
 def test_dynamic_force_input_counts_as_force_channel() -> None:
     term = Term.state_space((0,), (0,), [[-1.0]], [[0.0, 0.0, 1.0]], [[1.0]], [[0.0, 0.0, 0.0]])
     assert LinearLaw((1,), (term,)).has_force_channel
+
+
+def test_per_channel_delays_put_each_channel_behind_its_own_exp_minus_s_t() -> None:
+    """A 3x3 delay matrix: block (r, q) of C(s) is the undelayed block times exp(-s T[r][q]), by hand."""
+    from controllers.four_channel import peb
+
+    t = [[0.0, 0.01, 0.02], [0.03, 0.0, 0.04], [0.05, 0.06, 0.0]]
+    s = 1j * np.array([0.7, 3.0, 20.0])
+    c0, _ = peb((5.0, 7.0, 9.0), (10.0, 11.0, 12.0), 0.3).transfer(s)
+    c, _ = peb((5.0, 7.0, 9.0), (10.0, 11.0, 12.0), 0.3, delay=t).transfer(s)
+    np.testing.assert_allclose(c, c0 * np.exp(-s[:, None, None] * np.asarray(t)[None]), rtol=1e-13)
+    scalar, _ = peb((5.0, 7.0, 9.0), (10.0, 11.0, 12.0), 0.3, delay=0.02).transfer(s)
+    equal, _ = peb(
+        (5.0, 7.0, 9.0), (10.0, 11.0, 12.0), 0.3, delay=np.full((3, 3), 0.02) * (1 - np.eye(3))
+    ).transfer(s)
+    np.testing.assert_allclose(scalar, equal, rtol=0)
+    with pytest.raises(GainError, match="zero diagonal"):
+        peb((5.0, 7.0, 9.0), (10.0, 11.0, 12.0), 0.3, delay=np.eye(3) * 0.01)
+    with pytest.raises(GainError, match="3x3"):
+        peb((5.0, 7.0, 9.0), (10.0, 11.0, 12.0), 0.3, delay=[0.1, 0.2])
