@@ -65,6 +65,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis.ports import ModelError, parse_port
 from teleop.errors import UserError
 from teleop.inputs import Input, input_from_spec
 from teleop.inputs import implied_dof as input_dof
@@ -323,7 +324,8 @@ def model_ports(path: Path, key: str = "model") -> tuple[dict[str, int], set[str
     """The ports an MJCF file declares (name -> DOF count) and its joint names.
 
     Ports are ``<custom><text name="port:NAME" data="joint J1 J2 ..."/>`` (one DOF per joint) or
-    ``data="site S x y z"`` (one DOF per axis named; three when none is).
+    ``data="site S x y z"`` (one DOF per axis named; three when none is), parsed by
+    :func:`analysis.ports.parse_port`; the file is read as XML (following ``<include>``), not compiled.
     """
     ports: dict[str, int] = {}
     joints: set[str] = set()
@@ -336,18 +338,11 @@ def model_ports(path: Path, key: str = "model") -> tuple[dict[str, int], set[str
                 name = text.get("name", "")
                 if not name.startswith("port:"):
                     continue
-                tokens = text.get("data", "").split()
-                if tokens and tokens[0] == "joint":
-                    dof = len([t for t in tokens[1:] if t != "joint"])
-                elif tokens and tokens[0] == "site":
-                    dof = len(tokens[2:]) or 3
-                else:
-                    raise SchemaError(
-                        key, f"port {name[5:]!r} in {path}: data must start with 'joint' or 'site'"
-                    )
-                if dof < 1:
-                    raise SchemaError(key, f"port {name[5:]!r} in {path} names no joint")
-                ports[name[5:]] = dof
+                try:
+                    port = parse_port(name[5:], text.get("data", ""))
+                except ModelError as exc:
+                    raise SchemaError(key, f"{exc} (in {path})") from None
+                ports[port.name] = port.size
     return ports, joints
 
 
