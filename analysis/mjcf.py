@@ -15,7 +15,8 @@ joint's displacement from its reference). Everything that referred to a removed 
 * ``connect`` / ``weld`` equalities between two bodies that are now rigidly joined (same weld group,
   so their constraint Jacobian vanishes) are deleted;
 * actuators on a removed joint, sensors on a removed joint or actuator, port declarations naming a
-  removed joint, and the matching keyframe entries (``qpos``, ``qvel``, ``ctrl``, ``act``) are removed.
+  removed joint (and, on request, every port not listed to keep), and the matching keyframe entries
+  (``qpos``, ``qvel``, ``ctrl``, ``act``) are removed.
 
 Within one body, the locked joints must precede the free ones (MuJoCo composes a body's joints in order).
 """
@@ -195,7 +196,11 @@ def _nv(model: mujoco.MjModel, j: int) -> int:
 
 
 def lock_joints(
-    spec: mujoco.MjSpec, model: mujoco.MjModel, qpos: np.ndarray, joints: Sequence[str]
+    spec: mujoco.MjSpec,
+    model: mujoco.MjModel,
+    qpos: np.ndarray,
+    joints: Sequence[str],
+    keep_ports: Sequence[str] | None = None,
 ) -> Locked:
     """Remove ``joints`` from a copy of ``spec``, welding their bodies at the values in ``qpos``.
 
@@ -209,6 +214,8 @@ def lock_joints(
         Operating configuration of ``model`` (``nq``); the locked joints are welded at these values.
     joints
         Names of the joints to lock.
+    keep_ports
+        Ports to keep (the others are dropped); ``None`` keeps every port the locking leaves intact.
 
     Returns
     -------
@@ -219,7 +226,7 @@ def lock_joints(
     ModelError
         Unknown joint; locked joints after free ones in a body; an unnamed fixed tendon on a locked
         joint; a length-dependent actuator on a re-based tendon; a tendon equality that would need a
-        polynomial inverted.
+        polynomial inverted; a port to keep that is unknown or names a locked joint.
     """
     spec = spec.copy()
     for j in joints:
@@ -270,11 +277,7 @@ def lock_joints(
             spec.delete(s)
     for j in locked:
         spec.delete(spec.joint(j))
-    for text in list(spec.texts):
-        if text.name.startswith("port:"):
-            port = parse_port(text.name[5:], text.data)
-            if port.kind == "joint" and set(port.targets) & set(locked):
-                spec.delete(text)
+    _drop_ports(spec, locked, keep_ports)
 
     keep_q = np.ones(model.nq, dtype=bool)
     keep_v = np.ones(model.nv, dtype=bool)
@@ -318,6 +321,20 @@ def lock_joints(
         ctrl=kc,
         act=ka,
     )
+
+
+def _drop_ports(spec: mujoco.MjSpec, locked: Sequence[str], keep: Sequence[str] | None) -> None:
+    """Delete the ports that name a locked joint and, when ``keep`` is given, those not in it."""
+    declared = {t.name[len("port:") :]: t for t in spec.texts if t.name.startswith("port:")}
+    if keep is not None and not set(keep) <= set(declared):
+        raise ModelError(f"unknown ports to keep: {sorted(set(keep) - set(declared))}")
+    for name, text in declared.items():
+        port = parse_port(name, text.data)
+        broken = port.kind == "joint" and bool(set(port.targets) & set(locked))
+        if broken and keep is not None and name in keep:
+            raise ModelError(f"cannot lock: port {name!r} names a locked joint")
+        if broken or (keep is not None and name not in keep):
+            spec.delete(text)
 
 
 def _eq_body(model: mujoco.MjModel, i: int, which: int) -> int:

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from analysis.ports import ModelError, parse_port
+from analysis import mjcf
+from analysis.ports import ModelError
 
 __all__ = [
     "Variant",
@@ -37,8 +38,6 @@ __all__ = [
 ]
 
 _ONE_DOF = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-_JOINT_TRN = (mujoco.mjtTrn.mjTRN_JOINT, mujoco.mjtTrn.mjTRN_JOINTINPARENT)
-_TENDON_ATTRS_SKIPPED = ("id", "signature", "path", "compiler", "default")
 
 
 @dataclass(frozen=True)
@@ -94,113 +93,21 @@ def variants(spec: mujoco.MjSpec) -> dict[str, Variant]:
     return out
 
 
-def _rigid_root(body: mujoco.MjsBody, removed: set[str]) -> str:
-    """Name of the nearest ancestor-or-self of ``body`` that keeps a joint (``"world"`` if none)."""
-    while body.name != "world" and all(j.name in removed for j in body.joints):
-        body = body.parent
-    return body.name
-
-
-def _equality_body(spec: mujoco.MjSpec, eq: mujoco.MjsEquality, name: str) -> mujoco.MjsBody:
-    """Body on one side of a connect or weld equality (named body or site; empty name: the world)."""
-    if not name:
-        return spec.worldbody
-    if eq.objtype == mujoco.mjtObj.mjOBJ_SITE:
-        return spec.site(name).parent
-    return spec.body(name)
-
-
-def _rebuild_tendon(spec: mujoco.MjSpec, tendon: mujoco.MjsTendon, removed: set[str]) -> bool:
-    """Replace a fixed tendon by a copy without the removed joints' terms; ``False`` if none is left."""
-    kept = [(w.target.name, w.coef) for w in tendon.path if w.target.name not in removed]
-    attrs = {
-        a: getattr(tendon, a)
-        for a in dir(tendon)
-        if not a.startswith("_") and a not in _TENDON_ATTRS_SKIPPED and not callable(getattr(tendon, a))
-    }
-    spec.delete(tendon)
-    if not kept:
-        return False
-    new = spec.add_tendon()
-    for attr, value in attrs.items():
-        setattr(new, attr, value)
-    for joint, coef in kept:
-        new.wrap_joint(joint, coef)
-    return True
-
-
-def _fix_equalities(spec: mujoco.MjSpec, removed: set[str], emptied: set[str]) -> None:
-    """Delete or reduce the equalities that removing ``removed`` (and emptying ``emptied``) breaks."""
-    gone = {mujoco.mjtEq.mjEQ_JOINT: removed, mujoco.mjtEq.mjEQ_TENDON: emptied}
-    for eq in list(spec.equalities):
-        if eq.type in gone:
-            first, second = eq.name1 in gone[eq.type], eq.name2 in gone[eq.type]
-            if first and eq.name2 and not second:
-                raise ModelError(f"equality {eq.name!r}: locking {eq.name1!r} would constrain {eq.name2!r}")
-            if first:
-                spec.delete(eq)
-            elif second:  # name1 = polynomial(name2 at its reference) = the constant term
-                coef = np.array(eq.data)
-                coef[1:5] = 0.0
-                eq.name2, eq.data = "", coef
-        elif eq.type in (mujoco.mjtEq.mjEQ_CONNECT, mujoco.mjtEq.mjEQ_WELD):
-            roots = {_rigid_root(_equality_body(spec, eq, n), removed) for n in (eq.name1, eq.name2)}
-            if len(roots) == 1:
-                spec.delete(eq)
-
-
-def _trim_keys(spec: mujoco.MjSpec, original: mujoco.MjModel, removed: set[str], dead: list[int]) -> None:
-    """Drop the removed joints' and actuators' entries from every keyframe."""
-    jids = [original.joint(n).id for n in removed]
-    qpos = [original.jnt_qposadr[j] for j in jids]
-    qvel = [original.jnt_dofadr[j] for j in jids]
-    ctrl = [original.actuator_ctrladr[i] + k for i in dead for k in range(original.actuator_ctrlnum[i])]
-    act = [
-        original.actuator_actadr[i] + k
-        for i in dead
-        if original.actuator_actadr[i] >= 0
-        for k in range(original.actuator_actnum[i])
-    ]
-    for key in spec.keys:
-        for field, idx in (("qpos", qpos), ("qvel", qvel), ("ctrl", ctrl), ("act", act)):
-            values = np.array(list(getattr(key, field)))
-            if values.size:
-                setattr(key, field, np.delete(values, idx).tolist())
-
-
-def _fix_ports(spec: mujoco.MjSpec, removed: set[str], keep: Sequence[str] | None) -> None:
-    """Drop ports that name a removed joint or are not kept, and every variant declaration."""
-    declared = {t.name[len("port:") :]: t for t in spec.texts if t.name.startswith("port:")}
-    if keep is not None and not set(keep) <= set(declared):
-        raise ModelError(f"unknown ports to keep: {sorted(set(keep) - set(declared))}")
-    for name, text in declared.items():
-        port = parse_port(name, text.data)
-        broken = port.kind == "joint" and bool(set(port.targets) & removed)
-        if broken and keep is not None and name in keep:
-            raise ModelError(f"port {name!r} names a locked joint")
-        if broken or (keep is not None and name not in keep):
-            spec.delete(text)
-    for text in [t for t in spec.texts if t.name.startswith("variant:")]:
-        spec.delete(text)
-
-
 def lock_joints(
     spec: mujoco.MjSpec, joints: Sequence[str], keep_ports: Sequence[str] | None = None
 ) -> mujoco.MjSpec:
     """A copy of ``spec`` with ``joints`` removed, each child body welded at the reference pose ``qpos0``.
 
-    Removal also deletes what the joints carried and what they break: actuators and sensors on them;
-    their terms in fixed tendons (a tendon left empty goes, with its actuators, sensors and
-    equalities); joint and tendon equalities on them (one whose second side goes keeps its first side
-    fixed at the constant term); connect and weld equalities whose two sides end up on one rigid body;
-    their keyframe entries; ports naming them; and every variant declaration.
+    The removal is :func:`analysis.mjcf.lock_joints` at ``qpos0`` (joints coupled to removed ones by
+    joint equalities go too; what the removed joints carry or break is deleted or re-based, see there);
+    every variant declaration is dropped as well.
 
     Parameters
     ----------
     spec
         The model definition (left unchanged).
     joints
-        Names of the hinge or slide joints to remove.
+        Names of the joints to remove.
     keep_ports
         Ports to keep (the others are dropped); ``None`` keeps every port the removal leaves intact.
 
@@ -212,46 +119,13 @@ def lock_joints(
     Raises
     ------
     ModelError
-        When a joint is missing or not a hinge or slide, a port to keep is unknown or names a removed
-        joint, or an equality would constrain a remaining joint or tendon through a removed one.
+        When :func:`analysis.mjcf.lock_joints` refuses (unknown joint, a port to keep that is unknown or
+        names a removed joint, ...).
     """
-    out = spec.copy()
-    original = spec.copy().compile()
-    removed = set(joints)
-    for name in removed:
-        jid = mujoco.mj_name2id(original, mujoco.mjtObj.mjOBJ_JOINT, name)
-        if jid < 0 or original.jnt_type[jid] not in _ONE_DOF:
-            raise ModelError(f"cannot lock {name!r}: not a hinge or slide joint of the model")
-
-    emptied = set()
-    for tendon in list(out.tendons):
-        name = tendon.name
-        if any(w.target.name in removed for w in tendon.path) and not _rebuild_tendon(out, tendon, removed):
-            emptied.add(name)
-    _fix_equalities(out, removed, emptied)
-
-    actuators = list(out.actuators)
-    dead = [
-        i
-        for i, act in enumerate(actuators)
-        if (act.trntype in _JOINT_TRN and act.target in removed)
-        or (act.trntype == mujoco.mjtTrn.mjTRN_TENDON and act.target in emptied)
-    ]
-    gone = {
-        mujoco.mjtObj.mjOBJ_JOINT: removed,
-        mujoco.mjtObj.mjOBJ_TENDON: emptied,
-        mujoco.mjtObj.mjOBJ_ACTUATOR: {actuators[i].name for i in dead} - {""},
-    }
-    for i in dead:
-        out.delete(actuators[i])
-    for sensor in list(out.sensors):
-        if sensor.objname in gone.get(sensor.objtype, ()):
-            out.delete(sensor)
-    _trim_keys(out, original, removed, dead)
-
-    for name in removed:
-        out.delete(out.joint(name))
-    _fix_ports(out, removed, keep_ports)
+    model = mjcf.compile_spec(spec.copy())
+    out = mjcf.lock_joints(spec, model, model.qpos0, joints, keep_ports).spec
+    for text in [t for t in out.texts if t.name.startswith("variant:")]:
+        out.delete(text)
     return out
 
 

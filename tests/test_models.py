@@ -116,22 +116,27 @@ def test_lock_removes_what_the_joints_carry() -> None:
     assert len(spec.joints) == 4  # the input is left alone
 
 
-def test_lock_second_side_of_a_joint_equality_fixes_the_first() -> None:
-    """j3 - j3_0 = 0.05 + 0.5 (j2 - j2_0): with j2 locked at 0, j3 is held at 0.05."""
+def test_lock_follows_joint_equalities() -> None:
+    """e32 couples j3 to j2: removing either one removes both (welded at qpos0), and e32 goes with them."""
     spec = chain()
     for name in ("c12", "w2world"):
         spec.delete(spec.equality(name))
-    model = lock_joints(spec, ["j2"]).compile()
-    data = mujoco.MjData(model)
-    assert assemble(model, data, {"j1": 0.3, "j4": -0.2}) < 1e-13
-    assert data.joint("j3").qpos[0] == pytest.approx(0.05, abs=1e-13)
-    assert data.joint("j1").qpos[0] == 0.3 and data.joint("j4").qpos[0] == -0.2
+    for lock in (["j2"], ["j3"]):
+        model = lock_joints(spec, lock).compile()
+        assert names(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt) == ["j1", "j4"]
+        assert model.neq == 0
+        np.testing.assert_allclose(model.body("b3").pos, [0.2, 0.0, 0.0], atol=1e-15)
+        data = mujoco.MjData(model)
+        assert assemble(model, data, {"j1": 0.3, "j4": -0.2}) == 0.0
+        assert data.qpos.tolist() == [0.3, -0.2]
 
 
 def test_lock_refusals() -> None:
-    with pytest.raises(ModelError, match="would constrain"):
-        lock_joints(chain(), ["j3"])  # j3 = poly(j2) with j3 gone would pin j2 to a root
-    with pytest.raises(ModelError, match="not a hinge or slide"):
+    unnamed = chain()
+    unnamed.tendon("t12").name = ""
+    with pytest.raises(ModelError, match="unnamed fixed tendon"):
+        lock_joints(unnamed, ["j2"])  # its springlength could not be re-based by name
+    with pytest.raises(ModelError, match="no joint of that name"):
         lock_joints(chain(), ["nope"])
     with pytest.raises(ModelError, match="names a locked joint"):
         lock_joints(chain(), ["j2", "j3"], keep_ports=["p12"])
