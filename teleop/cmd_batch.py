@@ -35,6 +35,7 @@ from teleop.batch import (
     worst_samples,
 )
 from teleop.errors import UserError
+from teleop.progress import ProgressBar
 from teleop.scenario import load_scenario
 
 __all__ = ["register", "run", "ChunkFailure", "run_sweep"]
@@ -86,27 +87,13 @@ class ChunkFailure(RuntimeError):
         self.failed, self.retried = failed, retried
 
 
-class _Bar:
+class _Bar(ProgressBar):
     def __init__(self, stream: TextIO, enabled: bool, total: int, width: int = 30) -> None:
-        self.stream, self.enabled, self.total, self.width = stream, enabled, total, width
-        self.start, self.shown = time.perf_counter(), False
+        super().__init__(stream, enabled, width)
+        self.total = total
 
     def __call__(self, done: int) -> None:
-        if not self.enabled:
-            return
-        frac = done / self.total if self.total else 1.0
-        fill = int(round(frac * self.width))
-        wall = time.perf_counter() - self.start
-        self.stream.write(
-            f"\r[{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total} samples  {wall:.1f} s"
-        )
-        self.stream.flush()
-        self.shown = True
-
-    def close(self) -> None:
-        if self.shown:
-            self.stream.write("\n")
-            self.stream.flush()
+        self.draw(done, self.total, f"{done}/{self.total} samples  {self.wall:.1f} s")
 
 
 def run_sweep(

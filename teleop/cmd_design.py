@@ -26,6 +26,7 @@ from controllers.errors import GainError
 from controllers.linear import LinearLaw
 from controllers.registry import build_law
 from teleop.errors import UserError
+from teleop.progress import ProgressBar
 from teleop.scenario import Scenario, apply_overrides, load_scenario, validate
 from teleop.system import build_system
 
@@ -100,18 +101,12 @@ def sweep_laws(scn: Scenario, axes: Sequence[Axis], sizes: Sequence[int]) -> lis
 
 
 def _progress(label: str) -> Any:
-    start = time.perf_counter()
+    bar = ProgressBar(sys.stderr, label=label)
 
     def show(done: int, total: int) -> None:
-        frac = done / max(total, 1)
-        bar = "#" * int(30 * frac)
-        print(
-            f"\r{label} [{bar:<30}] {100 * frac:5.1f}% {time.perf_counter() - start:6.1f} s",
-            end="",
-            file=sys.stderr,
-        )
+        bar.draw(done, total, f"{100 * done / max(total, 1):5.1f}% {bar.wall:6.1f} s")
         if done >= total:
-            print(file=sys.stderr)
+            bar.close()
 
     return show
 

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 from typing import Any, TextIO
 
 from teleop.errors import UserError
+from teleop.progress import ProgressBar
 from teleop.scenario import load_scenario
 from teleop.system import System, build_system
 
@@ -49,35 +49,24 @@ def evaluate(system: System) -> Any:
     return evaluate_gate(system)
 
 
-class Progress:
-    """A one-line progress bar on ``stream``, shown once a run has taken a few seconds of wall time."""
+class Progress(ProgressBar):
+    """The run's progress bar, shown once a run has taken a few seconds of wall time."""
 
     def __init__(self, stream: TextIO, dt: float, enabled: bool, width: int = 30) -> None:
-        self.stream, self.dt, self.enabled, self.width = stream, dt, enabled, width
-        self.start = time.perf_counter()
-        self.shown = False
+        super().__init__(stream, enabled, width)
+        self.dt = dt
 
     def __call__(self, done: int, total: int) -> None:
-        if not self.enabled:
+        if not self.enabled or (self.wall < _PROGRESS_AFTER and not self.shown):
             return
-        wall = time.perf_counter() - self.start
-        if wall < _PROGRESS_AFTER and not self.shown:
-            return
+        wall = self.wall
         frac = done / total if total else 1.0
-        fill = int(round(frac * self.width))
         rtf = done * self.dt / wall if wall > 0 else 0.0
-        self.stream.write(
-            f"\r[{'#' * fill}{'.' * (self.width - fill)}] {100 * frac:5.1f}%  "
-            f"t = {done * self.dt:.3f} / {total * self.dt:.3f} s  ({rtf:.3g}x real time)"
+        self.draw(
+            done,
+            total,
+            f"{100 * frac:5.1f}%  t = {done * self.dt:.3f} / {total * self.dt:.3f} s  ({rtf:.3g}x real time)",
         )
-        self.stream.flush()
-        self.shown = True
-
-    def close(self) -> None:
-        """End the bar's line (if it was shown)."""
-        if self.shown:
-            self.stream.write("\n")
-            self.stream.flush()
 
 
 def _check_output(path: Path | None, what: str) -> None:
