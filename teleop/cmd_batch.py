@@ -37,6 +37,7 @@ from teleop.batch import (
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
 from teleop.scenario import load_scenario
+from teleop.summary import format_value as _g
 
 __all__ = ["register", "run", "ChunkFailure", "run_sweep"]
 
@@ -217,10 +218,6 @@ def _client(args: argparse.Namespace) -> tuple[Any, Any]:
         n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40
     )
     return Client(cluster), cluster
-
-
-def _g(x: Any, fmt: str = ".4g") -> str:
-    return "-" if x is None else format(x, fmt)
 
 
 def format_report(report: dict[str, Any]) -> str:

@@ -132,7 +132,8 @@ def summarize(result: SimResult, law: LinearLaw, gate: Any = None) -> dict[str, 
     return jsonable(out)
 
 
-def _g(x: Any, fmt: str = ".4g") -> str:
+def format_value(x: Any, fmt: str = ".4g") -> str:
+    """``x`` formatted with ``fmt``, or ``-`` when it is missing."""
     return "-" if x is None else format(x, fmt)
 
 
@@ -142,7 +143,7 @@ def format_summary(s: dict[str, Any]) -> str:
     lines = [
         f"scenario  {s['scenario']}: {s['status']}, {s['steps']} of {s['n_steps']} steps "
         f"({s['simulated_time']:.6g} s simulated in {s['wall_time']:.3g} s, "
-        f"{_g(rtf, '.3g') if isinstance(rtf, float) else rtf}x real time)",
+        f"{format_value(rtf, '.3g') if isinstance(rtf, float) else rtf}x real time)",
     ]
     if s["message"]:
         lines.append(f"          {s['message']}")
@@ -153,11 +154,13 @@ def format_summary(s: dict[str, Any]) -> str:
     lines.append(f"{'port':<12}" + "".join(f"{h:>{10 if h == 't(E min)' else 12}}" for h in head))
     for name, p in s["ports"].items():
         lines.append(
-            f"{name:<12}{_g(p['energy_final']):>12}{_g(p['energy_min']):>12}{_g(p['t_energy_min']):>10}"
-            f"{_g(p['peak_force']):>12}{_g(p['peak_control']):>12}{_g(p.get('max_position_error')):>12}"
+            f"{name:<12}{format_value(p['energy_final']):>12}{format_value(p['energy_min']):>12}{format_value(p['t_energy_min']):>10}"
+            f"{format_value(p['peak_force']):>12}{format_value(p['peak_control']):>12}{format_value(p.get('max_position_error')):>12}"
         )
     e = s["energy"]
-    lines.append(f"{'total':<12}{_g(e['final']):>12}{_g(e['min']):>12}{_g(e['t_min']):>10}")
+    lines.append(
+        f"{'total':<12}{format_value(e['final']):>12}{format_value(e['min']):>12}{format_value(e['t_min']):>10}"
+    )
     return "\n".join(lines)
 
 

@@ -8,29 +8,17 @@ by construction, and the textbook delay-independent / delay-dependent stability 
 
 from __future__ import annotations
 
-import itertools
-
 import control
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from polyref import polynomial_det
 
 from analysis import closedloop as cl
 from analysis.network import NetworkError, NPort
 
-
-def _pdet(mat: list[list[np.ndarray]]) -> np.ndarray:
-    """Determinant of a polynomial matrix (coefficients highest first) by permutation expansion."""
-    n = len(mat)
-    total = np.zeros(1)
-    for perm in itertools.permutations(range(n)):
-        sign = round(np.linalg.det(np.eye(n)[list(perm)]))
-        term = np.ones(1)
-        for i in range(n):
-            term = np.polymul(term, mat[i][perm[i]])
-        total = np.polyadd(total, sign * term)
-    return total
+_pdet = polynomial_det
 
 
 def _match(a: np.ndarray, b: np.ndarray, rtol: float = 1e-6) -> bool:

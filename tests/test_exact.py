@@ -9,7 +9,6 @@ hand-derived boundaries.
 
 from __future__ import annotations
 
-import itertools
 import json
 
 import control
@@ -17,23 +16,14 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from polyref import polynomial_det
 
 from analysis.exact import absolute_stability
 from analysis.frequency import frequency_grid
 from analysis.network import NetworkError, NPort, RationalMatrix
 
-
 # ---------------------------------------------------------------------------- independent helpers
-def _pdet(mat: list[list[np.ndarray]]) -> np.ndarray:
-    n = len(mat)
-    total = np.zeros(1)
-    for perm in itertools.permutations(range(n)):
-        sign = round(np.linalg.det(np.eye(n)[list(perm)]))
-        term = np.ones(1)
-        for i in range(n):
-            term = np.polymul(term, mat[i][perm[i]])
-        total = np.polyadd(total, sign * term)
-    return total
+_pdet = polynomial_det
 
 
 def _eval_entries(entries: list[list[dict]], s: np.ndarray) -> np.ndarray:
