@@ -43,7 +43,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from analysis import closedloop as cl
+from analysis import descriptor as cl
 from analysis import immittance as imm
 from analysis import mu as mumod
 from analysis import witness as wit

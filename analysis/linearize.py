@@ -47,7 +47,7 @@ Port impedance
     independent DOFs (``Jz`` square and invertible) and no activation state couples to the motion,
     ``Z = Jz^-T (M s + B + K/s) Jz^-1`` (form ``"rigid"``: entries ``M_ij s + B_ij + K_ij / s``).
     Otherwise (form ``"statespace"``) the admittance ``V = Jz zd`` driven by ``F`` through
-    ``[z, zd, act]`` is inverted exactly (:mod:`analysis.realization`) into rational entries.
+    ``[z, zd, act]`` is inverted exactly (:mod:`analysis.minreal`) into rational entries.
     Ports that see dependent motions (``Jz`` without full row rank) have no impedance: refused.
 """
 
@@ -61,10 +61,10 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
+from analysis.minreal import invert_admittance, rational_matrix
 from analysis.mjcf import compile_spec, load_spec, lock_joints
 from analysis.network import NPort, RationalMatrix, StateSpaceMatrix
 from analysis.ports import ModelError, Port, model_ports, ports_jacobian, resolve_ports
-from analysis.realization import invert_admittance, rational_matrix
 
 __all__ = ["ROUTES", "OperatingPoint", "Linearization", "operating_point", "linearize"]
 

@@ -24,6 +24,7 @@ from typing import Literal
 import numpy as np
 
 from analysis import immittance as imm
+from analysis.errors import UserError
 
 Form = Literal["impedance", "admittance", "hybrid", "scattering"]
 FORMS: tuple[str, ...] = ("impedance", "admittance", "hybrid", "scattering")
@@ -31,7 +32,7 @@ FORMS: tuple[str, ...] = ("impedance", "admittance", "hybrid", "scattering")
 __all__ = ["Form", "FORMS", "NetworkError", "RationalMatrix", "StateSpaceMatrix", "NPort", "block_diagonal"]
 
 
-class NetworkError(ValueError):
+class NetworkError(UserError):
     """Malformed network description (shape, block sizes, coefficients, form)."""
 
 

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from analysis import closedloop as cl
+from analysis import descriptor as cl
 from analysis.immittance import dof_indices
 from analysis.mu import block_index, scaled
 from analysis.network import NetworkError, NPort, RationalMatrix

@@ -1,6 +1,6 @@
 """The sampled control law run in the fixed-rate loop, and its exact discrete transfer matrix.
 
-Built once from a :class:`controllers.realization.Realization`: the states are discretized exactly for
+Built once from a :class:`controllers.law_realization.Realization`: the states are discretized exactly for
 inputs held over one sample (zero-order hold, ``scipy.signal.cont2discrete``), and each delay group
 ``T_g = N_g dt`` becomes a ring buffer of ``N_g`` output samples. At sample ``k``
 
@@ -19,7 +19,7 @@ import numpy as np
 from scipy.signal import cont2discrete
 
 from controllers.errors import GainError
-from controllers.realization import Realization
+from controllers.law_realization import Realization
 
 __all__ = ["DiscreteLaw", "DELAY_TOLERANCE"]
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from teleop.errors import UserError
+from analysis.errors import UserError
 
 __all__ = ["GainError"]
 

@@ -27,7 +27,7 @@ import numpy as np
 from controllers.discrete import DiscreteLaw
 from controllers.errors import GainError
 from controllers.gains import as_cutoff, as_delay, as_delays
-from controllers.realization import Realization
+from controllers.law_realization import Realization
 
 __all__ = ["Term", "LinearLaw", "split_channels"]
 

@@ -47,12 +47,12 @@ import numpy as np
 
 from analysis.exact import ExactResult, absolute_stability
 from analysis.frequency import frequency_grid
+from controllers.tracking import desired_position_map
 from teleop.energy import accumulate, measured_force, step_work
 from teleop.errors import UserError
 from teleop.gate import decide, sampled_check
 from teleop.scenario import Scenario, load_scenario
 from teleop.sim import CHECK_EVERY, Simulation
-from teleop.summary import desired_position_map
 from teleop.system import System, build_system
 
 __all__ = [
@@ -496,7 +496,7 @@ def simulate_variants(
     """Load, build and simulate the variants ``scenario --set overrides[i]`` in one batch.
 
     Returns one summary dict per sample (:meth:`BatchSimulation.run`). Self-contained and picklable
-    by name, so that a Dask worker can run a chunk of a sweep (:mod:`teleop.cmd_batch`).
+    by name, so that a Dask worker can run a chunk of a sweep (:mod:`teleop.cli.batch`).
     """
     systems = [build_system(load_scenario(scenario, list(o))) for o in overrides]
     return BatchSimulation(systems, nthread).run(progress)

@@ -1,9 +1,7 @@
-"""Errors that the command line reports as one line with exit status 2."""
+"""Errors that the command line reports as one line with exit status 2 (defined in :mod:`analysis.errors`)."""
 
 from __future__ import annotations
 
-__all__ = ["UserError"]
+from analysis.errors import TeleopError, UserError
 
-
-class UserError(ValueError):
-    """Bad input from the user (file, option, value): reported in one line, exit status 2."""
+__all__ = ["TeleopError", "UserError"]

@@ -1,17 +1,6 @@
 """The summary of a run: energies, peak forces, tracking errors, the gate, timing; JSON and a table.
 
-Tracking error between coupled ports. A port ``i`` is coupled when the law's static position gain
-from the other ports to its force is nonzero. With ``H`` the law's position channel at ``s = 0``
-(``U = H x + ...``; for the papers' PD laws ``H`` holds the position gains), the position the law
-drives port ``i`` to, given where the others are, is
-
-``x_d,i = -H_ii^-1 sum_{j != i} H_ij x_j``
-
-(the masters' weighted mean for a PEB slave: ``alpha x_h1 + (1 - alpha) x_h2``; the slave for
-position-position masters). The error is ``|x_i - x_d,i|`` (Euclidean over the port's DOFs); the
-summary reports its maximum over the run and when it occurred. Ports without a coupling or with a
-singular ``H_ii`` have none, and so do laws whose internal states are free at ``s = 0`` (a
-virtual object not tied to ground): ``H`` does not exist.
+Tracking errors follow :func:`controllers.tracking.desired_position_map`.
 
 Files are written completely or not at all: to a temporary name in the same directory, then
 renamed (:func:`write_json`).
@@ -28,38 +17,10 @@ import numpy as np
 
 from analysis.results import jsonable
 from controllers.linear import LinearLaw
+from controllers.tracking import desired_position_map
 from teleop.sim import SimResult
 
-__all__ = ["desired_position_map", "summarize", "format_summary", "write_json", "atomic_path"]
-
-
-def desired_position_map(law: LinearLaw, sizes: tuple[int, ...]) -> dict[int, np.ndarray]:
-    """For each coupled port ``i``, the ``(m_i, n)`` matrix ``D_i`` with ``x_i - x_d,i = D_i x``.
-
-    See the module docstring; the law's position channel is evaluated at ``s = 0``.
-    """
-    n = int(sum(sizes))
-    try:
-        with np.errstate(all="ignore"):
-            h = law.channel_transfer(np.zeros(1))[0, :, :n]
-    except np.linalg.LinAlgError:  # internal states free at s = 0: no static position coupling
-        return {}
-    if not np.all(np.isfinite(h)):
-        return {}
-    h = h.real
-    off = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-    out: dict[int, np.ndarray] = {}
-    for i in range(len(sizes)):
-        rows = slice(off[i], off[i + 1])
-        own = h[rows, rows]
-        others = h[rows].copy()
-        others[:, rows] = 0.0
-        if not np.any(others) or np.linalg.matrix_rank(own) < own.shape[0]:
-            continue
-        d = np.linalg.solve(own, others)
-        d[:, rows] += np.eye(sizes[i])
-        out[i] = d
-    return out
+__all__ = ["summarize", "format_summary", "write_json", "atomic_path"]
 
 
 def _min_at(series: np.ndarray, t: np.ndarray) -> tuple[float, float]:

@@ -17,8 +17,8 @@ import numpy as np
 from analysis.linearize import Linearization, linearize
 from analysis.network import NPort, block_diagonal
 from analysis.ports import ModelError
-from controllers.closed_loop import close_loop
 from controllers.linear import LinearLaw
+from controllers.port_impedance import close_loop
 from controllers.registry import build_law
 from teleop.errors import UserError
 from teleop.scenario import DeviceSpec, Scenario

@@ -3,7 +3,7 @@
 Full models are ``assets/*/*.xml``; include fragments are named ``*.inc.xml`` and skipped. Each model
 steps 1 s at its 1 kHz time step under small seeded random controls without any MuJoCo warning and with
 a finite state. Each variant a model declares (``variant:NAME``) must be shipped as
-``<model name>_<NAME>.xml`` and compile to exactly what :func:`teleop.models.derive_variant` makes of
+``<model name>_<NAME>.xml`` and compile to exactly what :func:`analysis.variants.derive_variant` makes of
 the model.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from analysis.ports import model_ports, resolve_ports
-from teleop.models import derive_variant, variants
+from analysis.variants import derive_variant, variants
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 MODELS = sorted(p for p in ASSETS.glob("*/*.xml") if not p.name.endswith(".inc.xml"))

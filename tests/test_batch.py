@@ -24,7 +24,7 @@ from teleop.batch import (
     worst_samples,
 )
 from teleop.cli import main
-from teleop.cmd_batch import ChunkFailure, run_sweep
+from teleop.cli.batch import ChunkFailure, run_sweep
 from teleop.errors import UserError
 from teleop.gate import evaluate_gate
 from teleop.scenario import load_scenario

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from teleop.batch import draw_overrides, run_chunk
-from teleop.cmd_batch import run_sweep
+from teleop.cli.batch import run_sweep
 from teleop.scenario import load_scenario
 
 distributed = pytest.importorskip("distributed")

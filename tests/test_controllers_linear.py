@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from analysis.network import NPort, RationalMatrix
-from controllers.closed_loop import close_loop
 from controllers.errors import GainError
 from controllers.linear import LinearLaw, Term
+from controllers.port_impedance import close_loop
 
 S = 1j * np.array([0.3, 1.0, 4.0, 25.0, 300.0])
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from analysis.network import NPort
-from controllers.closed_loop import close_loop
+from controllers.port_impedance import close_loop
 from controllers.virtual_environment import TABLE1, mesh, virtual_environment
 
 M_MASTER = 1.6

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from analysis.network import NPort
-from controllers.closed_loop import close_loop
 from controllers.four_channel import PEB_TABLE1, ROBOTS, four_channel, peb
+from controllers.port_impedance import close_loop
 
 MASSES = (0.7, 0.9, 0.5)  # paper 001, Section 4.3
 OMEGA = np.array([0.5, 1.0, 2.0, 5.0])

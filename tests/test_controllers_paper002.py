@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from analysis.network import NPort
-from controllers.closed_loop import close_loop
 from controllers.errors import GainError
+from controllers.port_impedance import close_loop
 from controllers.position_position import PORTS, TABLE1, position_position, position_position_named
 
 # masses of eq. (14) with Table 1 values; M_sxz = 1.3 (ERRATA: the table's "M_syx")

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from analysis import closedloop as cl
+from analysis import descriptor as cl
 from analysis import witness as wit
 from analysis.mu import damping_margin_batch, mu_lower_batch
 from analysis.network import NPort

@@ -129,8 +129,8 @@ def test_port_on_one_of_two_coupled_masses(route: str) -> None:
 def test_state_space_and_rigid_forms_agree() -> None:
     """Ports covering every DOF: the rational inverse of the admittance is M s + B + K/s."""
     lin = linearize(_model("planar_arm.xml"), ["tip"], qpos="bent")
+    from analysis.minreal import invert_admittance, rational_matrix
     from analysis.network import NPort
-    from analysis.realization import invert_admittance, rational_matrix
 
     adm = lin.admittance
     net = NPort.from_rational(rational_matrix(*invert_admittance(adm.a, adm.b, adm.c)), "impedance", [2])

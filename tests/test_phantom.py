@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from analysis.ports import model_ports
-from teleop.models import assemble, coordinate_basis, reduced_mass_matrix
+from analysis.variants import assemble, coordinate_basis, reduced_mass_matrix
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets" / "phantom"
 COORDS = ("q1", "q2", "q3")

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from teleop import cmd_run
+from controllers.tracking import desired_position_map
 from teleop.cli import main
+from teleop.cli import run as cmd_run
 from teleop.scenario import load_scenario
 from teleop.sim import Simulation
-from teleop.summary import desired_position_map, format_summary, summarize
+from teleop.summary import format_summary, summarize
 from teleop.system import build_system
 
 

@@ -1,6 +1,6 @@
-"""Stability maps (analysis.sweep): cell values, verdicts and margins against independent references.
+"""Stability maps (teleop.design.maps): cell values, verdicts and margins against independent references.
 
-References: the per-cell closed loop of ``controllers.closed_loop.close_loop`` (a second evaluation
+References: the per-cell closed loop of ``controllers.port_impedance.close_loop`` (a second evaluation
 path), the exact test ``analysis.exact.absolute_stability`` run cell by cell (its own grid,
 refinement, limit extrapolation and pencil), and hand-derived margins of the symmetric PEB law on
 the paper-001 masses: with equal gains and ``alpha = 1/2`` the law's coupling is
@@ -19,12 +19,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.closedloop import unit_damper_poles
+from analysis.descriptor import unit_damper_poles
 from analysis.exact import absolute_stability
-from analysis.sweep import CellStack, stability_map
-from controllers.closed_loop import close_loop
 from controllers.four_channel import four_channel
+from controllers.port_impedance import close_loop
 from controllers.registry import build_law
+from teleop.design.maps import CellStack, stability_map
 from teleop.scenario import load_scenario
 from teleop.sim import simulate
 from teleop.system import build_system

@@ -8,7 +8,7 @@ scalar on each port block (ERRATA), ``D = diag(d_k I_{m_k})``. Symmetrization:
   maximum-weight spanning tree the ratio ``rho = (d_k / d_l)^2`` solves ``rho Z_kl = Z_lk^T``
   (least squares, complex allowed), at every frequency;
 * conditions A/B of the paper become: ``Z' = D Z D^-1`` is symmetric -- every block, diagonal
-  blocks included -- to a relative residual :data:`~analysis.criteria.sweep.SYM_RTOL` at every
+  blocks included -- to a relative residual :data:`~analysis.criteria.frequency_sweep.SYM_RTOL` at every
   grid frequency; otherwise the criterion does not apply.
 
 Then ``Z'`` is complex symmetric with the absolute-stability characterization of ``Z`` (Youla:
@@ -30,6 +30,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from analysis.criteria.frequency_sweep import SYM_RTOL, run_sweep, tolerance
 from analysis.criteria.outcome import assemble, check_poles, not_applicable
 from analysis.criteria.poles import (
     RTOL_RESIDUE,
@@ -42,7 +43,6 @@ from analysis.criteria.poles import (
     spanning_tree,
     symmetrized_residue,
 )
-from analysis.criteria.sweep import SYM_RTOL, run_sweep, tolerance
 from analysis.network import NPort
 from analysis.results import CriterionResult
 

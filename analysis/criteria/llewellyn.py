@@ -35,9 +35,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from analysis.criteria.frequency_sweep import run_sweep, tolerance
 from analysis.criteria.outcome import assemble, check_poles, not_applicable
 from analysis.criteria.poles import AxisPole, check_psd, setup, symmetrized_residue
-from analysis.criteria.sweep import run_sweep, tolerance
 from analysis.network import NPort
 from analysis.results import CriterionResult
 

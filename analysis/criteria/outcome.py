@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from analysis.criteria.frequency_sweep import Sweep
 from analysis.criteria.poles import AxisPole, Exact
-from analysis.criteria.sweep import Sweep
 from analysis.results import CriterionResult
 
 __all__ = ["PoleCheck", "check_poles", "assemble", "not_applicable"]

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from analysis.criteria.frequency_sweep import run_sweep, tolerance
 from analysis.criteria.outcome import assemble, check_poles
 from analysis.criteria.poles import RTOL_RESIDUE, AxisPole, check_psd, limit_matrices, setup
-from analysis.criteria.sweep import run_sweep, tolerance
 from analysis.immittance import hermitian_part
 from analysis.network import NPort
 from analysis.results import CriterionResult

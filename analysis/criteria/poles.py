@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.criteria.sweep import NOISE_EVALUATED, NOISE_EXACT, default_grid
+from analysis.criteria.frequency_sweep import NOISE_EVALUATED, NOISE_EXACT, default_grid
 from analysis.immittance import hermitian_part
 from analysis.laurent import ReducedMatrix, from_statespace
 from analysis.network import NetworkError, NPort
@@ -161,8 +161,8 @@ class Setup:
     grid
         Sweep frequencies (rad/s).
     noise
-        Rounding-noise floor of the evaluation (:data:`~analysis.criteria.sweep.NOISE_EXACT` or
-        :data:`~analysis.criteria.sweep.NOISE_EVALUATED`).
+        Rounding-noise floor of the evaluation (:data:`~analysis.criteria.frequency_sweep.NOISE_EXACT` or
+        :data:`~analysis.criteria.frequency_sweep.NOISE_EVALUATED`).
     refine
         Whether minima may be refined between grid points (not for sampled data).
     """

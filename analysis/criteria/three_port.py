@@ -32,14 +32,14 @@ from collections.abc import Callable
 
 import numpy as np
 
-from analysis.criteria.llewellyn import coupling_term
-from analysis.criteria.outcome import assemble, check_poles, not_applicable
-from analysis.criteria.poles import RTOL_RESIDUE, AxisPole, check_psd, setup, symmetrized_residue
-from analysis.criteria.sweep import (
+from analysis.criteria.frequency_sweep import (
     SYM_RTOL,
     run_sweep,
     tolerance,
 )
+from analysis.criteria.llewellyn import coupling_term
+from analysis.criteria.outcome import assemble, check_poles, not_applicable
+from analysis.criteria.poles import RTOL_RESIDUE, AxisPole, check_psd, setup, symmetrized_residue
 from analysis.network import NPort
 from analysis.results import CriterionResult
 

@@ -21,10 +21,10 @@ import numpy as np
 
 from analysis.exact import ExactResult, absolute_stability
 from analysis.results import jsonable
-from analysis.sweep import VERDICTS, MapResult, stability_map
 from controllers.errors import GainError
 from controllers.linear import LinearLaw
 from controllers.registry import build_law
+from teleop.design.maps import VERDICTS, MapResult, stability_map
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
 from teleop.scenario import Scenario, apply_overrides, load_scenario, validate

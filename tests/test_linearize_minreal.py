@@ -1,4 +1,4 @@
-"""Minimal realizations and rational conversion (analysis/realization.py) against hand-built systems."""
+"""Minimal realizations and rational conversion (analysis/minreal.py) against hand-built systems."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from analysis.realization import char_poly, invert_admittance, minimal_realization, rational_matrix, siso_tf
+from analysis.minreal import char_poly, invert_admittance, minimal_realization, rational_matrix, siso_tf
 
 
 def _companion(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

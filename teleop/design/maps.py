@@ -1,7 +1,7 @@
 """Stability maps: the exact verdict and damping margin of many control laws on one set of devices.
 
 Every cell of a sweep is one :class:`~controllers.linear.LinearLaw` closed around the same device
-impedance ``Z_dev`` (``Z = (I + G)^-1 (Z_dev + C)``, as :func:`controllers.closed_loop.close_loop`).
+impedance ``Z_dev`` (``Z = (I + G)^-1 (Z_dev + C)``, as :func:`controllers.port_impedance.close_loop`).
 The per-cell work is small (stacking the law's realization, two small pencils); the analysis over
 frequency is batched over cells:
 
@@ -43,14 +43,14 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from analysis import closedloop as cl
+from analysis import descriptor as cl
 from analysis import mu as mumod
 from analysis.exact import unit_damper_loop
 from analysis.frequency import base_range
 from analysis.network import NetworkError, NPort
 from analysis.results import jsonable
-from controllers.closed_loop import close_loop
 from controllers.linear import LinearLaw
+from controllers.port_impedance import close_loop
 
 __all__ = ["CellStack", "MapResult", "stability_map", "union_grid", "VERDICTS"]
 

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from polyref import polynomial_det
 
-from analysis import closedloop as cl
+from analysis import descriptor as cl
 from analysis.network import NetworkError, NPort
 
 _pdet = polynomial_det

@@ -12,13 +12,13 @@ from teleop.errors import UserError
 # (module, name) pairs; each module defines ``register(subparsers) -> None`` which adds its parser and
 # sets ``func`` (a callable ``args -> int`` exit status) on it.
 _COMMANDS: tuple[str, ...] = (
-    "teleop.cmd_analyze",
-    "teleop.cmd_linearize",
-    "teleop.cmd_scenarios",
-    "teleop.cmd_run",
-    "teleop.cmd_design",
-    "teleop.cmd_reproduce",
-    "teleop.cmd_batch",
+    "teleop.cli.analyze",
+    "teleop.cli.linearize",
+    "teleop.cli.scenarios",
+    "teleop.cli.run",
+    "teleop.cli.design",
+    "teleop.cli.reproduce",
+    "teleop.cli.batch",
 )
 
 

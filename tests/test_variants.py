@@ -1,4 +1,4 @@
-"""teleop.models: variant declarations, joint removal, closed-chain coordinates (small synthetic models)."""
+"""analysis.variants: variant declarations, joint removal, closed-chain coordinates (synthetic models)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from analysis.ports import ModelError
-from teleop.models import (
+from analysis.variants import (
     assemble,
     coordinate_basis,
     derive_variant,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from teleop.cmd_analyze import format_report
+from teleop.cli.analyze import format_report
 from teleop.gate import evaluate_gate
 from teleop.scenario import list_scenarios, load_scenario
 from teleop.system import build_system
