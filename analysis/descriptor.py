@@ -129,8 +129,49 @@ def _entry_parts(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return np.atleast_1d(quo), np.atleast_1d(rem), dd
 
 
+def _frequency_scale(den: np.ndarray) -> float:
+    """A power of two near the geometric mean of the non-zero roots of a monic ``den``.
+
+    Realizing ``n(s)/d(s)`` in ``sigma = s / w0`` puts those roots near the unit circle, so the
+    companion matrix has entries of order one instead of spanning the roots' powers (exact:
+    scaling by a power of two rounds nothing).
+    """
+    nz = np.flatnonzero(den[1:])
+    if nz.size == 0:
+        return 1.0
+    last = int(nz[-1]) + 1  # index of the lowest non-zero coefficient: den = s^z q(s), q(0) = den[last]
+    gm = abs(float(den[last])) ** (1.0 / last)
+    return float(2.0 ** np.round(np.log2(gm))) if gm > 0 and np.isfinite(gm) else 1.0
+
+
+def _controller_block(den: np.ndarray, rems: np.ndarray, col: int, n: int) -> tuple[np.ndarray, ...]:
+    """Balanced controller-form realization of the column ``rems[i] / den`` (input ``col``).
+
+    ``rems`` is ``(n, k)``: the strictly proper numerators of the column's entries over the monic
+    ``den`` of degree ``k``. The companion matrix is built in ``sigma = s / w0``
+    (:func:`_frequency_scale`) and diagonally balanced; the realization is controllable.
+    """
+    k = den.size - 1
+    w0 = _frequency_scale(den)
+    pw = w0 ** -np.arange(1, k + 1)
+    comp = np.zeros((k, k))
+    comp[0, :] = -den[1:] * pw
+    comp[1:, :-1] = np.eye(k - 1)
+    bb = np.zeros((k, n))
+    bb[0, col] = 1.0
+    cc = rems * pw[None, :]
+    a, c = w0 * comp, w0 * cc
+    _, (sc, _) = sla.matrix_balance(a, permute=False, separate=True)
+    return a * (1.0 / sc)[:, None] * sc[None, :], bb / sc[:, None], c * sc[None, :]
+
+
 def descriptor_from_rational(rm: RationalMatrix, *, minimal: bool = True, tol: float = 1e-10) -> Descriptor:
     """Descriptor realization of a delay-free rational matrix (one parameter set).
+
+    The strictly proper part is realized column by column: entries of one column that share a
+    denominator share one controller-form block (a pole common to a whole column is realized
+    once, not once per entry), each block frequency-scaled and balanced
+    (:func:`_controller_block`); the polynomial part by nilpotent chains.
 
     Parameters
     ----------
@@ -146,27 +187,21 @@ def descriptor_from_rational(rm: RationalMatrix, *, minimal: bool = True, tol: f
     if rm.has_delay:
         raise NetworkError("a network with delays has no finite-dimensional realization")
     n = rm.n
-    fa, fb, fc = [], [], []  # per-entry finite blocks
+    fa, fb, fc = [], [], []  # finite blocks, one per (column, denominator)
     na_, nb_, nc_ = [], [], []  # per-entry nilpotent chains
     dmat = np.zeros((n, n))
-    for i in range(n):
-        for j in range(n):
+    for j in range(n):
+        groups: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        for i in range(n):
             poly, rem, den = _entry_parts(rm.num[i, j], rm.den[i, j])
             dmat[i, j] = poly[-1]
             k = den.size - 1
             if k > 0 and np.any(rem != 0):
-                r = np.zeros(k)
-                r[k - rem.size :] = rem[-k:] if rem.size >= k else rem
-                comp = np.zeros((k, k))
-                comp[0, :] = -den[1:]
-                comp[1:, :-1] = np.eye(k - 1)
-                bb = np.zeros((k, n))
-                bb[0, j] = 1.0
-                cc = np.zeros((n, k))
-                cc[i, :] = r
-                fa.append(comp)
-                fb.append(bb)
-                fc.append(cc)
+                key = den.tobytes()
+                if key not in groups:
+                    groups[key] = (den, np.zeros((n, k)))
+                r = groups[key][1][i]
+                r[k - min(rem.size, k) :] = rem[-k:]
             m = poly.size - 1  # polynomial degree
             if m > 0 and np.any(poly[:-1] != 0):
                 q_k = poly[::-1]  # q_0 .. q_m
@@ -178,6 +213,11 @@ def descriptor_from_rational(rm: RationalMatrix, *, minimal: bool = True, tol: f
                 na_.append(nil)
                 nb_.append(bb)
                 nc_.append(cc)
+        for den, rems in groups.values():
+            a, b, c = _controller_block(den, rems, j, n)
+            fa.append(a)
+            fb.append(b)
+            fc.append(c)
     af = sla.block_diag(*fa) if fa else np.zeros((0, 0))
     bf = np.vstack(fb) if fb else np.zeros((0, n))
     cf = np.hstack(fc) if fc else np.zeros((n, 0))

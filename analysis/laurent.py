@@ -27,6 +27,7 @@ evaluating coefficient polynomials loses digits) and is what the criteria sweep.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from fractions import Fraction
 from math import factorial
 
 import numpy as np
@@ -46,6 +47,7 @@ __all__ = [
     "residue_matrix",
     "residue_at_infinity",
     "laurent_at_zero",
+    "exact_values",
 ]
 
 RTOL_ROOT = 1e-6
@@ -510,3 +512,39 @@ def residue_at_infinity(rm: RationalMatrix | ReducedMatrix) -> tuple[np.ndarray,
 def laurent_at_zero(rm: RationalMatrix | ReducedMatrix, order: int = 0) -> tuple[int, np.ndarray]:
     """Laurent coefficients at ``s = 0`` up to ``s^order`` (see :meth:`ReducedMatrix.laurent_at_zero`)."""
     return _reduced(rm).laurent_at_zero(order)
+
+
+def _horner_exact(coef: np.ndarray, x: Fraction, y: Fraction) -> tuple[Fraction, Fraction]:
+    re, im = Fraction(0), Fraction(0)
+    for c in coef:
+        re, im = re * x - im * y + Fraction(float(c)), re * y + im * x
+    return re, im
+
+
+def exact_values(rm: RationalMatrix, s: np.ndarray) -> np.ndarray:
+    """``rm(s)`` with the polynomials evaluated in exact rational arithmetic, then rounded once.
+
+    Where the coefficients span many decades, floating-point Horner loses digits to cancellation
+    (a lossless mesh with masses from 1e-3 to 1e3 kg and stiffnesses to 1e6 N/m: 1e-7 relative
+    error next to its top resonance); this evaluates the rational matrix the coefficients define
+    exactly at the given (floating-point) points. For a handful of points only (residues by
+    contour integration); delays are applied in floating point.
+    """
+    if rm.batch_shape:
+        raise LaurentError("exact evaluation takes one parameter set")
+    s = np.atleast_1d(np.asarray(s, dtype=complex))
+    out = np.empty((s.size, rm.n, rm.n), dtype=complex)
+    for k, sk in enumerate(s):
+        x, y = Fraction(float(sk.real)), Fraction(float(sk.imag))
+        for i in range(rm.n):
+            for j in range(rm.n):
+                nr, ni = _horner_exact(rm.num[i, j], x, y)
+                dr, di = _horner_exact(rm.den[i, j], x, y)
+                mag = dr * dr + di * di
+                if mag == 0:
+                    out[k, i, j] = complex(np.inf, np.inf) if (nr or ni) else complex(np.nan, np.nan)
+                    continue
+                out[k, i, j] = complex(float((nr * dr + ni * di) / mag), float((ni * dr - nr * di) / mag))
+    if rm.has_delay:
+        out = out * np.exp(-s[:, None, None] * rm.delay)
+    return out

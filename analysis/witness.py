@@ -24,12 +24,17 @@ Three kinds, by what failed:
 Every witness is checked: the closed-loop poles are recomputed from the descriptor pencil (or by
 Newton's method on the return difference for networks without a finite realization), and the
 smallest singular value of the loop matrix at the reported pole, relative to the size of its
-summands, is recorded (``residual``; accepted below ``1e-6``).
+summands, is recorded (``residual``; accepted below ``1e-6``). A small residual alone can be
+fooled next to a pole of the network (the loop matrix is large in a few directions there), so
+the pole must also be confirmed by the residue of the inverse loop matrix on a small circle
+around it (:func:`pole_confirmation`, recorded as ``extra["confirmation"]``): a route that uses
+only the network's and the terminations' values, independent of the realization that produced
+the pole.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -47,6 +52,9 @@ __all__ = [
     "blocks_from_eigvec",
     "blocks_from_delta",
     "loop_residual",
+    "pole_confirmation",
+    "circle_residue_ratio",
+    "confirmation_radius",
     "unit_damper_witness",
     "frequency_witness",
     "large_damper_witness",
@@ -55,6 +63,8 @@ __all__ = [
 Entries = list[list[dict[str, list[float]]]]
 
 _RESIDUAL_OK = 1e-6
+_CONFIRM_OK = 1e-6
+_CONFIRM_POINTS = 32
 
 
 @dataclass
@@ -307,38 +317,115 @@ def _newton_root(net: NPort, terms: list[Entries], s0: complex, iters: int = 60)
     return s
 
 
+def circle_residue_ratio(fun: Callable[[np.ndarray], np.ndarray], p: complex, r: float) -> float:
+    """``||R|| / max_s r ||f(s)||`` with ``R = (1 / 2 pi j) oint f(s) ds`` over ``|s - p| = r``.
+
+    ``f`` maps ``(F,)`` complex points to ``(F, n, n)`` values. About 1 when ``f`` has a pole
+    inside the circle and nothing else near it, rounding level (``1e-14``) when ``f`` is analytic
+    inside (the trapezoidal rule converges geometrically on a circle). 0 when ``r <= 0`` or ``f``
+    is not finite on the circle.
+    """
+    if not r > 0:
+        return 0.0
+    ring = r * np.exp(2j * np.pi * (np.arange(_CONFIRM_POINTS) + 0.5) / _CONFIRM_POINTS)
+    with np.errstate(all="ignore"):
+        try:
+            vals = fun(p + ring)
+        except (np.linalg.LinAlgError, NetworkError):
+            return 0.0
+    if not np.all(np.isfinite(vals)):
+        return 0.0
+    res = np.mean(ring[:, None, None] * vals, axis=0)
+    size = r * float(np.max(np.linalg.norm(vals, axis=(-1, -2))))
+    return float(np.linalg.norm(res) / size) if size > 0 else 0.0
+
+
+def confirmation_radius(p: complex, others: np.ndarray | None = None) -> float:
+    """Half of ``Re p``, at most 0.3 times the distance to the nearest other pole in ``others``."""
+    r = 0.5 * p.real
+    if others is not None and others.size:
+        far = np.abs(others - p)
+        far = far[far > 1e-12 * max(1.0, abs(p))]
+        if far.size:
+            r = min(r, 0.3 * float(np.min(far)))
+    return r
+
+
+def pole_confirmation(
+    net: NPort, terms: list[Entries], p: complex, others: np.ndarray | None = None
+) -> float:
+    """How surely ``p`` is a closed-loop pole: the residue of the inverse loop matrix around it.
+
+    ``L(s)^-1`` (``L`` the loop matrix of :func:`_loop`, from the network's and the terminations'
+    own values, not from any realization) has a pole exactly where the closed loop has one.
+    :func:`circle_residue_ratio` on the circle of :func:`confirmation_radius` (inside the open
+    right half-plane): about 1 when a pole lies inside, rounding level when none does -- for
+    instance at a fixed mode of a non-minimal realization, where ``L^-1`` stays analytic although
+    ``L`` is nearly singular relative to its size.
+    """
+    return circle_residue_ratio(
+        lambda s: np.linalg.inv(_loop(net, terms, s)[0]), p, confirmation_radius(p, others)
+    )
+
+
+Found = tuple[complex | None, float, str, float]
+
+
+def _checked(net: NPort, terms: list[Entries], p: complex, poles: np.ndarray) -> Found:
+    """A pencil eigenvalue with its residual and confirmation."""
+    return p, loop_residual(net, terms, p), "descriptor pencil", pole_confirmation(net, terms, p, poles)
+
+
 def _rhp_pole(
     net: NPort, terms: list[Entries], system: cl.Descriptor | None, guess: complex | None = None
-) -> tuple[complex | None, float, str]:
-    """The closed-loop pole with the largest real part if it is in the open RHP."""
+) -> Found:
+    """The confirmed closed-loop pole with the largest real part if it is in the open RHP.
+
+    Returns ``(pole, residual, method, confirmation)`` (:func:`loop_residual`,
+    :func:`pole_confirmation`). From the pencil, RHP eigenvalues are tried by decreasing real
+    part and the first one confirmed is returned (a spurious eigenvalue does not hide a real pole).
+    """
     poles = _poles(net, terms, system)
     if poles is not None:
-        if poles.size == 0:
-            return None, float("nan"), "descriptor pencil"
-        k = int(np.argmax(poles.real))
-        p = complex(poles[k])
-        if p.real <= 1e-9 * max(1.0, abs(p)):
-            return None, float("nan"), "descriptor pencil"
-        # a conjugate pair: report the one in the upper half-plane
-        p = complex(p.real, abs(p.imag))
-        return p, loop_residual(net, terms, p), "descriptor pencil"
+        rhp = poles[poles.real > 1e-9 * np.maximum(1.0, np.abs(poles))]
+        rhp = rhp[rhp.imag >= 0] if np.any(rhp.imag >= 0) else rhp
+        first: Found = (None, float("nan"), "descriptor pencil", 0.0)
+        for q in rhp[np.argsort(-rhp.real)][:8]:
+            p = complex(q.real, abs(q.imag))  # a conjugate pair: the one in the upper half-plane
+            found = _checked(net, terms, p, poles)
+            if _accept(net, *found):
+                return found
+            if first[0] is None:
+                first = found
+        if guess is None or net.statespace is not None:
+            return first
+        # the pencil can lose a pole whose position rests on tiny differences of large entries
+        # (a termination tuned to 1e-6 of the network's size): Newton on the loop's values
+        p = _newton_root(net, terms, guess)
+        if p is None or p.real <= 1e-9 * max(1.0, abs(p)):
+            return first
+        found = (p, loop_residual(net, terms, p), "newton on det", pole_confirmation(net, terms, p, poles))
+        return found if _accept(net, *found) else first
     if guess is None or net.is_sampled:
-        return None, float("nan"), "none"
+        return None, float("nan"), "none", 0.0
     p = _newton_root(net, terms, guess)
     if p is None or p.real <= 1e-9 * max(1.0, abs(p)):
-        return None, float("nan"), "newton on det"
-    return p, loop_residual(net, terms, p), "newton on det"
+        return None, float("nan"), "newton on det", 0.0
+    return p, loop_residual(net, terms, p), "newton on det", pole_confirmation(net, terms, p)
 
 
-def _accept(net: NPort, p: complex | None, res: float, method: str) -> bool:
-    """A pole is verified when it is in the open RHP and the loop matrix is singular there.
+def _accept(net: NPort, p: complex | None, res: float, method: str, confirmation: float) -> bool:
+    """A pole is verified when it is in the open RHP, the loop matrix is singular there and the
+    inverse loop matrix has a residue there (:func:`pole_confirmation` above ``1e-6``).
 
     For a state-space network the pencil is the exact closed loop, whose states may include modes
     hidden from the ports (the loop matrix is regular there): the pencil alone then suffices.
     """
     if p is None:
         return False
-    return bool(res <= _RESIDUAL_OK or (net.statespace is not None and method == "descriptor pencil"))
+    if net.statespace is not None and method == "descriptor pencil":
+        return True
+    return bool(res <= _RESIDUAL_OK and confirmation >= _CONFIRM_OK)
 
 
 def _dampers(net: NPort, value_m_form: float) -> list[Entries]:
@@ -366,22 +453,27 @@ def unit_damper_witness(
     (delays) Newton's method on ``det(M + I)`` starts from ``guesses``.
     """
     terms = _dampers(net, 1.0)
+    found: Found = (None, float("nan"), "none", 0.0)
     if poles is not None and poles.size and poles.real.max() > 0:
-        p = complex(poles[int(np.argmax(poles.real))])
-        p = complex(p.real, abs(p.imag))
-        res = loop_residual(net, terms, p)
-        method = "descriptor pencil"
-        return Witness("unit_dampers", terms, p, None, res, _accept(net, p, res, method), method)
-    found: tuple[complex | None, float, str] = (None, float("nan"), "none")
-    for g in [None, *guesses]:
-        if g is None and (system is None and net.statespace is None):
-            continue
-        found = _rhp_pole(net, terms, system, g)
-        if _accept(net, *found):
-            break
-    p, res, method = found
+        rhp = poles[poles.real > 0]
+        for q in rhp[np.argsort(-rhp.real)][:8]:
+            p = complex(q.real, abs(q.imag))
+            cand = _checked(net, terms, p, poles)
+            if found[0] is None or _accept(net, *cand):
+                found = cand
+            if _accept(net, *found):
+                break
+    else:
+        for g in [None, *guesses]:
+            if g is None and (system is None and net.statespace is None):
+                continue
+            found = _rhp_pole(net, terms, system, g)
+            if _accept(net, *found):
+                break
+    p, res, method, conf = found
     pole = complex("nan") if p is None else p
-    return Witness("unit_dampers", terms, pole, None, res, _accept(net, p, res, method), method)
+    ok = _accept(net, *found)
+    return Witness("unit_dampers", terms, pole, None, res, ok, method, extra={"confirmation": conf})
 
 
 def frequency_witness(
@@ -419,9 +511,9 @@ def frequency_witness(
             for frac in (0.3, 0.1, 0.03, 0.01, 1e-3):
                 delta = sgn * frac * mu0
                 terms = terms_at(delta)
-                p, res, method = _rhp_pole(net, terms, system, jw + sens * delta)
+                p, res, method, conf = _rhp_pole(net, terms, system, jw + sens * delta)
                 tried.append((resonant, delta))
-                if _accept(net, p, res, method):
+                if _accept(net, p, res, method, conf):
                     return Witness(
                         "frequency",
                         terms,
@@ -431,7 +523,7 @@ def frequency_witness(
                         True,
                         method,
                         f"T(j w*) = T0, det(M + T0) = 0 at w* = {omega:.6g} rad/s, shifted by {delta:.3g}",
-                        {"delta": delta, "resonant": resonant, "sensitivity": sens},
+                        {"delta": delta, "resonant": resonant, "sensitivity": sens, "confirmation": conf},
                     )
     # not verified (no realization, or the pole did not move right): report the marginal one
     base = [pr_realization(t, omega) for t in blocks]
@@ -458,10 +550,11 @@ def large_damper_witness(
     for r in scale * 10.0 ** np.arange(1, 9):
         terms = _dampers(net, float(r))
         for g in [None, *guesses] if system is None else [None]:
-            p, res, method = _rhp_pole(net, terms, system, None if g is None else g * (1 + 1e-3))
-            if _accept(net, p, res, method):
+            found = _rhp_pole(net, terms, system, None if g is None else g * (1 + 1e-3))
+            if _accept(net, *found):
                 break
-        if _accept(net, p, res, method):
+        p, res, method, conf = found
+        if _accept(net, *found):
             return Witness(
                 "large_dampers",
                 terms,
@@ -471,5 +564,6 @@ def large_damper_witness(
                 True,
                 method,
                 f"dampers of {r:.3g} in the network's own form",
+                {"confirmation": conf},
             )
     return None

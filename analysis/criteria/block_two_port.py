@@ -58,7 +58,7 @@ def _residue_test(ports: tuple[int, ...]) -> Callable[[AxisPole], tuple[bool, fl
         ks, why = symmetrized_residue(pole, ports)
         if ks is None:
             return False, -np.inf, np.inf, why
-        ok, lam, herm = check_psd(ks)
+        ok, lam, herm = check_psd(ks, pole.allowance)
         if ok:
             return True, lam, herm, ""
         what = "not Hermitian" if herm > RTOL_RESIDUE else "not positive semidefinite"

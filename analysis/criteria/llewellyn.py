@@ -81,7 +81,7 @@ def _residue_test(pole: AxisPole) -> tuple[bool, float, float, str]:
     ks, why = symmetrized_residue(pole, (1, 1))
     if ks is None:
         return False, -np.inf, np.inf, why
-    ok, lam, herm = check_psd(ks)
+    ok, lam, herm = check_psd(ks, pole.allowance)
     if ok:
         return True, lam, herm, ""
     k = pole.residue

@@ -48,7 +48,7 @@ def hermitian_min_eig(values: np.ndarray) -> np.ndarray:
 
 
 def _residue_test(pole: AxisPole) -> tuple[bool, float, float, str]:
-    ok, lam, herm = check_psd(pole.residue)
+    ok, lam, herm = check_psd(pole.residue, pole.allowance)
     if ok:
         return True, lam, herm, ""
     what = "not Hermitian" if herm > RTOL_RESIDUE else "not positive semidefinite"

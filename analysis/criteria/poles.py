@@ -23,8 +23,8 @@ import numpy as np
 
 from analysis.criteria.frequency_sweep import NOISE_EVALUATED, NOISE_EXACT, default_grid
 from analysis.immittance import hermitian_part
-from analysis.laurent import ReducedMatrix, from_statespace
-from analysis.network import NetworkError, NPort
+from analysis.laurent import ReducedMatrix, exact_values, from_statespace
+from analysis.network import NetworkError, NPort, RationalMatrix
 
 __all__ = [
     "RTOL_RESIDUE",
@@ -65,6 +65,9 @@ class AxisPole:
     residue
         Residue matrix (leading coefficient of the entries with a simple pole, 0 elsewhere); at
         infinity the coefficient of ``s`` of the polynomial part.
+    allowance
+        What rounding the coefficients alone can change in ``residue`` (Frobenius norm): the
+        residue tests do not resolve anything smaller (:func:`_rounding_allowance`).
     """
 
     s: complex
@@ -72,6 +75,7 @@ class AxisPole:
     label: str
     orders: np.ndarray
     residue: np.ndarray
+    allowance: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -108,16 +112,73 @@ def exact_model(net: NPort) -> Exact | None:
         return None
     red = ReducedMatrix(rm)
     axis = []
+    poles, _ = red.poles()
     for s in red.imaginary_axis_poles():
         if s.imag < 0:
             continue
-        o, c = red.leading(s)
-        axis.append(AxisPole(s, abs(s.imag), _label(s), o, np.where(o == 1, c, 0j)))
+        o, _ = red.leading(s)
+        res = _contour_residue(net, s, poles)
+        allow = _rounding_allowance(rm, s, o)
+        axis.append(AxisPole(s, abs(s.imag), _label(s), o, np.where(o >= 2, 0j, res), allow))
     has_delay = bool(np.any(red.delay != 0))
     if not has_delay:
         o, c = red.leading_at_infinity()
         axis.append(AxisPole(complex(np.inf), np.inf, "s=inf", o, np.where(o == 1, c, 0.0).astype(complex)))
     return Exact(red, red.rhp_poles(), tuple(axis), has_delay)
+
+
+_CONTOUR_POINTS = 64
+
+
+def _contour_residue(net: NPort, p: complex, poles: np.ndarray) -> np.ndarray:
+    """Residue matrix at ``p`` by the trapezoidal rule on a circle, from the network's own values.
+
+    ``(1 / 2 pi j) oint M(s) ds`` over ``|s - p| = r``, ``r`` at most 0.3 times the distance
+    ``d`` to the next pole (the rule converges like ``0.3 ** points``) and at most
+    ``1e-5 max(|p|, d)`` (the rounding of the sum scales with the regular part, the residue with
+    ``1 / r``). Unlike the leading Laurent coefficient of each entry's computed roots, it does
+    not depend on where rounding put the pole nor on whether a near pole-zero pair of one entry
+    was taken to cancel (an entry whose residue is small but not zero keeps it, so a rank-one
+    residue stays positive semidefinite). Rational entries are evaluated exactly
+    (:func:`analysis.laurent.exact_values`), others by the network.
+    """
+    others = poles[np.abs(poles - p) > 1e-9 * max(1.0, abs(p))]
+    d = float(np.min(np.abs(others - p))) if others.size else max(1.0, abs(p))
+    r = min(0.3 * d, 1e-5 * max(abs(p), d))  # small: the pole part dominates the rounding of the sum
+    ring = r * np.exp(2j * np.pi * (np.arange(_CONTOUR_POINTS) + 0.5) / _CONTOUR_POINTS)
+    with np.errstate(all="ignore"):
+        vals = net(p + ring) if net.rational is None else exact_values(net.rational, p + ring)
+    return np.mean(ring[:, None, None] * vals, axis=0)
+
+
+def _rounding_allowance(rm: RationalMatrix, p: complex, orders: np.ndarray) -> float:
+    """How much rounding the coefficients can move the residues at the simple pole ``p``.
+
+    Per entry ``n / d`` whose ``d`` vanishes at ``p``: ``8 u k sum_i |n_i| |p|^i / |d'(p)|`` (``u`` the unit
+    roundoff, ``k`` the degree): a coefficient rounded by ``u`` changes ``n(p)`` by up to
+    ``u sum |n_i||p|^i``, which cancellation in ``n(p)`` does not reduce. A lossless mesh with
+    masses from 1e-3 to 1e3 kg has residues at its top resonance that its own coefficients fix
+    only to about 1e-7 relative.
+    """
+    if rm.has_delay:
+        return 0.0
+    u = np.finfo(float).eps / 2
+    out = np.zeros(orders.shape)
+    mag = abs(p)
+    for i, j in np.argwhere(orders < 2):
+        num = np.trim_zeros(rm.num[i, j], "f")
+        den = np.trim_zeros(rm.den[i, j], "f")
+        if num.size == 0 or den.size < 2:
+            continue
+        dsize = float(np.sum(np.abs(den) * mag ** np.arange(den.size - 1, -1, -1)))
+        if abs(np.polyval(den, p)) > 1e-6 * dsize:
+            continue  # no pole of this entry here (an apparent cancellation keeps its allowance)
+        dp = abs(np.polyval(np.polyder(den), p))
+        if dp == 0:
+            continue
+        pw = mag ** np.arange(num.size - 1, -1, -1)
+        out[i, j] = 8.0 * u * den.size * float(np.sum(np.abs(num) * pw)) / dp
+    return float(np.linalg.norm(out))
 
 
 def prepare(net: NPort) -> tuple[NPort, Exact | None]:
@@ -128,7 +189,12 @@ def prepare(net: NPort) -> tuple[NPort, Exact | None]:
 
 
 def evaluator(net: NPort, exact: Exact | None) -> Callable[[np.ndarray], np.ndarray]:
-    """``omega -> M(j omega)``: the reduced zero-pole-gain form when known, else the network itself.
+    """``omega -> M(j omega)``: the network's own values when it is rational (its coefficients, or
+    the realization it was built from), the reduced zero-pole-gain form of a state-space network.
+
+    The reduced form drops a near pole-zero pair of an entry as a cancellation, which changes its
+    values next to that pole by ``(p - z) / (s - p)``: close to a lightly damped resonance shared
+    by other entries, ``He M`` then loses its sign there.
 
     The last evaluation is remembered, so that a criterion that looks at the grid before sweeping
     it does not evaluate it twice.
@@ -139,7 +205,7 @@ def evaluator(net: NPort, exact: Exact | None) -> Callable[[np.ndarray], np.ndar
         w = np.asarray(w, dtype=float)
         if last and last[0][0].shape == w.shape and np.array_equal(last[0][0], w):
             return last[0][1]
-        m = exact.reduced(1j * w) if exact is not None else net(1j * w)
+        m = net(1j * w) if exact is None or net.rational is not None else exact.reduced(1j * w)
         last[:] = [(w.copy(), m)]
         return m
 
@@ -186,8 +252,9 @@ def setup(net: NPort, grid: np.ndarray | None) -> Setup:
     return Setup(net, exact, evaluator(net, exact), w, noise, not net.is_sampled)
 
 
-def check_psd(k: np.ndarray) -> tuple[bool, float, float]:
-    """Is ``k`` Hermitian positive semidefinite (to :data:`RTOL_RESIDUE`)?
+def check_psd(k: np.ndarray, allowance: float = 0.0) -> tuple[bool, float, float]:
+    """Is ``k`` Hermitian positive semidefinite (to :data:`RTOL_RESIDUE` relative, or to the
+    rounding ``allowance`` of the data when that is larger)?
 
     Returns
     -------
@@ -200,7 +267,8 @@ def check_psd(k: np.ndarray) -> tuple[bool, float, float]:
         return True, 0.0, 0.0
     herm = float(np.linalg.norm(k - k.conj().T)) / scale
     lam = float(np.linalg.eigvalsh(hermitian_part(k))[0])
-    return bool(herm <= RTOL_RESIDUE and lam >= -RTOL_RESIDUE * scale), lam, herm
+    tol = max(RTOL_RESIDUE, allowance / scale)
+    return bool(herm <= tol and lam >= -tol * scale), lam, herm
 
 
 def block_norms(m: np.ndarray, offsets: np.ndarray) -> np.ndarray:
