@@ -9,20 +9,32 @@ stable for every passive termination (positive-real ``m_k x m_k`` blocks). The t
    (numerical); assumed for callable and sampled networks (``terminated_stable_assumed``).
 2. **Structured margin over frequency.** ``eps(w) = sup_D lambda_min(He(D Z(jw) D^-1))`` on the
    impedance ``Z`` (:mod:`analysis.mu`); ``eps(w) >= 0`` exactly when ``mu(S(jw)) <= 1`` for up to
-   three blocks. Evaluated on ``frequency_grid(net.characteristic_frequencies())`` (or a given
-   grid); every genuine local minimum (a dip beyond rounding) is refined by golden section in
-   ``log w`` with warm-started scalings. The decision uses the grid's band (for the default
-   grid: up to 4 decades beyond the outermost pole or zero; its two far end points, 10 decades
-   out, resolve no finite damping against ``|Z|`` and only stand in for the limits).
+   three blocks. Evaluated on ``frequency_grid(net.characteristic_frequencies())`` (with delays
+   also on :func:`analysis.frequency.delay_grid`: points across every period ``2 pi / T`` up to
+   the band edge), or a given grid; every genuine local minimum (a dip beyond rounding) is
+   refined by golden section in ``log w`` with warm-started scalings. The decision uses the
+   grid's band (for the default grid: up to 4 decades beyond the outermost pole or zero; its
+   two far end points, 10 decades out, resolve no finite damping against ``|Z|`` and only stand
+   in for the limits).
 3. **Limits** ``s -> 0`` and ``s -> infinity``: three samples a factor 10 apart outward from
    each end of the band (the asymptotic regime of a rational network). A monotone sequence
    decreasing beyond rounding that converges geometrically is extrapolated by Aitken's
    delta-squared (exact for a power-law tail ``e + c w^-a``); one that does not converge is a
-   divergence (``-inf``); anything else counts with its sampled values. The same for mu.
+   divergence (``-inf``); anything else counts with its sampled values. The same for mu. With
+   delays the values oscillate in ``w`` without a limit at infinity: there the samples count as
+   they are (the delay grid has sampled the periods up to the band edge).
 4. **Network poles.** An RHP pole of ``M`` itself makes large dampers destabilizing.
 
-Verdicts: ``unstable`` (with a verified witness), ``marginal`` (margin zero within tolerance),
-``stable`` (margin ``> 0``), ``inconclusive`` (more than three blocks and mu bounds straddling 1).
+Verdicts: ``unstable`` (only with a verified witness: its RHP pole recomputed from the closed
+loop and confirmed by the residue of the inverse loop matrix around it, see
+:mod:`analysis.witness`), ``marginal`` (margin zero within tolerance), ``stable`` (margin ``> 0``),
+``inconclusive`` (more than three blocks and mu bounds straddling 1, or an instability that no
+witness confirms). When the unit-damper witness does not verify, the loop is recomputed from the
+unreduced realization (second route); if neither confirms a pole the verdict is
+``inconclusive`` and ``detail`` gives both routes' largest real parts. A realization's RHP
+network pole counts only where the network's values have a residue there; an ``unstable``
+verdict never carries a positive damping margin, and an inconclusive one carries ``nan`` rather
+than a positive margin.
 A sample ``eps(w)`` counts as zero when ``|eps(w)| <= max(tol * median_w ||Z||_F, 1e-13
 ||Z(jw)||_F)``: the first term is the user's tolerance on the network's typical size, the second
 the rounding of ``eps`` where ``|Z|`` is large. The minimum is chosen rounding-pessimistically
@@ -47,7 +59,7 @@ from analysis import descriptor as cl
 from analysis import immittance as imm
 from analysis import mu as mumod
 from analysis import witness as wit
-from analysis.frequency import base_range, frequency_grid, refine_minima
+from analysis.frequency import base_range, delay_grid, frequency_grid, refine_minima
 from analysis.network import NetworkError, NPort
 from analysis.results import jsonable
 from analysis.witness import Witness
@@ -268,7 +280,10 @@ class _Sweep:
             outward = _EXTRAP ** np.arange(3)
             for label, pts in (("0", band[0] / outward), ("inf", band[1] * outward)):
                 v, _, sc, a = self.evaluate(pts, self.x[_nearest(self.grid, pts)])
-                lim = sign * _aitken_limit(sign * v, float(np.max(a[np.isfinite(a)], initial=0.0)))
+                if label == "inf" and self.net.has_delay:  # exp(-jwT) oscillates: no limit to extrapolate
+                    lim = sign * float(np.min(sign * v))
+                else:
+                    lim = sign * _aitken_limit(sign * v, float(np.max(a[np.isfinite(a)], initial=0.0)))
                 limits[label] = lim
                 ws += [pts, np.array([0.0 if label == "0" else np.inf])]
                 vs += [v, np.array([lim])]
@@ -435,27 +450,57 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
         mu_lower = float(np.max(mumod.mu_lower_batch(s_probe[ok], ports, scalings=xs)[0]))
 
     verdict, witness = "stable", None
+    routes: dict[str, Any] = {}
+    confirmed = np.zeros(0, complex)
+    if rhp_net:  # a realization's RHP pole counts only where the network's values have a residue
+        rhp = net_poles[net_poles.real > 0] if net_poles is not None else np.zeros(0)
+        confirmed = _confirmed_network_poles(net, rhp, net_poles)
+        routes = {"network_rhp_poles": rhp, "network_rhp_poles_confirmed": confirmed}
+        rhp_net = bool(confirmed.size)
+    net_pole_verdict = False
     if not loop.stable:
-        verdict = "unstable"
         witness = wit.unit_damper_witness(net, loop.poles, system, _as_list(loop.guesses))
-        detail = f"the network closed by unit dampers is unstable ({loop.note})"
+        where = "" if loop.max_real is None else f", largest real part {loop.max_real:.4g} 1/s"
+        detail = f"the network closed by unit dampers is unstable ({loop.note}{where})"
+        if not witness.verified:
+            second, routes = _unit_damper_second_route(net)
+            if second is not None and second.verified:
+                witness = second
+                detail += f"; confirmed by {routes['second_route']}"
+        if witness.verified:
+            verdict = "unstable"
+        else:
+            verdict = "inconclusive"
+            detail += "; no pole confirmed by the inverse loop matrix" + _route_text(routes)
     elif negative:
         witness = _frequency_witness(net, ew, ev, es, rel, ports, system)
+        where = f"eps = {eps_min:.4g} N s/m at {omega_margin:.4g} rad/s"
         if witness is not None and witness.verified:
             verdict = "unstable"
-            where = f"eps = {eps_min:.4g} N s/m at {omega_margin:.4g} rad/s"
             detail = f"a passive termination gives an RHP closed-loop pole ({where})"
         elif exact:
-            verdict = "unstable"
-            detail = "the structured margin is negative (mu > 1), but the witness could not be verified"
+            verdict = "inconclusive"
+            detail = (
+                f"the structured margin is negative ({where}; mu lower bound {mu_lower:.4g}), "
+                "but no witness termination with a confirmed RHP pole was found"
+            )
         else:
             verdict = "inconclusive"
             detail = f"the D-scaled bound is negative but the mu lower bound is {mu_lower:.4g} <= 1"
     elif rhp_net:
-        verdict = "unstable"
-        rhp = net_poles[net_poles.real > 0] if net_poles is not None else np.zeros(0)
-        witness = wit.large_damper_witness(net, max(float(typical), 1.0), system, _as_list(rhp))
-        detail = "the network has a pole in the open RHP: large dampers destabilize it"
+        witness = wit.large_damper_witness(net, max(float(typical), 1.0), system, _as_list(confirmed))
+        if witness is not None and witness.verified:
+            verdict, net_pole_verdict = "unstable", True
+            detail = (
+                f"the network has a pole in the open RHP (s = {complex(confirmed[0]):.4g}): "
+                "large dampers destabilize it"
+            )
+        else:
+            verdict = "inconclusive"
+            detail = (
+                f"the network has a pole in the open RHP (s = {complex(confirmed[0]):.4g}), but no "
+                f"large-damper witness verifies, while the structured margin is {eps_min:.4g} N s/m"
+            )
     elif touches_zero:
         if exact or mu_lower >= 1.0 - 1e-6:
             verdict = "marginal"
@@ -467,10 +512,15 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
         detail = f"absolutely stable with a damping margin of {eps_min:.4g} N s/m at {omega_margin:.4g} rad/s"
 
     # ---- the damping margin's value (largest eps with Z - eps I absolutely stable)
-    margin = 0.0 if verdict == "marginal" or (verdict == "inconclusive" and touches_zero) else eps_min
+    zero = verdict == "marginal" or (verdict == "inconclusive" and touches_zero and not negative)
+    margin = 0.0 if zero else eps_min
     if np.isfinite(margin) and (not loop.stable or margin < 0):
         if _stable_with_dampers(net, 1.0 - min(margin, 0.0), system) is False:
             margin = -np.inf
+    if net_pole_verdict:
+        margin = -np.inf  # a pole of Z stays a pole of Z - eps I: no eps makes it absolutely stable
+    elif verdict == "inconclusive" and margin > 0:
+        margin = float("nan")  # the routes disagree: no margin is claimed next to a possible RHP pole
     if eps_sw.own_form:
         detail += "; the impedance form does not exist there: margin taken on the network's own form"
     if loop.assumed:
@@ -483,6 +533,7 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
         "terminated_method": loop.note,
         "network_rhp_pole": rhp_net,
         "mu_lower_at": probe,
+        **routes,
     }
     if net_poles is not None and net_poles.size:
         extra["network_poles_max_real"] = float(np.max(net_poles.real))
@@ -501,6 +552,47 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
         detail=detail,
         extra=extra,
     )
+
+
+def _unit_damper_second_route(net: NPort) -> tuple[Witness | None, dict[str, Any]]:
+    """The unit-damper loop recomputed from the unreduced, frequency-scaled realization.
+
+    Each entry of the rational matrix is realized on its own (no Krylov reduction, the prime
+    suspect of a spurious eigenvalue); the extra modes of that realization are fixed modes at
+    entry poles, which :func:`analysis.witness.pole_confirmation` rejects (the inverse loop
+    matrix is analytic there). Returns the witness built from its eigenvalues (verified when one
+    of them is confirmed) and the numbers behind it.
+    """
+    if net.rational is None or net.has_delay:
+        return None, {"second_route": "none (no finite realization)"}
+    full = cl.descriptor_from_rational(net.rational, minimal=False)
+    poles = cl.unit_damper_poles(net, system=full)
+    mr = float(np.max(poles.real)) if poles.size else None
+    second = wit.unit_damper_witness(net, poles, full)
+    info = {
+        "second_route": "the unreduced realization's unit-damper loop",
+        "second_route_max_real": mr,
+        "second_route_confirmed": bool(second.verified),
+    }
+    return second, info
+
+
+def _route_text(routes: dict[str, Any]) -> str:
+    mr = routes.get("second_route_max_real")
+    if mr is None:
+        return ""
+    ok = routes["second_route_confirmed"]
+    return f"; {routes['second_route']}: largest real part {mr:.4g} 1/s (confirmed: {ok})"
+
+
+def _confirmed_network_poles(net: NPort, rhp: np.ndarray, poles: np.ndarray | None) -> np.ndarray:
+    """The RHP poles of the realization at which the network's own values have a residue."""
+    out = [
+        p
+        for p in rhp
+        if wit.circle_residue_ratio(net, complex(p), wit.confirmation_radius(complex(p), poles)) >= 1e-6
+    ]
+    return np.array(out, complex)
 
 
 def _band(net: NPort, w: np.ndarray) -> tuple[float, float]:
@@ -529,7 +621,12 @@ def _grid(net: NPort, grid: np.ndarray | None) -> np.ndarray:
             raise NetworkError("a sampled network is only known at its sampled frequencies")
         return g
     if grid is None:
-        return frequency_grid(net.characteristic_frequencies())
+        chars = net.characteristic_frequencies()
+        g = frequency_grid(chars)
+        if net.has_delay:
+            delays = net.rational.delay  # type: ignore[union-attr]
+            g = np.unique(np.concatenate([g, delay_grid(delays, base_range(chars))]))
+        return g
     g = np.unique(np.asarray(grid, dtype=float))
     if g.size < 3 or g[0] <= 0 or not np.all(np.isfinite(g)):
         raise NetworkError("the frequency grid needs at least 3 positive finite frequencies")

@@ -5,8 +5,11 @@ log-spaced base grid over a range derived from the network's pole and zero magni
 dense clusters around every characteristic frequency (where lightly damped resonances make
 narrow features), and includes very low and very high end points that stand in for
 ``s -> 0`` and ``s -> infinity`` (the criteria treat those limits analytically where the
-network is rational). :func:`refine_minima` then polishes every local minimum of a
-vectorized function with a batched golden-section search in ``log omega``.
+network is rational). A delay ``exp(-s T)`` makes the values nearly periodic in ``omega`` with
+period ``2 pi / T``, with a dip per period that a log grid misses: :func:`delay_grid` adds points
+across every period (near its multiples ``k 2 pi / T`` densest) up to the band edge.
+:func:`refine_minima` then polishes every local minimum of a vectorized function with a batched
+golden-section search in ``log omega``.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["base_range", "frequency_grid", "refine_minima", "minimize_over_frequency"]
+__all__ = ["base_range", "frequency_grid", "delay_grid", "refine_minima", "minimize_over_frequency"]
 
 _CLUSTER = np.concatenate([-np.logspace(-6, -0.5, 12)[::-1], [0.0], np.logspace(-6, -0.5, 12)])
 
@@ -78,6 +81,54 @@ def frequency_grid(
         keep = np.all(np.abs(grid[:, None] - c[None, :]) > 1e-12 * c[None, :], axis=1)
         grid = grid[keep]
     return grid
+
+
+_PHASES = np.concatenate([np.linspace(0.0, 1.0, 8, endpoint=False), [0.01, 0.03, 0.97, 0.99]])
+
+
+def delay_grid(
+    delays: np.ndarray,
+    band: tuple[float, float],
+    *,
+    dense_periods: int = 48,
+    per_decade: int = 24,
+) -> np.ndarray:
+    """Frequencies (rad/s) that resolve the periodic structure delays put into ``Z(j omega)``.
+
+    For each distinct delay ``T > 0`` (period ``P = 2 pi / T``), every period ``[k P, (k+1) P]``
+    with ``k < dense_periods``, and beyond that ``per_decade`` periods per decade of ``k`` up to
+    the band's upper edge, each sampled at 8 equally spaced phases and at 1 % and 3 % on either
+    side of its multiple ``k P`` (where the dips sit). Between the sampled periods far out the
+    values repeat nearly exactly (the delayed terms dominate less and less), so a log-spaced
+    subset of periods follows the trend of the dips. Points outside ``band`` are dropped.
+
+    Parameters
+    ----------
+    delays
+        Delays in seconds (any shape; zeros and repeats ignored).
+    band
+        ``(lo, hi)`` of the grid the points join.
+    dense_periods, per_decade
+        See above.
+    """
+    t = np.unique(np.asarray(delays, dtype=float).ravel())
+    t = t[np.isfinite(t) & (t > 0)]
+    lo, hi = band
+    out = [np.zeros(0)]
+    for tk in t:
+        period = 2.0 * np.pi / tk
+        kmax = int(hi // period)
+        if kmax < 0:
+            continue
+        ks = np.arange(min(dense_periods, kmax + 1))
+        if kmax >= dense_periods:
+            far = np.geomspace(
+                dense_periods, kmax + 1, max(2, int(per_decade * np.log10((kmax + 1) / dense_periods)))
+            )
+            ks = np.unique(np.concatenate([ks, np.round(far).astype(int)]))
+        w = ((ks[:, None] + _PHASES[None, :]) * period).ravel()
+        out.append(w[(w >= lo) & (w <= hi) & (w > 0)])
+    return np.unique(np.concatenate(out))
 
 
 def refine_minima(

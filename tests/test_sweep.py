@@ -150,3 +150,61 @@ def test_unit_damper_check_matches_the_pencil_of_the_closed_loop(peb_system) -> 
     np.testing.assert_array_equal(res.terminated_stable, ref)
     assert not all(ref) and any(ref)
     assert all(v == "unstable" for v, ok in zip(res.verdict, ref, strict=True) if not ok)
+
+
+def _hand_margin(kp: float, kv: float, b: float, t: float) -> float:
+    """The symmetric PEB margin of the module docstring, minimized over a dense grid and polished."""
+    from scipy.optimize import minimize_scalar
+
+    def curve(w: np.ndarray, lam: float) -> np.ndarray:
+        return b + kv * (1.0 - lam * np.cos(w * t)) + (kp / w) * lam * np.sin(w * t)
+
+    w = np.concatenate([np.logspace(-4, 3, 200_001), np.linspace(1e3, 2e5, 2_000_001)])
+    best = np.inf
+    for lam in (1.0, -0.5):
+        v = curve(w, lam)
+        k = int(np.argmin(v))
+        lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
+        fun = lambda x, lam=lam: curve(np.array([x]), lam)[0]  # noqa: E731
+        r = minimize_scalar(fun, bounds=(lo, hi), method="bounded", options={"xatol": 1e-12})
+        best = min(best, float(v[k]), float(r.fun))
+    return best
+
+
+def test_delay_dip_near_two_pi_over_t_is_found() -> None:
+    # issue 11: Kp = 100, Kv = 1, Bd = 0.001: the dip sits just below 2 pi / T, where a log grid
+    # alone sees a positive margin (+0.00095, +0.00094, +0.00080 before the grid knew the delays)
+    sets = ["controller.Kp=[100,100,100]", "controller.Kv=[1,1,1]", "controller.Bd=[0.001,0.001,0.001]"]
+    scn = load_scenario("dual-user-peb", sets)
+    system = build_system(scn)
+    delays = [0.003, 0.004, 0.005]
+    laws = [build_law({**scn.controller, "delay": t}, system.port_sizes) for t in delays]
+    res = stability_map(system.device_impedance, laws)
+    hand = np.array([_hand_margin(100.0, 1.0, 0.001, t) for t in delays])
+    np.testing.assert_allclose(hand, [-0.000157, -0.001067, -0.002244], atol=1e-6)  # the issue's truth
+    np.testing.assert_allclose(res.margin, hand, rtol=1e-5, atol=1e-9)
+    assert list(res.verdict) == ["unstable"] * 3
+    for law, h in zip(laws, hand, strict=True):
+        one = absolute_stability(close_loop(system.device_impedance, law))
+        assert one.verdict == "unstable"
+        assert one.damping_margin == pytest.approx(h, rel=1e-5, abs=1e-9)
+
+
+def test_sweep_and_check_agree_on_random_delayed_cells(peb_system) -> None:
+    rng = np.random.default_rng(11)
+    tables = []
+    for _ in range(200):
+        kp = 10.0 ** rng.uniform(1.0, 2.5, 3)
+        kv = 10.0 ** rng.uniform(-0.5, 1.0, 3)
+        bd = 10.0 ** rng.uniform(-3.0, 0.5, 3)
+        delay = 1e-3 * int(rng.integers(1, 11))  # whole samples of the 1 ms loop
+        tables.append({"Kp": list(kp), "Kv": list(kv), "Bd": list(bd), "delay": delay})
+    laws = _laws(peb_system, tables)
+    res = stability_map(peb_system.device_impedance, laws)
+    ref = [absolute_stability(close_loop(peb_system.device_impedance, law)) for law in laws]
+    verdicts = np.array([r.verdict for r in ref])
+    margins = np.array([r.damping_margin for r in ref])
+    assert {"stable", "unstable"} <= set(verdicts)
+    np.testing.assert_array_equal(res.verdict, verdicts)
+    finite = np.isfinite(margins)
+    np.testing.assert_allclose(res.margin[finite], margins[finite], rtol=1e-4, atol=1e-8)

@@ -12,11 +12,13 @@ frequency is batched over cells:
 2. **Grid.** One shared grid: ``points`` log-spaced frequencies over
    :func:`analysis.frequency.base_range` of the union of every cell's characteristic frequencies
    (device and law frequencies, magnitudes and imaginary parts of the unit-damper poles), merged to
-   1/10 decade, each with a cluster at ``+-3 %``.
+   1/10 decade, each with a cluster at ``+-3 %``; each cell with delays adds the points of
+   :func:`analysis.frequency.delay_grid` for its own delays (across every period ``2 pi / T`` up
+   to its band edge, where ``exp(-j w T)`` puts a dip per period), as the exact test does.
 3. **Values.** ``Z(jw)`` of every cell from the stacked realizations of the laws,
    shape ``(cells, F, n, n)``, delays exactly as ``exp(-s T)``.
 4. **Margin.** One call of :func:`analysis.mu.damping_margin_batch` over ``(cells, F, n, n)``;
-   per cell the four deepest local minima and the grid minimum are refined by one batched golden
+   per cell the eight deepest local minima and the grid minimum are refined by one batched golden
    section in ``log w`` over ``(cells, 5)`` brackets.
 5. **Terminated stability** per cell, as :func:`analysis.exact.absolute_stability` decides it:
    the unit-damper pencil (no delay) or, for cells with delays, the exact test's own argument
@@ -46,7 +48,7 @@ import scipy.linalg as sla
 from analysis import descriptor as cl
 from analysis import mu as mumod
 from analysis.exact import unit_damper_loop
-from analysis.frequency import base_range
+from analysis.frequency import base_range, delay_grid
 from analysis.network import NetworkError, NPort
 from analysis.results import jsonable
 from controllers.linear import LinearLaw
@@ -57,7 +59,7 @@ __all__ = ["CellStack", "MapResult", "stability_map", "union_grid", "VERDICTS"]
 VERDICTS: tuple[str, str, str] = ("stable", "marginal", "unstable")
 _CLUSTER = np.log10(1.0 + np.array([-0.03, 0.0, 0.03]))
 _REFINE_ITERS = 20
-_CANDIDATES = 4  # local minima refined per cell (plus the global grid minimum)
+_CANDIDATES = 8  # local minima refined per cell (plus the global grid minimum)
 _ROUNDING = 1e-13
 
 
@@ -300,18 +302,19 @@ def stability_map(
         term[i] = unit_damper_loop(close_loop(z_dev, laws[i]), grid, None).stable
         if progress is not None:
             progress(N + j, N + len(delayed))
-    F = grid.size
-    s = np.broadcast_to(1j * grid, (N, F))
-    zd = z_dev(1j * grid)[None]
-    z = stack.closed_loop(zd, s)
+    grids, pad = _cell_grids(grid, stack.delays, band)
+    F = grids.shape[1]
+    zd = z_dev(1j * grids.ravel()).reshape(N, F, z_dev.n, z_dev.n)
+    z = stack.closed_loop(zd, 1j * grids)
     eps, _ = mumod.damping_margin_batch(z, ports)
+    eps = np.where(pad, np.inf, eps)
     scale = np.linalg.norm(z, axis=(-1, -2))
-    allow = _ROUNDING * scale
+    allow = np.where(pad, 0.0, _ROUNDING * scale)
     k = _candidates(eps + allow, _CANDIDATES)
     e0, a0 = np.take_along_axis(eps, k, axis=1), np.take_along_axis(allow, k, axis=1)
-    w_min, e_min, a_min = _refine(stack, z_dev, ports, grid, k, e0, a0)
+    w_min, e_min, a_min = _refine(stack, z_dev, ports, grids, k, e0, a0)
     # the typical size of Z over each cell's own band (as the exact test's grid would see it)
-    inside = (grid[None, :] >= band[:, :1]) & (grid[None, :] <= band[:, 1:])
+    inside = (grids >= band[:, :1]) & (grids <= band[:, 1:]) & ~pad
     typical = np.nanmedian(np.where(inside, scale, np.nan), axis=1)
     thr = np.maximum(tol * typical, a_min)
     verdict = np.where(e_min > thr, "stable", "marginal").astype(object)
@@ -327,6 +330,22 @@ def stability_map(
         network_rhp_pole=rhp.reshape(shape),
         grid_points=int(F),
     )
+
+
+def _cell_grids(grid: np.ndarray, delays: np.ndarray, band: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell: the shared grid plus the points its own delays need (:func:`delay_grid`).
+
+    Returns ``(grids, pad)``, both ``(N, F)``: each row sorted, padded at its end by repeating its
+    last frequency (``pad`` marks those entries, which never count as minima).
+    """
+    rows = [
+        np.unique(np.concatenate([grid, delay_grid(delays[i], (float(grid[0]), float(band[i, 1])))]))
+        for i in range(delays.shape[0])
+    ]
+    width = max(r.size for r in rows)
+    grids = np.array([np.concatenate([r, np.full(width - r.size, r[-1])]) for r in rows])
+    pad = np.arange(width)[None, :] >= np.array([r.size for r in rows])[:, None]
+    return grids, pad
 
 
 def _candidates(v: np.ndarray, count: int) -> np.ndarray:
@@ -350,14 +369,16 @@ def _refine(
     e0: np.ndarray,
     a0: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Golden section in ``log w`` on the brackets ``[grid[k-1], grid[k+1]]``, ``k`` of shape ``(N, K)``
+    """Golden section in ``log w`` on the brackets ``[grid[k-1], grid[k+1]]`` of each cell's own grid
+    (``grid`` and ``k`` of shapes ``(N, F)`` and ``(N, K)``)
     (all cells and candidates in one batch), and the best of each cell.
 
     Returns per cell the refined ``(omega, eps, rounding allowance)`` minimizing ``eps + allowance``
     over the candidates, each candidate keeping its grid value where refinement does not improve it.
     """
-    lo = np.log(grid[np.clip(k - 1, 0, grid.size - 1)])
-    hi = np.log(grid[np.clip(k + 1, 0, grid.size - 1)])
+    last = grid.shape[1] - 1
+    lo = np.log(np.take_along_axis(grid, np.clip(k - 1, 0, last), axis=1))
+    hi = np.log(np.take_along_axis(grid, np.clip(k + 1, 0, last), axis=1))
     n = z_dev.n
 
     def f(logw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -385,7 +406,7 @@ def _refine(
     xm = 0.5 * (lo + hi)
     em, am = f(xm)
     better = em + am < e0 + a0
-    w = np.where(better, np.exp(xm), grid[k])
+    w = np.where(better, np.exp(xm), np.take_along_axis(grid, k, axis=1))
     e = np.where(better, em, e0)
     a = np.where(better, am, a0)
     best = np.argmin(e + a, axis=1)[:, None]
