@@ -35,7 +35,7 @@ SCENARIO = "dual-user-peb"
 
 def open_loop(sims: list[Simulation], steps: int, nthread: int, clock) -> float:
     """Seconds for ``steps`` ticks of a batch of the samples' models, constant forces."""
-    models = [s._devs[0].model for s in sims]
+    models = [s.plan.devices[0].model for s in sims]
     b = mujoco.batch.Batch(models[0], len(models), nthread)
     for f in ("dof_armature", "dof_damping"):
         b.expand(f)[:] = np.stack([getattr(m, f) for m in models])

@@ -293,7 +293,7 @@ def test_models_carry_the_mass_and_implicit_damping_of_full_terminations() -> No
     bm = [[6.0, -1.0], [-1.0, 4.0]]
     sys_ = system("two-handed-3dof-fixed", f'ports.m2.termination={{type="msd", m={lm}, b={bm}}}')
     sim = Simulation(sys_)
-    dev, sim_model = sys_.devices[0], sim._devs[0].model
+    dev, sim_model = sys_.devices[0], sim.plan.devices[0].model
     assert sim_model.opt.timestep == sys_.scenario.dt
     data = mujoco.MjData(sim_model)
     data.qpos[:] = dev.qpos
@@ -375,7 +375,7 @@ def test_site_ports_admittance_and_energy(tmp_path: Path) -> None:
     sys_ = build_system(load_scenario(str(path)))
     r = Simulation(sys_).run()
     assert r.status == "completed"
-    assert len({id(d.model) for d in Simulation(sys_)._devs}) == 3
+    assert len({id(d.model) for d in Simulation(sys_).plan.devices}) == 3
     assert r.total_energy.min() >= -1e-6 * r.total_energy.max()
     z = sys_.teleoperator.freqresp(np.array([w]))[0]
     t_other = np.eye(4) / (1 + 1j * w)

@@ -1,0 +1,265 @@
+"""Batched simulation: many variants of one scenario stepped together, in lockstep.
+
+Each variant's closed loop is its own :class:`teleop.sim.plan.StepPlan` (its fused step matrix ``G``,
+its edited models, its initial row and inputs), so nothing of the loop is re-derived here. The ``N``
+step matrices are stacked ``(N, R, width)`` and the rows ``(N, width)``; one step for all samples is
+one batched ``matmul``, a copy into the ``qfrc_applied`` of every simulation and one
+``mujoco.batch.Batch.step`` per device (``set_models`` with each sample's own edited model: the
+terminations' mass and damping are armature and joint damping, so they differ per sample, while the
+``MjData`` layout is shared). The energies and divergence checks are made every
+:data:`teleop.sim.checks.CHECK_EVERY` steps per sample with the functions and the chunking of
+:meth:`teleop.sim.loop.Simulation.run` (:mod:`teleop.sim.checks`), so each sample's numbers are
+bit-identical to the run alone (tested). A diverged sample is frozen (its ``G`` zeroed, its
+simulation no longer stepped).
+
+Scenarios with delayed channels or site ports use per-step paths of the single simulation that are
+not batched here; they are refused (:class:`teleop.errors.UserError`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from controllers.tracking import desired_position_map
+from teleop.errors import UserError
+from teleop.sim.checks import CHECK_EVERY, first_bad, measure
+from teleop.sim.plan import DevicePlan, compile_plan
+from teleop.system import System
+
+__all__ = ["BatchSimulation"]
+
+
+@dataclass
+class _Stats:
+    """Running per-sample summary over the chunks."""
+
+    steps: int = 0
+    status: str = "completed"
+    message: str | None = None
+    energy_min: float = 0.0
+    t_energy_min: float = 0.0
+    energy_final: float = 0.0
+    energy_peak: float = 0.0
+    port_min: np.ndarray | None = None
+    error_max: float | None = None
+
+
+class BatchSimulation:
+    """``N`` variants of one scenario stepped together (see the module docstring).
+
+    Parameters
+    ----------
+    systems
+        One :class:`teleop.system.System` per sample, all of the same scenario layout (devices, ports,
+        law structure); terminations, gains and inputs may differ.
+    nthread
+        MuJoCo batch threads (0: all CPUs; per-tick stepping is fastest on one here, see the benchmark).
+
+    Raises
+    ------
+    UserError
+        Delayed channels or site ports, or variants whose loops do not share one layout.
+    """
+
+    def __init__(self, systems: Sequence[System], nthread: int = 1) -> None:
+        if not systems:
+            raise UserError("batch: no samples")
+        plans = [compile_plan(s) for s in systems]
+        first = plans[0]
+        if first.delays or any(dv.sites for dv in first.devices):
+            raise UserError("batch: delayed channels and site ports are not batched; use teleop run")
+        for plan in plans:
+            if plan.G.shape != first.G.shape or plan.columns.width != first.columns.width:
+                raise UserError(
+                    "batch: the variants' closed loops differ in layout (law states, terminations)"
+                )
+            if plan.n_steps != first.n_steps:
+                raise UserError("batch: every variant must have the same duration")
+        self.plans = plans
+        self.N, self.dt, self.n_steps = len(plans), first.dt, first.n_steps
+        self.labels, self.P = first.labels, len(first.port_sizes)
+        self.notes = [plan.notes for plan in plans]
+        self._G = np.ascontiguousarray(np.stack([plan.G for plan in plans]))
+        datas = [[dv.initial_data() for dv in plan.devices] for plan in plans]
+        self._row0 = np.stack([plan.initial_row(d) for plan, d in zip(plans, datas, strict=True)])
+        inputs: list[np.ndarray] = []
+        for plan in plans:
+            inp = plan.input_series()
+            inputs.append(inputs[0] if inputs and np.array_equal(inp, inputs[0]) else inp)
+        if all(a is inputs[0] for a in inputs):
+            self._inputs = inputs[0][:, None, :]  # (K, 1, n)
+        else:
+            self._inputs = np.stack(inputs, axis=1)  # (K, N, n)
+        self._maps = [desired_position_map(s.law, s.port_sizes) for s in systems]
+        self._devs = [
+            self._device_batch([p.devices[k] for p in plans], [d[k] for d in datas], nthread)
+            for k in range(len(first.devices))
+        ]
+
+    def _device_batch(
+        self, devs: list[DevicePlan], datas: list[mujoco.MjData], nthread: int
+    ) -> tuple[Any, ...]:
+        """One ``mujoco.batch.Batch`` for one device of every sample, at each sample's initial state.
+
+        The samples' models differ only in parameters (armature, damping): those fields are
+        expanded per simulation and ``set_const`` derives the rest; every sample's batch model is
+        then compared with its own compiled model field by field, and caller models
+        (``set_models``, slower per step) are used when any differs.
+        """
+        base = devs[0].model
+        b = mujoco.batch.Batch(base, self.N, nthread)
+        fields = [f for f in mujoco.batch.MODEL_FIELDS if _differs(f, base, [dv.model for dv in devs])]
+        for f in fields:
+            b.expand(f)[:] = np.stack([_field(dv.model, f) for dv in devs])
+        if fields:
+            b.set_const()
+            if not all(_same_model(b.get_model(i), dv.model) for i, dv in enumerate(devs)):
+                b = mujoco.batch.Batch(base, self.N, nthread)
+                b.set_models([dv.model for dv in devs])
+        for f in ("qpos", "qvel", "ctrl", "act", "qacc_warmstart", "qfrc_applied"):
+            view = b.bind(f)
+            if view.shape[-1]:
+                view[:] = np.stack([getattr(d, f) for d in datas])
+        b.forward()
+        dv = devs[0]
+        return (
+            b,
+            b.bind("qfrc_applied"),
+            b.bind("qpos"),
+            b.bind("qvel"),
+            dv.qfrc,
+            dv.qpos_cols,
+            dv.qvel_cols,
+        )
+
+    # ------------------------------------------------------------------ per-step path
+    def _advance(self, W: np.ndarray, steps: int, active: np.ndarray | None) -> None:
+        """Steps ``0 .. steps - 1`` of the chunk buffer ``W`` (``(C + 1, N, width)``, row 0 given)."""
+        R, G = self.plans[0].columns.R, self._G
+        tmp = np.empty((self.N, R, 1))
+        devs = self._devs
+        ids = None if active is None else np.flatnonzero(active)
+        matmul = np.matmul
+        for j in range(steps):
+            nxt = W[j + 1]
+            matmul(G, W[j][:, :, None], out=tmp)
+            nxt[:, :R] = tmp[:, :, 0]
+            for b, qf, qp, qv, cf, cq, cv in devs:
+                qf[:] = nxt[:, cf]
+                b.step(ids)
+                nxt[:, cq] = qp
+                nxt[:, cv] = qv
+
+    def run(self, progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
+        """Simulate every sample; one summary dict per sample (``teleop run``'s numbers, see
+        :func:`teleop.summary.summarize`: ``status``, ``message``, ``steps``, ``energy`` min / final /
+        peak, per-port minimum energies, the largest tracking error)."""
+        N, K, C = self.N, self.n_steps, CHECK_EVERY
+        cols = self.plans[0].columns
+        W = np.zeros((C + 1, N, cols.width))
+        W[0] = self._row0
+        x_last = [self._row0[i, p.xcol] + p.xoff for i, p in enumerate(self.plans)]
+        v_last = [self._row0[i, p.vcol] for i, p in enumerate(self.plans)]
+        e_last = [np.zeros(self.P) for _ in range(N)]
+        stats = [_Stats(port_min=np.zeros(self.P)) for _ in range(N)]
+        for i, st in enumerate(stats):
+            st.error_max = self._error(i, x_last[i][None], st)
+        active = np.ones(N, dtype=bool)
+        done = 0
+        while done < K and active.any():
+            stop = min(done + C, K)
+            steps = stop - done
+            W[:steps, :, cols.input] = self._inputs[done:stop]
+            W[:, :, cols.one] = 1.0
+            self._advance(W, steps, None if active.all() else active)
+            for i in np.flatnonzero(active):
+                self._chunk(i, W[: steps + 1, i], done, x_last, v_last, e_last, stats[i])
+                if stats[i].status != "completed":
+                    active[i] = False
+                    self._G[i] = 0.0
+            W[0] = W[steps]
+            done = stop
+            if progress is not None:
+                progress(done, K)
+        return [self._summary(i, st) for i, st in enumerate(stats)]
+
+    def _error(self, i: int, x: np.ndarray, st: _Stats) -> float | None:
+        """Largest tracking error over the rows ``x`` (kept in ``st``); ``None`` without coupled ports."""
+        best = st.error_max
+        for d in self._maps[i].values():
+            err = np.linalg.norm(x @ d.T, axis=1)
+            m = float(err.max())
+            best = m if best is None or m > best else best
+        return best
+
+    def _chunk(
+        self,
+        i: int,
+        rows: np.ndarray,
+        base: int,
+        x_last: list[np.ndarray],
+        v_last: list[np.ndarray],
+        e_last: list[np.ndarray],
+        st: _Stats,
+    ) -> None:
+        """Energies, checks and summary updates of sample ``i`` over one chunk, as ``Simulation.run``
+        (``rows``: the chunk's rows after the row it starts from, which comes first)."""
+        plan = self.plans[i]
+        prev, rows = rows[0], rows[1:]
+        chunk = measure(plan, rows, x_last[i], v_last[i], e_last[i])
+        keep = rows.shape[0]
+        bad = first_bad(plan, prev, chunk, rows, base)
+        if bad is not None:
+            stop, why = bad
+            keep = stop - base
+            st.status, st.message = "diverged", f"diverged at t = {stop * self.dt:.6g} s: {why}"
+        x, e = chunk.position[: keep + 1], chunk.energy[:keep]
+        st.steps = base + keep
+        if keep:
+            tot = e.sum(axis=1)
+            k = int(np.argmin(tot))
+            if tot[k] < st.energy_min:
+                st.energy_min, st.t_energy_min = float(tot[k]), (base + 1 + k) * self.dt
+            st.energy_final = float(tot[-1])
+            st.energy_peak = max(st.energy_peak, float(tot.max()))
+            st.port_min = np.minimum(st.port_min, e.min(axis=0))
+            st.error_max = self._error(i, x[1:], st)
+            x_last[i], v_last[i], e_last[i] = x[-1].copy(), chunk.velocity[keep].copy(), e[-1].copy()
+
+    def _summary(self, i: int, st: _Stats) -> dict[str, Any]:
+        return {
+            "status": st.status,
+            "message": st.message,
+            "steps": st.steps,
+            "n_steps": self.n_steps,
+            "energy_min": st.energy_min,
+            "t_energy_min": st.t_energy_min,
+            "energy_final": st.energy_final,
+            "energy_peak": st.energy_peak,
+            "port_energy_min": [float(v) for v in st.port_min],
+            "max_position_error": st.error_max,
+        }
+
+
+def _field(model: mujoco.MjModel, name: str) -> np.ndarray:
+    obj = model.opt if name.startswith("opt.") else model
+    return np.asarray(getattr(obj, name.removeprefix("opt.")))
+
+
+def _differs(name: str, base: mujoco.MjModel, models: Sequence[mujoco.MjModel]) -> bool:
+    ref = _field(base, name)
+    return any(not np.array_equal(_field(m, name), ref) for m in models)
+
+
+def _same_model(a: mujoco.MjModel, b: mujoco.MjModel) -> bool:
+    """Every batch model field of ``a`` equal to ``b``'s (NaN equal to NaN)."""
+    return all(
+        np.array_equal(_field(a, f), _field(b, f), equal_nan=np.issubdtype(_field(a, f).dtype, np.floating))
+        for f in mujoco.batch.MODEL_FIELDS
+    )

@@ -1,0 +1,115 @@
+"""What a run measures and checks every :data:`CHECK_EVERY` steps, for the single run and the batch alike.
+
+Over a chunk of history rows: the port positions, velocities and forces, the energies through every
+port (:mod:`teleop.energy`), and the first offending sample: non-finite values, a port position or an
+energy beyond the plan's bounds, or a MuJoCo reset (a bad acceleration makes MuJoCo put a device back
+at ``qpos0`` at rest; the last state before that jump is kept). The run stops with ``diverged at t =
+...`` and keeps everything up to that sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from teleop.energy import accumulate, measured_force, step_work
+from teleop.sim.plan import StepPlan
+
+__all__ = ["CHECK_EVERY", "Chunk", "measure", "first_bad"]
+
+CHECK_EVERY = 1000
+"""Steps between divergence checks and progress reports."""
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """The port quantities of ``K`` steps of history.
+
+    Attributes
+    ----------
+    position, velocity
+        ``(K + 1, n)``, the first row the state the chunk starts from.
+    force
+        ``(K, n)`` port forces held over the steps.
+    energy
+        ``(K, P)`` energies after each step.
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    energy: np.ndarray
+
+
+def measure(plan: StepPlan, rows: np.ndarray, x0: np.ndarray, v0: np.ndarray, e0: np.ndarray) -> Chunk:
+    """Port positions, velocities, forces and energies of the history ``rows`` (the rows after the one
+    at which the port state was ``x0, v0`` and the energies ``e0``)."""
+    K = rows.shape[0]
+    x = np.empty((K + 1, x0.size))
+    v = np.empty_like(x)
+    x[0], v[0] = x0, v0
+    x[1:] = rows[:, plan.xcol] + plan.xoff
+    v[1:] = rows[:, plan.vcol]
+    f = measured_force(rows[:, plan.columns.force], v, plan.mass, plan.dt, plan.damping)
+    return Chunk(x, v, f, accumulate(step_work(f, x, plan.ports), e0))
+
+
+def _reset(plan: StepPlan, prev: np.ndarray, rows: np.ndarray) -> tuple[int, str] | None:
+    """The row (0 = ``prev``) before the first jump of a device to ``qpos0`` at rest, and the device."""
+    both = np.vstack([prev[None], rows])
+    found = []
+    for dv in plan.devices:
+        rest = np.all(both[:, dv.qvel_cols] == 0.0, axis=1) & np.all(
+            both[:, dv.qpos_cols] == dv.model.qpos0, axis=1
+        )
+        jump = np.flatnonzero(rest[1:] & ~rest[:-1])
+        if jump.size:
+            found.append((int(jump[0]), dv.name))
+    return min(found) if found else None
+
+
+def first_bad(
+    plan: StepPlan,
+    prev: np.ndarray,
+    chunk: Chunk,
+    rows: np.ndarray,
+    base: int,
+    warnings: list[str] | None = None,
+) -> tuple[int, str] | None:
+    """The first offending state index after ``base`` (and why), or ``None``.
+
+    Parameters
+    ----------
+    plan
+        The plan the rows follow (bounds, layout).
+    prev, rows
+        The history row at ``base`` and the rows after it.
+    chunk
+        :func:`measure` of ``rows``.
+    base
+        Step index of ``prev``.
+    warnings
+        MuJoCo warnings raised over the chunk, one line each, where the caller can read the counters
+        (a warning that did not reset a device strikes at the chunk's end); ``None`` where it cannot
+        (the batch): then a reset is reported as such.
+    """
+    found: list[tuple[int, str]] = []
+    finite = np.isfinite(rows).all(axis=1)
+    if not finite.all():
+        found.append((base + int(np.argmin(finite)), "non-finite state"))  # keep up to the last finite
+    x, e, max_x, max_e = chunk.position[1:], chunk.energy, plan.max_abs_position, plan.max_abs_energy
+    big_x = np.abs(x) > max_x
+    if big_x.any():
+        j, c = np.argwhere(big_x)[0]
+        found.append((base + 1 + int(j), f"|x| of {plan.labels[c]} beyond {max_x:g}"))
+    big_e = (np.abs(e) > max_e).any(axis=1) | (np.abs(e.sum(axis=1)) > max_e)
+    if big_e.any():
+        found.append((base + 1 + int(np.argmax(big_e)), f"|energy| beyond {max_e:g} J"))
+    if warnings is None or warnings:
+        reset = _reset(plan, prev, rows)
+        if warnings:
+            found.append((base + (reset[0] if reset else rows.shape[0]), "; ".join(warnings)))
+        elif reset:
+            found.append((base + reset[0], f"{reset[1]}: MuJoCo reset the simulation (bad acceleration)"))
+    return min(found) if found else None

@@ -1,0 +1,284 @@
+"""The closed-loop simulation: the devices in MuJoCo, the sampled law, and a termination and an input
+closing every port, at the scenario's time step, stepped as the plan (:mod:`teleop.sim.plan`) says.
+
+The loop
+--------
+One ``MjData`` per device (a model used by two devices is simulated twice), on the plan's simulated
+model (locked joints removed, the terminations' mass and damping added, ``opt.timestep`` the
+scenario's ``dt``); every device starts at rest at its operating point, with its controls and
+activations at their operating values. Step ``k`` (``t_k = k dt``):
+
+1. the delayed law outputs of ``N_g`` steps ago are copied into the row, and an optional operator
+   writes the exogenous forces ``F*_k`` from the port state;
+2. ``W[k + 1, :R] = G @ W[k]``: the termination states and the known port force
+   ``f_k = F*_k - T_k V``, the controller forces ``U_k`` of the sampled law
+   (:class:`controllers.discrete.DiscreteLaw`) fed ``[x_k; V_k; f_k]``, and the generalized forces
+   ``J^T (U_k + f_k)`` of joint ports;
+3. ``qfrc_applied`` (plus ``J^T`` of site forces), one MuJoCo step, and the new state into row
+   ``k + 1``.
+
+Forces go in as generalized forces (``qfrc_applied``), not through the models' actuators (``ctrl``):
+the analysis is linear and unsaturated, so actuator gains, control ranges and force limits do not
+apply to the controller's output.
+
+Speed and allocation
+--------------------
+One step is a matrix-vector product into preallocated history, a copy into ``qfrc_applied``,
+``mj_step`` and two copies of the new state: no array is allocated (tested with :mod:`tracemalloc`).
+The fused map is checked against ``DiscreteLaw.step`` and ``DiscreteTermination.step`` in the tests.
+
+Divergence and determinism
+--------------------------
+Every :data:`teleop.sim.checks.CHECK_EVERY` steps the new rows are measured and checked
+(:mod:`teleop.sim.checks`; here MuJoCo's warning counters are read as well). The run stops with
+``diverged at t = ...`` and keeps everything up to the first offending sample. Ctrl-C stops it the
+same way (``interrupted``). The loop has no randomness and a fixed operation order: the same
+scenario gives bit-identical arrays.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from teleop.sim.checks import CHECK_EVERY, first_bad, measure
+from teleop.sim.plan import DevicePlan, StepPlan, compile_plan
+from teleop.sim.result import SimResult
+from teleop.system import System
+
+__all__ = ["Operator", "Simulation", "simulate"]
+
+
+class Operator(Protocol):
+    """A scripted operator: every step it turns the port state into the exogenous forces ``F*``."""
+
+    def reset(self) -> None:
+        """Return to the initial state (called at the start of :meth:`Simulation.run`)."""
+
+    def step(self, t: float, x: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+        """Write ``F*`` of every port DOF at time ``t`` into ``out`` (prefilled with the scenario's
+        input) from the port positions ``x`` and velocities ``v``; must not keep the arrays."""
+
+
+class Simulation:
+    """A scenario's closed loop, built once, run by :meth:`run`.
+
+    Parameters
+    ----------
+    source
+        The scenario's devices, law and analysis view (:func:`teleop.system.build_system`), or a plan
+        already compiled from them (:func:`teleop.sim.plan.compile_plan`).
+
+    Attributes
+    ----------
+    plan
+        The compiled plan it steps.
+    history
+        ``(n_steps + 1, width)``: the rows of the run (:class:`teleop.sim.plan.Columns`), inputs prefilled.
+
+    Raises
+    ------
+    UserError
+        A termination the simulator cannot realize (a mass-like part on a site port).
+    """
+
+    def __init__(self, source: System | StepPlan) -> None:
+        plan = source if isinstance(source, StepPlan) else compile_plan(source)
+        self.plan = plan
+        self.system, self.dt, self.n_steps, self.n = plan.system, plan.dt, plan.n_steps, plan.n
+        self.labels, self.notes = plan.labels, list(plan.notes)
+        cols = plan.columns
+        self._datas = [dv.initial_data() for dv in plan.devices]
+        self.history = np.zeros((self.n_steps + 1, cols.width))
+        self.history[0] = plan.initial_row(self._datas)
+        self.history[: self.n_steps, cols.input] = plan.input_series()
+        self.history[:, cols.one] = 1.0
+        self._jac = [[np.zeros((3, dv.model.nv)) for _ in dv.sites] for dv in plan.devices]
+        for dv, data, jacs in zip(plan.devices, self._datas, self._jac, strict=True):
+            for s, jac in zip(dv.sites, jacs, strict=True):
+                mujoco.mj_jacSite(dv.model, data, jac, None, s.site)
+        self._tmp = [np.zeros(dv.model.nv) for dv in plan.devices]
+        self._vtmp = np.zeros(3)
+        self._op = (np.zeros(self.n), np.zeros(self.n), np.zeros(self.n))
+        self._delays = tuple((d.lag, d.line, d.ring) for d in plan.delays)
+        self._plain = tuple(
+            (dv.model, data, data.qfrc_applied, data.qpos, data.qvel, dv.qfrc, dv.qpos_cols, dv.qvel_cols)
+            for dv, data in zip(plan.devices, self._datas, strict=True)
+            if not dv.sites
+        )
+        self._with_sites = tuple(i for i, dv in enumerate(plan.devices) if dv.sites)
+        self._warn0 = self._warning_counts()
+
+    def device_data(self, name: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """The simulated model and data of device ``name`` (for an operator that reads contacts)."""
+        for dv, data in zip(self.plan.devices, self._datas, strict=True):
+            if dv.name == name:
+                return dv.model, data
+        raise KeyError(name)
+
+    # ------------------------------------------------------------------ the per-step path
+    def _hook(self, operator: Operator) -> Callable[[int, np.ndarray], None]:
+        """The operator's step as a row update: ``F*_k`` from ``x_k, V_k`` into the input columns."""
+        plan, dt, add = self.plan, self.dt, np.add
+        xcol, vcol, xoff, cin = plan.xcol, plan.vcol, plan.xoff, plan.columns.input
+        ox, ov, of = self._op
+
+        def hook(k: int, row: np.ndarray) -> None:
+            row.take(xcol, out=ox)
+            add(ox, xoff, out=ox)
+            row.take(vcol, out=ov)
+            of[:] = row[cin]
+            operator.step(k * dt, ox, ov, of)
+            row[cin] = of
+
+        return hook
+
+    def advance(self, start: int, stop: int, operator: Operator | None = None) -> int:
+        """Run steps ``start .. stop - 1`` (the per-step path; allocates nothing).
+
+        With an ``operator``, step ``k`` first calls ``operator.step(t_k, x_k, v_k, out)`` with the
+        port positions and velocities at ``t_k`` (preallocated arrays) and uses ``out`` (prefilled
+        with the scenario's input) as the exogenous force ``F*_k`` of every port.
+
+        Returns the number of steps completed (``stop`` unless interrupted by Ctrl-C).
+        """
+        W, R, gdot = self.history, self.plan.columns.R, self.plan.G.dot  # bound: skips numpy's dispatch
+        delays, plain, with_sites = self._delays, self._plain, self._with_sites
+        hook = None if operator is None else self._hook(operator)
+        step = mujoco.mj_step
+        k = start
+        try:
+            for k in range(start, stop):
+                row = W[k]
+                for lag, line, ring in delays:
+                    if k >= lag - 1:
+                        row[line] = W[k - lag + 1, ring]
+                if hook is not None:
+                    hook(k, row)
+                nxt = W[k + 1]
+                gdot(row, out=nxt[:R])
+                for m, d, qfrc, qpos, qvel, cf, cq, cv in plain:
+                    qfrc[:] = nxt[cf]
+                    step(m, d)
+                    nxt[cq] = qpos
+                    nxt[cv] = qvel
+                for i in with_sites:
+                    self._site_step(i, nxt)
+            return stop
+        except KeyboardInterrupt:
+            return k
+
+    def _site_step(self, i: int, nxt: np.ndarray) -> None:
+        dv: DevicePlan = self.plan.devices[i]
+        m, d, tmp, jacs = dv.model, self._datas[i], self._tmp[i], self._jac[i]
+        d.qfrc_applied[:] = nxt[dv.qfrc]
+        for s, jac in zip(dv.sites, jacs, strict=True):
+            np.dot(jac.T, nxt[s.force], out=tmp)
+            d.qfrc_applied += tmp
+        mujoco.mj_step2(m, d)
+        mujoco.mj_step1(m, d)
+        nxt[dv.qpos_cols] = d.qpos
+        nxt[dv.qvel_cols] = d.qvel
+        for s, jac in zip(dv.sites, jacs, strict=True):
+            mujoco.mj_jacSite(m, d, jac, None, s.site)
+            nxt[s.pos] = d.site_xpos[s.site]
+            np.dot(jac, d.qvel, out=self._vtmp)
+            nxt[s.vel] = self._vtmp
+
+    # ------------------------------------------------------------------ checks and results
+    def _warning_counts(self) -> list[list[int]]:
+        out = []
+        for data in self._datas:
+            w = data.warning  # index it: iterating the bound list is ~20x slower
+            out.append([int(w[i].number) for i in range(len(w))])
+        return out
+
+    def _warnings(self) -> list[str]:
+        """MuJoCo warnings raised since the start, one line each."""
+        out = []
+        for dv, now, before in zip(self.plan.devices, self._warning_counts(), self._warn0, strict=True):
+            for i, (a, b) in enumerate(zip(now, before, strict=True)):
+                if a > b:
+                    out.append(f"{dv.name}: MuJoCo warning {mujoco.mjtWarning(i).name} ({a - b}x)")
+        return out
+
+    def run(
+        self, progress: Callable[[int, int], None] | None = None, operator: Operator | None = None
+    ) -> SimResult:
+        """Simulate the whole scenario (or until divergence or Ctrl-C).
+
+        Parameters
+        ----------
+        progress
+            Called as ``progress(steps_done, n_steps)`` after every :data:`CHECK_EVERY` steps.
+        operator
+            Turns the port state into the exogenous forces every step (see :meth:`advance`);
+            ``operator.reset()`` is called first. The recorded history holds the forces it wrote.
+        """
+        if operator is not None:
+            operator.reset()
+        plan, W = self.plan, self.history
+        N, n, P = self.n_steps, self.n, len(plan.port_sizes)
+        x, v = np.zeros((N + 1, n)), np.zeros((N + 1, n))
+        f, e = np.zeros((N, n)), np.zeros((N + 1, P))
+        x[0], v[0] = W[0, plan.xcol] + plan.xoff, W[0, plan.vcol]
+        done, status, message, stop_time = 0, "completed", None, None
+        start = time.perf_counter()
+        try:
+            while done < N:
+                stop = min(done + CHECK_EVERY, N)
+                reached = self.advance(done, stop, operator)
+                rows = W[done + 1 : reached + 1]
+                chunk = measure(plan, rows, x[done], v[done], e[done])
+                x[done + 1 : reached + 1], v[done + 1 : reached + 1] = chunk.position[1:], chunk.velocity[1:]
+                f[done:reached], e[done + 1 : reached + 1] = chunk.force, chunk.energy
+                bad = first_bad(plan, W[done], chunk, rows, done, self._warnings())
+                if bad is not None:
+                    done, why = bad
+                    status, stop_time = "diverged", done * self.dt
+                    message = f"diverged at t = {stop_time:.6g} s: {why}"
+                    break
+                done = reached
+                if reached < stop:
+                    status, stop_time = "interrupted", done * self.dt
+                    message = f"interrupted at t = {stop_time:.6g} s"
+                    break
+                if progress is not None:
+                    progress(done, N)
+        except KeyboardInterrupt:
+            status, stop_time = "interrupted", done * self.dt
+            message = f"interrupted at t = {stop_time:.6g} s"
+        wall = time.perf_counter() - start
+        K = done
+        return SimResult(
+            scenario=plan.scenario,
+            dt=self.dt,
+            port_names=plan.port_names,
+            port_sizes=plan.port_sizes,
+            labels=self.labels,
+            time=np.arange(K + 1) * self.dt,
+            position=x[: K + 1].copy(),
+            velocity=v[: K + 1].copy(),
+            force=f[:K].copy(),
+            control=W[1 : K + 1, plan.columns.control].copy(),
+            energy=e[: K + 1].copy(),
+            total_energy=e[: K + 1].sum(axis=1),
+            qpos=tuple(W[: K + 1, dv.qpos_cols].copy() for dv in plan.devices),
+            models=tuple(dv.model for dv in plan.devices),
+            device_names=tuple(dv.name for dv in plan.devices),
+            n_steps=N,
+            status=status,
+            message=message,
+            stop_time=stop_time,
+            wall_time=wall,
+            notes=tuple(self.notes),
+        )
+
+
+def simulate(system: System, progress: Callable[[int, int], None] | None = None) -> SimResult:
+    """Build and run the closed loop of ``system`` (see :class:`Simulation`)."""
+    return Simulation(system).run(progress)

@@ -1,0 +1,99 @@
+"""What a run computed (:class:`SimResult`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+__all__ = ["SimResult"]
+
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    """What a run computed, up to where it stopped (``steps`` of ``n_steps``).
+
+    Attributes
+    ----------
+    scenario
+        Scenario name.
+    dt
+        Time step (s).
+    port_names, port_sizes, labels
+        The ports, their DOF counts and one label per DOF (``port`` or ``port.joint`` / ``port.x``).
+    time
+        ``(K + 1,)`` step boundaries ``k dt`` (s).
+    position, velocity
+        ``(K + 1, n)`` port positions (relative to the operating point) and velocities.
+    force
+        ``(K, n)`` port force ``F_k`` held over step ``k`` (applied *to* the robot).
+    control
+        ``(K, n)`` controller forces ``U_k``.
+    energy
+        ``(K + 1, P)`` energy into the teleoperator through each port (J), 0 at ``t = 0``.
+    total_energy
+        ``(K + 1,)`` the sum over ports.
+    qpos
+        Per device, ``(K + 1, nq)`` joint positions of the simulated model.
+    models, device_names
+        The simulated models (timestep, armature and damping set) and the devices' names.
+    n_steps
+        Steps requested.
+    status
+        ``"completed"``, ``"diverged"`` or ``"interrupted"``.
+    message
+        ``diverged at t = ... s: why`` or ``interrupted at t = ... s``; ``None`` when completed.
+    stop_time
+        Time of the offending sample (diverged) or of the last step (interrupted), else ``None``.
+    wall_time
+        Seconds spent in the loop and its checks.
+    notes
+        What was added to the models (armature, damping, tendons).
+    """
+
+    scenario: str
+    dt: float
+    port_names: tuple[str, ...]
+    port_sizes: tuple[int, ...]
+    labels: tuple[str, ...]
+    time: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    control: np.ndarray
+    energy: np.ndarray
+    total_energy: np.ndarray
+    qpos: tuple[np.ndarray, ...]
+    models: tuple[mujoco.MjModel, ...]
+    device_names: tuple[str, ...]
+    n_steps: int
+    status: str
+    message: str | None
+    stop_time: float | None
+    wall_time: float
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def steps(self) -> int:
+        """Steps simulated (``K``)."""
+        return self.force.shape[0]
+
+    @property
+    def partial(self) -> bool:
+        """Whether the run stopped before ``n_steps``."""
+        return self.status != "completed"
+
+    @property
+    def diverged(self) -> bool:
+        return self.status == "diverged"
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return self.steps * self.dt / self.wall_time if self.wall_time > 0 else float("inf")
+
+    def port_slice(self, port: int) -> slice:
+        """The DOF columns of port number ``port``."""
+        off = int(sum(self.port_sizes[:port]))
+        return slice(off, off + self.port_sizes[port])
