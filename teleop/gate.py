@@ -4,12 +4,12 @@ Two checks, both on the objects the simulation uses (:mod:`teleop.system`):
 
 1. the exact absolute-stability and passivity verdicts of the continuous-time teleoperator
    n-port (:func:`analysis.verdicts.analyze`);
-2. the sampled-data loop as simulated: the devices advanced by MuJoCo's ``implicitfast`` Euler
-   step (velocity first, damping implicit, then position with the new velocity), the control law
-   in its discrete form (zero-order-hold states, delays as whole samples), and every port closed
-   by the scenario's own termination in its discrete form. Its eigenvalues decide whether the run
-   at the scenario's ``dt`` stays bounded; when it does not, a bisection on a common scale of the
-   controller's gains reports how much of the design the sampling allows.
+2. the sampled-data loop as simulated: the step plan that the simulation runs
+   (:func:`teleop.sim.plan.compile_plan`), linearized at the operating point
+   (:class:`teleop.sim.linear.LinearStep`: the plan's fused law and termination map composed with
+   MuJoCo's own transition derivative of the simulated models). Its eigenvalues decide whether the
+   run at the scenario's ``dt`` stays bounded; when it does not, a bisection on a common scale of
+   the controller's gains and one on an extra port damping report how much the sampling allows.
 
 Decision: ``pass`` when the verdict is ``stable``, ``pass-marginal`` when ``marginal`` (no damping
 margin), ``refuse`` when the verdict is ``unstable`` or ``inconclusive`` or the sampled loop is
@@ -25,12 +25,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.linalg import block_diag
 
 from analysis.exact import ExactResult
 from analysis.results import jsonable
 from analysis.verdicts import Analysis, analyze
-from controllers.discrete import DiscreteLaw
+from teleop.sim.linear import LinearStep
+from teleop.sim.plan import StepPlan, compile_plan
 from teleop.system import System
 
 __all__ = ["SampledCheck", "GateReport", "sampled_step_matrix", "sampled_check", "decide", "evaluate_gate"]
@@ -80,99 +80,29 @@ class SampledCheck:
         return jsonable({**self.__dict__, "acceptable": self.acceptable})
 
 
-def _stack(system: System) -> dict[str, np.ndarray]:
-    mats: dict[str, list[np.ndarray]] = {k: [] for k in ("M", "B", "K", "J")}
-    for dev in system.devices:
-        lin = dev.lin
-        mats["M"].append(lin.M)
-        mats["B"].append(lin.B)
-        mats["K"].append(lin.K)
-        mats["J"].append(lin.jacobian)
-    out = {k: block_diag(*v) for k, v in mats.items()}
-    dt = system.scenario.dt
-    terms = [system.scenario.ports[name].termination for name in system.port_names]
-    disc = [t.discrete(dt) for t in terms]
-    out["L"] = block_diag(*[t.improper_part() for t in terms])
-    out["At"] = block_diag(*[d.a for d in disc]) if any(d.a.size for d in disc) else np.zeros((0, 0))
-    nt = out["At"].shape[0]
-    out["Bt"] = (
-        block_diag(*[d.b.reshape(d.a.shape[0], d.dof) for d in disc])
-        if nt
-        else np.zeros((0, out["J"].shape[0]))
-    )
-    out["Ct"] = (
-        block_diag(*[d.c.reshape(d.dof, d.a.shape[0]) for d in disc])
-        if nt
-        else np.zeros((out["J"].shape[0], 0))
-    )
-    out["Dt"] = block_diag(*[d.d for d in disc])
-    out["K0"] = block_diag(*[d.k0 for d in disc])
-    return out
-
-
-def sampled_step_matrix(system: System, gain_scale: float = 1.0, port_damping: float = 0.0) -> np.ndarray:
+def sampled_step_matrix(
+    system: System | StepPlan, gain_scale: float = 1.0, port_damping: float = 0.0
+) -> np.ndarray:
     """The matrix of one closed-loop simulation step around the operating point.
 
-    State ``[z, zd, law states, delay lines, termination states]`` with ``z`` the devices'
-    independent coordinates. Port forces: ``U + f`` with ``f = -(C_t zeta + K_0 x) - D_t v+``, the
-    termination's feedthrough acting on the velocity held over the step (implicit, as the
-    simulator integrates it) and its mass part ``L`` added to the device inertia. The law sees
-    ``x, v`` and the explicit force ``-(C_t zeta + K_0 x + D_t v)`` at the sample instant.
+    The state and the step are those of :class:`teleop.sim.linear.LinearStep` of the plan that
+    :class:`teleop.sim.loop.Simulation` runs.
 
     Parameters
     ----------
     system
-        The scenario's devices, law and terminations.
+        The scenario's devices, law and terminations, or their compiled plan.
     gain_scale
         Common factor on the law's outputs (1 = as designed).
     port_damping
         Extra viscous damping (N s/m or N m s/rad) added at every port DOF of the devices.
     """
-    m = _stack(system)
-    dt = system.scenario.dt
-    law: DiscreteLaw = system.law.discretize(dt)
-    jac, mass, damp, stiff = m["J"], m["M"], m["B"], m["K"]
-    n, r = jac.shape
-    ns = law.n_states
-    groups = [(g, int(lag)) for g, lag in enumerate(law.lags)]
-    ring = sum(lag * n for _, lag in groups if lag > 0)
-    nt = m["At"].shape[0]
-    dim = 2 * r + ns + ring + nt
-    cols = np.eye(dim)
-    z, zd = cols[:r], cols[r : 2 * r]
-    xi = cols[2 * r : 2 * r + ns]
-    rings = cols[2 * r + ns : 2 * r + ns + ring]
-    zeta = cols[2 * r + ns + ring :]
-    x, v = jac @ z, jac @ zd
-    spring = m["K0"] @ x + (m["Ct"] @ zeta if nt else 0.0)
-    w = np.vstack([x, v, -(spring + m["Dt"] @ v)])
-    u = np.zeros((n, dim))
-    new_rings: list[np.ndarray] = []
-    off = 0
-    for g, lag in groups:
-        y = gain_scale * ((law.c[g] @ xi if ns else 0.0) + law.d[g] @ w)
-        if lag == 0:
-            u += y
-            continue
-        reg = rings[off : off + lag * n].reshape(lag, n, dim)
-        u += reg[-1]
-        new_rings.append(np.concatenate([y[None], reg[:-1]]).reshape(lag * n, dim))
-        off += lag * n
-    m_eff = mass + jac.T @ m["L"] @ jac
-    lhs = m_eff + dt * (damp + jac.T @ (m["Dt"] + port_damping * np.eye(n)) @ jac)
-    zd_new = np.linalg.solve(lhs, m_eff @ zd + dt * (jac.T @ (u - spring) - stiff @ z))
-    z_new = z + dt * zd_new
-    blocks = [z_new, zd_new]
-    if ns:
-        blocks.append(law.ad @ xi + law.bd @ w)
-    blocks += new_rings
-    if nt:
-        blocks.append(m["At"] @ zeta + m["Bt"] @ (jac @ zd_new))
-    return np.vstack(blocks)
+    plan = system if isinstance(system, StepPlan) else compile_plan(system)
+    return LinearStep(plan).matrix(gain_scale, port_damping)
 
 
-def _rho(system: System, scale: float, damping: float = 0.0) -> float:
-    a = sampled_step_matrix(system, scale, damping)
+def _rho(step: LinearStep, scale: float, damping: float = 0.0) -> float:
+    a = step.matrix(scale, damping)
     return float(np.max(np.abs(np.linalg.eigvals(a)))) if a.size else 0.0
 
 
@@ -188,8 +118,8 @@ def _bisect(ok: Callable[[float], bool], lo: float, hi: float, iters: int = 40) 
     return lo if good_lo else hi
 
 
-def _damping_needed(system: System) -> float | None:
-    stable = lambda b: _rho(system, 1.0, b) <= 1 + _RHO_TOL  # noqa: E731
+def _damping_needed(step: LinearStep) -> float | None:
+    stable = lambda b: _rho(step, 1.0, b) <= 1 + _RHO_TOL  # noqa: E731
     hi = 1e-3
     while not stable(hi):
         hi *= 4.0
@@ -198,20 +128,24 @@ def _damping_needed(system: System) -> float | None:
     return _bisect(stable, 0.0, hi)
 
 
-def sampled_check(system: System) -> SampledCheck:
-    """Eigenvalues of the sampled closed loop; what the sampling allows when it binds."""
+def sampled_check(system: System, plan: StepPlan | None = None) -> SampledCheck:
+    """Eigenvalues of the sampled closed loop; what the sampling allows when it binds.
+
+    ``plan`` is ``system``'s compiled plan when the caller has it (else it is compiled here).
+    """
     dt = system.scenario.dt
     steps = system.scenario.n_steps
-    rho = _rho(system, 1.0)
+    step = LinearStep(plan if plan is not None else compile_plan(system))
+    rho = _rho(step, 1.0)
     growth = float(np.exp(min(700.0, steps * np.log(max(rho, 1e-300)))))
     if rho <= 1 + _RHO_TOL:
         msg = f"sampled loop at dt = {dt:g} s is bounded (max |z| = {rho:.9f})"
         return SampledCheck(dt, rho, True, None, None, growth, msg)
-    if _rho(system, 0.0) <= 1 + _RHO_TOL:
-        scale = _bisect(lambda a: _rho(system, a) <= 1 + _RHO_TOL, 0.0, 1.0)
+    if _rho(step, 0.0) <= 1 + _RHO_TOL:
+        scale = _bisect(lambda a: _rho(step, a) <= 1 + _RHO_TOL, 0.0, 1.0)
     else:
         scale = 0.0
-    damping = _damping_needed(system)
+    damping = _damping_needed(step)
     parts = [
         f"sampled loop at dt = {dt:g} s is unstable (max |z| = {rho:.9g}, the worst mode grows "
         f"x{growth:.6g} over the {system.scenario.duration:g} s run)"
@@ -271,10 +205,11 @@ def decide(exact: ExactResult, samp: SampledCheck) -> tuple[str, str]:
     return "pass", f"strictly stable, damping margin {exact.damping_margin:.6g} N s/m"
 
 
-def evaluate_gate(system: System) -> GateReport:
-    """Decide whether ``system`` may run (see the module docstring)."""
+def evaluate_gate(system: System, plan: StepPlan | None = None) -> GateReport:
+    """Decide whether ``system`` may run (see the module docstring); ``plan``: its compiled plan, if
+    the caller has it."""
     ana = analyze(system.teleoperator)
-    samp = sampled_check(system)
+    samp = sampled_check(system, plan)
     warnings = [] if samp.stable or not samp.acceptable else [samp.detail]
     decision, reason = decide(ana.exact, samp)
     return GateReport(

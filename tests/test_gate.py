@@ -1,5 +1,6 @@
 """The gate: scenario verdicts against ERRATA.md, closed-loop impedances against the papers' analytic
-matrices, the sampled-loop matrix against MuJoCo's own integrator, and the CLI's exit codes."""
+matrices, the sampled-loop matrix (the plan's linear step) against a loop written here with MuJoCo's
+own integrator, and the CLI's exit codes."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from paper_cases import dual_user_peb, table002, trilateral_mesh, two_handed_3do
 from teleop.cli import main
 from teleop.gate import evaluate_gate, sampled_check, sampled_step_matrix
 from teleop.scenario import load_scenario
+from teleop.sim import compile_plan
+from teleop.sim.linear import LinearStep
 from teleop.system import build_system
 
 W = np.array([0.5, 1.0, 2.0, 5.0])
@@ -69,7 +72,8 @@ def test_closed_loop_of_pure_mass_scenarios_is_the_papers_matrix(systems: dict, 
 
 def _mujoco_run(system, v0: np.ndarray, steps: int) -> np.ndarray:
     """Step the devices with MuJoCo's own integrator, the law's real discrete step and the
-    terminations' discrete matrices (feedthrough as joint damping: implicit, as MuJoCo integrates it).
+    terminations' discrete matrices (feedthrough as joint damping: implicit, as MuJoCo integrates it),
+    from the velocities ``v0`` at the operating point.
     Returns joint velocities over time, (steps, nv_total)."""
     dt = system.scenario.dt
     law = system.law.discretize(dt)
@@ -104,7 +108,11 @@ def _mujoco_run(system, v0: np.ndarray, steps: int) -> np.ndarray:
         for m, d in zip(models, datas, strict=True):
             d.qvel[:] = v0[c : c + m.nv]
             c += m.nv
-        zeta = [np.zeros(t.a.shape[0]) for t in terms]
+        # the termination states start as the plan's do: having taken in the initial velocity
+        v_init, zeta, row = jac @ v0, [], 0
+        for t in terms:
+            zeta.append(t.b @ v_init[row : row + t.dof] if t.a.size else np.zeros(0))
+            row += t.dof
         u = np.zeros(jac.shape[0])
         out = np.zeros((steps, jac.shape[1]))
         for k in range(steps):
@@ -144,31 +152,42 @@ def _mujoco_run(system, v0: np.ndarray, steps: int) -> np.ndarray:
 @pytest.mark.parametrize("name", ["dual-user-peb-b", "triple-user-ve"])
 def test_sampled_step_matrix_reproduces_mujoco_steps(systems: dict, name: str) -> None:
     system = systems[name]
-    a = sampled_step_matrix(system)
-    r = sum(d.lin.M.shape[0] for d in system.devices)
+    lin = LinearStep(compile_plan(system))
+    a = lin.matrix()
+    np.testing.assert_array_equal(a, sampled_step_matrix(system))
+    ((dev, sl),) = zip(lin.plan.devices, lin.devices, strict=True)  # one device of slide joints
+    r = dev.model.nv
+    qvel = slice(sl.start + r, sl.start + 2 * r)
     rng = np.random.default_rng(3)
     v0 = rng.normal(size=r) * 0.1
     steps = 400
     sim = _mujoco_run(system, v0, steps)
     state = np.zeros(a.shape[0])
-    state[r : 2 * r] = v0
+    state[qvel] = v0
     pred = np.zeros((steps, r))
     for k in range(steps):
         state = a @ state
-        pred[k] = state[r : 2 * r]
+        pred[k] = state[qvel]
     np.testing.assert_allclose(sim, pred, rtol=0, atol=1e-10 * np.abs(pred).max())
 
 
 def test_without_control_the_sampled_masses_have_the_hand_derived_determinant(systems: dict) -> None:
     # One mass m on a port with extra implicit damping b and no control: the step of (x, v) is
-    # v+ = m v / (m + h b), x+ = x + h v+, whose determinant is m / (m + h b) per port.
-    system = systems["dual-user-peb"]
+    # v+ = m v / (m + h b), x+ = x + h v+, whose determinant is m / (m + h b) per port (a spring on
+    # the port does not change it). Hands m s + b + k / s carry no filter state into the step.
+    hands = [
+        f'ports.{p}.termination={{type="msd", m={0.1 * (i + 1)}, b={2.0 + i}, k={50.0 * i}}}'
+        for i, p in enumerate(("h1", "h2", "e"))
+    ]
+    system = build_system(load_scenario("dual-user-peb", hands))
     h, b = system.scenario.dt, 3.0
-    a0 = sampled_step_matrix(system, gain_scale=0.0, port_damping=b)
+    lin = LinearStep(compile_plan(system))
+    a0 = lin.matrix(gain_scale=0.0, port_damping=b)
     masses = np.array([0.7, 0.9, 0.5])
-    r = 3
-    sub = a0[: 2 * r, : 2 * r]  # devices only (the terminations' states couple in below)
-    dets = [np.linalg.det(sub[np.ix_([i, r + i], [i, r + i])]) for i in range(r)]
+    r, start = 3, lin.devices[0].start  # device states (dq, qvel); the terminations' states couple in
+    dets = [
+        np.linalg.det(a0[np.ix_([start + i, start + r + i], [start + i, start + r + i])]) for i in range(r)
+    ]
     mt = masses + np.array(
         [system.scenario.ports[k].termination.improper_part()[0, 0] for k in system.port_names]
     )
