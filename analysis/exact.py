@@ -56,6 +56,7 @@ __all__ = [
     "ExactResult",
     "Witness",
     "absolute_stability",
+    "analysis_grid",
     "unit_damper_loop",
     "TerminatedLoop",
     "damping_margin_batch",
@@ -391,7 +392,7 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
         raise NetworkError("absolute_stability takes one parameter set; use damping_margin_batch for sweeps")
     ports = tuple(int(k) for k in net.ports)
     exact = len(ports) <= 3
-    w = _grid(net, grid)
+    w = analysis_grid(net, grid)
     model = not net.is_sampled
     system = None
     if not net.has_delay and (net.rational is not None or net.statespace is not None):
@@ -519,7 +520,18 @@ def _as_list(x: np.ndarray | None) -> list[complex]:
     return [] if x is None else [complex(v) for v in np.ravel(x)]
 
 
-def _grid(net: NPort, grid: np.ndarray | None) -> np.ndarray:
+def analysis_grid(net: NPort, grid: np.ndarray | None = None) -> np.ndarray:
+    """The frequencies (rad/s) every verdict about ``net`` is computed on: the one grid rule.
+
+    Default: :func:`analysis.frequency.frequency_grid` of the network's characteristic
+    frequencies, or the positive sampled frequencies of sampled data. A given ``grid`` is sorted
+    and checked (at least 3 positive finite frequencies; for sampled data, sampled ones).
+
+    Raises
+    ------
+    NetworkError
+        A grid that does not meet those conditions.
+    """
     if net.is_sampled:
         known = net.omega[net.omega > 0]  # type: ignore[index]
         if grid is None:

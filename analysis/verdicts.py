@@ -11,8 +11,7 @@ from typing import Any
 import numpy as np
 
 from analysis import criteria
-from analysis.exact import ExactResult, absolute_stability
-from analysis.frequency import frequency_grid
+from analysis.exact import ExactResult, absolute_stability, analysis_grid
 from analysis.network import NPort
 from analysis.results import CriterionResult, jsonable
 
@@ -82,9 +81,6 @@ def analyze(net: NPort, *, grid: np.ndarray | None = None) -> Analysis:
     grid
         Frequencies (rad/s); default designed from the network's poles and zeros.
     """
-    if grid is None and not net.is_sampled:
-        grid = frequency_grid(net.characteristic_frequencies())
-    elif net.is_sampled:
-        grid = net.omega[net.omega > 0] if grid is None else grid
+    grid = analysis_grid(net, grid)
     crit = {name: getattr(criteria, name)(net, grid=grid) for name in _CRITERIA}
     return Analysis(absolute_stability(net, grid=grid), crit)

@@ -2,7 +2,7 @@
 separate ``teleop run`` loops. Run by hand: ``python benchmarks/bench_batch.py [--duration S] [--sizes ...]``.
 
 For ``dual-user-peb`` and each batch size ``N`` (default 1, 64, 256), the ``N`` default variants of
-seed 0 (:func:`teleop.batch.draw_overrides`), timed in CPU seconds of this process (best of
+seed 0 (:func:`teleop.study.draw_overrides`), timed in CPU seconds of this process (best of
 ``--repeats``; ``--wall`` for wall-clock seconds):
 
 * ``open``: a ``mujoco.batch.Batch`` of the same model with the samples' armature and damping
@@ -25,9 +25,10 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from teleop.batch import BatchSimulation, draw_overrides
+from teleop.batch import BatchSimulation
 from teleop.scenario import load_scenario
 from teleop.sim import Simulation
+from teleop.study import draw_overrides
 from teleop.system import build_system
 
 SCENARIO = "dual-user-peb"

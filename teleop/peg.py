@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -60,6 +60,7 @@ __all__ = [
     "contact_gate",
     "format_metrics",
     "run_peg",
+    "run_task",
     "compare_modes",
 ]
 
@@ -284,11 +285,23 @@ def run_peg(
 
     ``procedure`` replaces the one of the scenario's ``[task]`` table when given.
     """
-    system = build_system(load_scenario(scenario, overrides))
+    result, task = run_task(build_system(load_scenario(scenario, overrides)), procedure=procedure)
+    return result, task.metrics(result)
+
+
+def run_task(
+    system: System,
+    progress: Callable[[int, int], None] | None = None,
+    procedure: Procedure | None = None,
+) -> tuple[SimResult, PegTask]:
+    """Simulate ``system`` with the scripted operator of its ``[task]`` attached (no gate).
+
+    ``progress`` is passed to :meth:`teleop.sim.Simulation.run`; ``procedure`` replaces the ``[task]``
+    table's (see :meth:`PegTask.attach`). Returns the run and the task (for its metrics).
+    """
     sim = Simulation(system)
     task = PegTask.attach(system, sim, procedure)
-    result = sim.run(operator=task.operator)
-    return result, task.metrics(result)
+    return sim.run(progress=progress, operator=task.operator), task
 
 
 def compare_modes(

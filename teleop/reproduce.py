@@ -281,14 +281,10 @@ def _analysis_numbers(net: NPort) -> dict[str, Any]:
 
 def _run(name: str, duration: float) -> tuple[dict[str, Any], Any]:
     """Gate and simulate a bundled scenario (whatever the gate says); numbers and the result."""
-    from teleop.gate import evaluate_gate
-    from teleop.scenario import load_scenario
-    from teleop.sim import Simulation
-    from teleop.system import build_system
+    from teleop.pipeline import run
 
-    system = build_system(load_scenario(name, [f"duration={duration!r}"]))
-    report = evaluate_gate(system)
-    res = Simulation(system).run()
+    done = run(name, duration=duration, allow_unstable=True)
+    report, res = done.check.gate, done.result
     ports = {
         n: {"energy_min": float(res.energy[:, i].min()), "energy_final": float(res.energy[-1, i])}
         for i, n in enumerate(res.port_names)

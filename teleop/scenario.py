@@ -92,6 +92,7 @@ __all__ = [
     "Bounds",
     "Scenario",
     "load_scenario",
+    "with_overrides",
     "list_scenarios",
     "validate",
     "parse_override",
@@ -245,7 +246,24 @@ def load_scenario(name_or_path: str, overrides: Sequence[str] = (), *, check_mod
         One line naming the file, the override or the dotted key at fault.
     """
     path = _resolve(name_or_path)
-    raw, keys = apply_overrides(_read(path), overrides)
+    return _overridden(_read(path), overrides, path, check_models)
+
+
+def with_overrides(scn: Scenario, overrides: Sequence[str]) -> Scenario:
+    """``scn`` with ``--set`` overrides applied to its tree and validated again (as :func:`load_scenario`).
+
+    Raises
+    ------
+    teleop.errors.UserError
+        One line naming the override or the dotted key at fault.
+    """
+    return _overridden(scn.raw, overrides, scn.path, True) if overrides else scn
+
+
+def _overridden(
+    raw: dict[str, Any], overrides: Sequence[str], path: Path | None, check_models: bool
+) -> Scenario:
+    raw, keys = apply_overrides(raw, overrides)
     try:
         return validate(raw, path=path, check_models=check_models)
     except SchemaError as exc:

@@ -10,25 +10,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from teleop.batch import (
+from teleop.batch import BatchSimulation
+from teleop.cli import main
+from teleop.errors import UserError
+from teleop.gate import evaluate_gate
+from teleop.pipeline import build, gate_variants, run_variants
+from teleop.scenario import load_scenario
+from teleop.sim import Simulation
+from teleop.study import (
     HUMAN_ARM,
+    ChunkFailure,
     Distribution,
     aggregate,
     disagreements,
     draw_overrides,
-    gate_variants,
     parse_vary,
     rerun_command,
-    run_chunk,
-    simulate_variants,
+    run_sweep,
     worst_samples,
 )
-from teleop.cli import main
-from teleop.cli.batch import ChunkFailure, run_sweep
-from teleop.errors import UserError
-from teleop.gate import evaluate_gate
-from teleop.scenario import load_scenario
-from teleop.sim import Simulation
 from teleop.summary import summarize
 from teleop.system import build_system
 
@@ -124,12 +124,16 @@ def _alone(scenario: str, ov: list[str]) -> dict:
     return summarize(Simulation(system).run(), system.law)
 
 
+def _batch(scenario: str, sets: list[list[str]]) -> list[dict]:
+    return BatchSimulation([build(scenario, ov) for ov in sets]).run()
+
+
 def test_each_sample_bit_identical_to_its_run_alone() -> None:
     scn = load_scenario("dual-user-peb")
     sets = [[SHORT, *ov] for ov in draw_overrides(scn, [], 4, seed=5)]
     sets[1].append("controller.alpha=0.35")  # a gain variant in the same batch
     sets[2].append("bounds.max_abs_energy=1e-6")  # diverges part-way (the energy bound), then is frozen
-    batch = simulate_variants("dual-user-peb", sets)
+    batch = _batch("dual-user-peb", sets)
     for ov, b in zip(sets, batch, strict=True):
         s = _alone("dual-user-peb", ov)
         assert (b["status"], b["message"], b["steps"]) == (s["status"], s["message"], s["steps"])
@@ -148,7 +152,7 @@ def test_unstable_design_loses_energy_in_the_batch_as_alone() -> None:
         _msd("h2", 0.885367817425013, 16.903915606417993, 85.44032693986425),
         _msd("e", 0.21003643633565355, 23.688251617806973, 4.119828194307895),
     ]
-    (b,) = simulate_variants("dual-user-peb-b", [ov])
+    (b,) = _batch("dual-user-peb-b", [ov])
     s = _alone("dual-user-peb-b", ov)
     assert b["energy_min"] == s["energy"]["min"] < -1e-4
 
@@ -170,9 +174,9 @@ def test_gate_per_variant_equals_the_gate() -> None:
 
 
 def test_chunk_refuses_without_allow_unstable() -> None:
-    recs = run_chunk("dual-user-peb-b", [[SHORT], [SHORT]])
+    recs = run_variants("dual-user-peb-b", [[SHORT], [SHORT]])
     assert [r["status"] for r in recs] == ["refused", "refused"] and recs[0]["verdict"] == "unstable"
-    recs = run_chunk("dual-user-peb-b", [[SHORT]], allow_unstable=True)
+    recs = run_variants("dual-user-peb-b", [[SHORT]], allow_unstable=True)
     assert recs[0]["status"] == "completed" and recs[0]["decision"] == "refuse"
 
 
@@ -221,7 +225,7 @@ def test_chunked_sweep_equals_one_chunk_and_retries_are_reported() -> None:
         calls.append(len(part))
         if len(calls) == 2:
             raise RuntimeError("worker lost")
-        return run_chunk(scenario, part, allow, nthread)
+        return run_variants(scenario, part, allow, nthread)
 
     chunked, retried = run_sweep("dual-user-peb", sets, chunk=2, chunk_fn=flaky)
     assert chunked == whole and calls == [2, 2, 2, 1]

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from teleop.batch import draw_overrides, run_chunk
-from teleop.cli.batch import run_sweep
+from teleop.pipeline import run_variants
 from teleop.scenario import load_scenario
+from teleop.study import draw_overrides, run_sweep
 
 distributed = pytest.importorskip("distributed")
 
@@ -20,7 +20,7 @@ def _flaky(flag: str, scenario: str, part: list[list[str]], allow: bool, nthread
     if not mark.exists():
         mark.write_text("failed once")
         raise RuntimeError("simulated worker failure")
-    return run_chunk(scenario, part, allow, nthread)
+    return run_variants(scenario, part, allow, nthread)
 
 
 def test_local_cluster_sweep_equals_single_process(tmp_path: Path) -> None:

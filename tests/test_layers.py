@@ -32,8 +32,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("teleop.system",),
     ("teleop.sim",),
     ("teleop.gate",),
-    ("teleop.summary", "teleop.record", "teleop.batch", "teleop.peg", "teleop.design"),
-    ("teleop.reproduce",),
+    ("teleop.summary", "teleop.record", "teleop.batch", "teleop.peg"),
+    ("teleop.pipeline",),
+    ("teleop.design", "teleop.study", "teleop.reproduce"),
     ("teleop.cli",),
 )
 # The package ``teleop`` itself (its ``__init__``: the public API) sits on top, beside the command line.

@@ -1,7 +1,8 @@
 """``teleop batch SCENARIO --samples N``: one design against many sampled operators, simulated together.
 
-The variants and the batched loop are :mod:`teleop.batch`. A sweep is split into chunks of
-``--chunk`` samples; each chunk is gated and simulated by :func:`teleop.batch.run_chunk`, in this
+The variants, the chunks and the Dask orchestration are :mod:`teleop.study`, the batched loop
+:mod:`teleop.batch`. A sweep is split into chunks of
+``--chunk`` samples; each chunk is gated and simulated by :func:`teleop.pipeline.run_variants`, in this
 process (``--workers 1``) or on Dask ``distributed`` workers: an embedded ``LocalCluster`` of
 ``--workers`` single-threaded workers, or a running cluster at ``--scheduler ADDRESS``. Chunks stream
 back as they finish (progress bar on stderr); a chunk that raises is resubmitted up to ``--retries``
@@ -20,28 +21,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from analysis.results import jsonable
-from teleop.batch import (
-    aggregate,
-    disagreements,
-    draw_overrides,
-    parse_vary,
-    rerun_command,
-    run_chunk,
-    worst_samples,
-)
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
 from teleop.scenario import load_scenario
+from teleop.study import ChunkFailure, dask_client, draw_overrides, parse_vary, run_sweep, sweep_report
 from teleop.summary import format_value as _g
 
-__all__ = ["register", "run", "ChunkFailure", "run_sweep"]
-
-ChunkFn = Callable[[str, list[list[str]], bool, int], list[dict[str, Any]]]
+__all__ = ["register", "run", "format_report"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -80,14 +69,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-class ChunkFailure(RuntimeError):
-    """Chunks that still failed after their retries: ``failed`` maps a chunk index to its error."""
-
-    def __init__(self, failed: dict[int, str], retried: list[str]) -> None:
-        super().__init__("; ".join(f"chunk {c}: {e}" for c, e in failed.items()))
-        self.failed, self.retried = failed, retried
-
-
 class _Bar(ProgressBar):
     def __init__(self, stream: TextIO, enabled: bool, total: int, width: int = 30) -> None:
         super().__init__(stream, enabled, width)
@@ -95,129 +76,6 @@ class _Bar(ProgressBar):
 
     def __call__(self, done: int) -> None:
         self.draw(done, self.total, f"{done}/{self.total} samples  {self.wall:.1f} s")
-
-
-def run_sweep(
-    scenario: str,
-    overrides: Sequence[Sequence[str]],
-    *,
-    chunk: int,
-    allow_unstable: bool = False,
-    nthread: int = 1,
-    client: Any = None,
-    retries: int = 2,
-    progress: Callable[[int], None] | None = None,
-    chunk_fn: ChunkFn = run_chunk,
-) -> tuple[list[dict[str, Any]], list[str]]:
-    """Run the variants in chunks, in this process (``client`` None) or on a Dask client.
-
-    Parameters
-    ----------
-    scenario, overrides
-        The base scenario and one override list per sample (:func:`teleop.batch.draw_overrides`).
-    chunk
-        Samples per chunk.
-    allow_unstable, nthread
-        Passed to ``chunk_fn``.
-    client
-        A ``distributed.Client``, or ``None`` to run the chunks here, one after the other.
-    retries
-        How many times a chunk that raises is resubmitted.
-    progress
-        Called with the number of samples done after every chunk.
-    chunk_fn
-        The chunk function (default :func:`teleop.batch.run_chunk`).
-
-    Returns
-    -------
-    (samples, retried)
-        One dict per sample in sample order, and one line per retry.
-
-    Raises
-    ------
-    ChunkFailure
-        A chunk failed ``retries + 1`` times (the other chunks are still completed).
-    """
-    parts = [[list(o) for o in overrides[i : i + chunk]] for i in range(0, len(overrides), chunk)]
-    results: dict[int, list[dict[str, Any]]] = {}
-    retried: list[str] = []
-    failed: dict[int, str] = {}
-    tries = dict.fromkeys(range(len(parts)), 0)
-    done = 0
-
-    def finish(c: int, recs: list[dict[str, Any]]) -> None:
-        nonlocal done
-        results[c] = recs
-        done += len(recs)
-        if progress is not None:
-            progress(done)
-
-    if client is None:
-        for c, part in enumerate(parts):
-            while c not in results and c not in failed:
-                try:
-                    finish(c, chunk_fn(scenario, part, allow_unstable, nthread))
-                except UserError:
-                    raise
-                except Exception as exc:  # noqa: BLE001 - a chunk's failure is reported, not dropped
-                    _failed_try(c, exc, tries, retries, retried, failed)
-    else:
-        from distributed import as_completed
-
-        def submit(c: int) -> Any:
-            fut = client.submit(chunk_fn, scenario, parts[c], allow_unstable, nthread, pure=False)
-            index[fut.key] = c
-            return fut
-
-        index: dict[str, int] = {}
-        queue = as_completed([submit(c) for c in range(len(parts))])
-        for fut in queue:
-            c = index[fut.key]
-            if fut.status == "finished":
-                finish(c, fut.result())
-                continue
-            exc = fut.exception()
-            if isinstance(exc, UserError):
-                raise exc
-            if _failed_try(c, exc, tries, retries, retried, failed):
-                queue.add(submit(c))
-    if failed:
-        raise ChunkFailure(failed, retried)
-    return [r for c in range(len(parts)) for r in results[c]], retried
-
-
-def _failed_try(
-    c: int,
-    exc: BaseException,
-    tries: dict[int, int],
-    retries: int,
-    retried: list[str],
-    failed: dict[int, str],
-) -> bool:
-    """Count a failed try of chunk ``c``; True when it is to be retried."""
-    tries[c] += 1
-    msg = f"{type(exc).__name__}: {exc}"
-    if tries[c] > retries:
-        failed[c] = msg
-        return False
-    retried.append(f"chunk {c} failed ({msg}); retry {tries[c]} of {retries}")
-    return True
-
-
-def _client(args: argparse.Namespace) -> tuple[Any, Any]:
-    """``(client, cluster)`` for the arguments, or ``(None, None)`` to run in this process."""
-    if args.scheduler is None and args.workers <= 1:
-        return None, None
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:  # pragma: no cover - a dependency
-        raise UserError("--workers/--scheduler need Dask distributed (pip install distributed)") from None
-    if args.scheduler is not None:
-        return Client(args.scheduler), None
-    cluster = LocalCluster(
-        n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40
-    )
-    return Client(cluster), cluster
 
 
 def format_report(report: dict[str, Any]) -> str:
@@ -284,18 +142,18 @@ def run(args: argparse.Namespace) -> int:
     enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
     bar = _Bar(sys.stderr, enabled, args.samples)
     start = time.perf_counter()
-    client, cluster = _client(args)
     try:
-        samples, retried = run_sweep(
-            args.scenario,
-            overrides,
-            chunk=chunk,
-            allow_unstable=args.allow_unstable,
-            nthread=args.threads,
-            client=client,
-            retries=args.retries,
-            progress=bar,
-        )
+        with dask_client(args.workers, args.scheduler) as client:
+            samples, retried = run_sweep(
+                args.scenario,
+                overrides,
+                chunk=chunk,
+                allow_unstable=args.allow_unstable,
+                nthread=args.threads,
+                client=client,
+                retries=args.retries,
+                progress=bar,
+            )
     except ChunkFailure as exc:
         bar.close()
         for line in exc.retried:
@@ -304,37 +162,26 @@ def run(args: argparse.Namespace) -> int:
         return 4
     finally:
         bar.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
     wall = time.perf_counter() - start
     for line in retried:
         print(f"teleop: {line}", file=sys.stderr)
-    for i, rec in enumerate(samples):
-        rec["index"] = i
-        rec["command"] = rerun_command(args.scenario, rec["overrides"], rec["decision"] == "refuse")
-    dis = disagreements(samples)
-    worst = [samples[i] for i in worst_samples(samples, args.worst)]
-    report = {
-        "scenario": base.name,
-        "seed": args.seed,
-        "vary": {k: str(d) for k, d in vary},
-        "default_vary": not args.no_default_vary,
-        "chunk": chunk,
-        "workers": workers if args.scheduler is None else args.scheduler,
-        "retried": retried,
-        "wall_time": wall,
-        "aggregate": aggregate(samples),
-        "disagreements": dis,
-        "worst": worst,
-        "samples": samples,
-    }
-    report = jsonable(report)
+    report = sweep_report(
+        base,
+        args.scenario,
+        samples,
+        worst=args.worst,
+        seed=args.seed,
+        vary={k: str(d) for k, d in vary},
+        default_vary=not args.no_default_vary,
+        chunk=chunk,
+        workers=workers if args.scheduler is None else args.scheduler,
+        retried=retried,
+        wall_time=wall,
+    )
     if args.json is not None:
         write_json(args.json, report)
     print(format_report(report))
-    a = report["aggregate"]
+    a, dis = report["aggregate"], report["disagreements"]
     if dis:
         print(f"teleop: DISAGREEMENT between the gate and the runs: samples {dis}", file=sys.stderr)
         return 3

@@ -10,14 +10,12 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TextIO
 
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
-from teleop.scenario import load_scenario
-from teleop.system import System, build_system
 
-__all__ = ["register", "run", "Progress", "evaluate"]
+__all__ = ["register", "run", "Progress"]
 
 _PROGRESS_AFTER = 2.0  # s of wall time before the bar appears
 
@@ -40,13 +38,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="progress bar on stderr (default: when stderr is a terminal)",
     )
     p.set_defaults(func=run)
-
-
-def evaluate(system: System) -> Any:
-    """The gate's report for ``system`` (:func:`teleop.gate.evaluate_gate`)."""
-    from teleop.gate import evaluate_gate
-
-    return evaluate_gate(system)
 
 
 class Progress(ProgressBar):
@@ -76,59 +67,37 @@ def _check_output(path: Path | None, what: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
+    from teleop.pipeline import check, load, simulate
     from teleop.record import write_recording
-    from teleop.sim import Simulation
-    from teleop.summary import format_summary, summarize, write_json
+    from teleop.summary import format_summary, write_json
 
     _check_output(args.record, "record")
     _check_output(args.summary, "summary")
-    overrides = list(args.overrides)
-    if args.duration is not None:
-        overrides.append(f"duration={args.duration!r}")
-    scn = load_scenario(args.scenario, overrides)
-    system = build_system(scn)
-    report = evaluate(system)
+    chk = check(load(args.scenario, args.overrides, duration=args.duration))
+    name, report = chk.scenario.name, chk.gate
     if report.decision == "refuse" and not args.allow_unstable:
-        print(
-            f"teleop: the gate refuses {scn.name}: {report.reason} (--allow-unstable runs it anyway)",
-            file=sys.stderr,
-        )
+        print(f"teleop: {chk.refusal} (--allow-unstable runs it anyway)", file=sys.stderr)
         return 1
     if report.decision == "pass-marginal":
-        print(f"teleop: warning: {scn.name} is {report.reason}", file=sys.stderr)
+        print(f"teleop: warning: {name} is {report.reason}", file=sys.stderr)
     for warning in report.warnings:
         print(f"teleop: warning: {warning}", file=sys.stderr)
-    task = contact = None
-    if scn.task:  # a scripted task (teleop.peg): its operator, and the gate in contact
-        from teleop.peg import PegTask, contact_gate
-
-        contact = contact_gate(scn)
-        if contact.decision == "refuse" and not args.allow_unstable:
-            print(f"teleop: the gate refuses {scn.name} in contact: {contact.reason}", file=sys.stderr)
-            return 1
-    sim = Simulation(system)
-    if scn.task:
-        task = PegTask.attach(system, sim)
+    if not chk.passes and not args.allow_unstable:  # refused in contact (a scripted task)
+        print(f"teleop: {chk.refusal}", file=sys.stderr)
+        return 1
     enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
-    bar = Progress(sys.stderr, scn.dt, enabled)
+    bar = Progress(sys.stderr, chk.scenario.dt, enabled)
     try:
-        result = sim.run(progress=bar, operator=task.operator if task is not None else None)
+        done = simulate(chk, allow_unstable=args.allow_unstable, progress=bar)
     finally:
         bar.close()
-    summary = summarize(result, system.law, report)
-    if task is not None and contact is not None:
-        summary["task"] = task.metrics(result)
-        summary["gate_contact"] = {
-            "decision": contact.decision,
-            "verdict": contact.verdict,
-            "reason": contact.reason,
-        }
+    result, summary = done.result, done.summary()
     if args.record is not None:
         write_recording(args.record, result)
     if args.summary is not None:
         write_json(args.summary, summary)
     print(format_summary(summary))
-    if task is not None:
+    if done.task is not None:
         from teleop.peg import format_metrics
 
         gc = summary["gate_contact"]

@@ -6,9 +6,8 @@ import argparse
 import json
 
 from teleop.cli.analyze import format_report
-from teleop.gate import evaluate_gate
-from teleop.scenario import list_scenarios, load_scenario
-from teleop.system import build_system
+from teleop.pipeline import check, load
+from teleop.scenario import list_scenarios
 
 __all__ = ["register"]
 
@@ -40,9 +39,8 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    scn = load_scenario(args.scenario, args.overrides)
-    system = build_system(scn)
-    report = evaluate_gate(system)
+    chk = check(load(args.scenario, args.overrides))
+    scn, system, report = chk.scenario, chk.system, chk.gate
     rep = report.to_json()
     if args.json:
         print(json.dumps(rep, indent=2))
