@@ -1,4 +1,4 @@
-"""``teleop design`` and ``teleop sweep`` (teleop.cli.design) on the paper-001 dual-user PEB design.
+"""``teleop design`` and ``teleop sweep`` (computed by teleop.design) on the paper-001 dual-user PEB design.
 
 The bisection is checked against a boundary derived by hand: with equal PEB gains (Kp = 5,
 Kv = 10 N s/m, alpha = 1/2) the teleoperator is reciprocal and
@@ -18,7 +18,8 @@ from scipy.optimize import brentq
 
 from analysis.exact import absolute_stability
 from teleop.cli import main
-from teleop.cli.design import bisect, key_value, parse_grid, unit_of
+from teleop.design.bisection import bisect
+from teleop.design.sweep import key_value, parse_grid, unit_of
 from teleop.errors import UserError
 from teleop.scenario import load_scenario
 from teleop.sim import simulate

@@ -1,0 +1,183 @@
+"""Stability maps of a scenario over one or two of its keys: the axes, one law per cell, the map.
+
+Keys are the dotted keys of ``--set`` with list entries by index: ``controller.Kp.1`` is master 2's
+position gain of a PEB law (``Kp = [m1, m2, s]``), ``controller.alpha``, ``controller.delay``,
+``controller.Bd.0``. A sweep varies controller keys over the scenario's devices (linearized once);
+a key outside ``[controller]`` is validated per cell and must leave the devices unchanged
+(terminations do not enter an absolute-stability verdict, so the map is constant along them).
+
+:func:`sweep` computes (:class:`SweepResult`); :func:`teleop.design.plots.sweep_plot` draws it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from analysis.results import jsonable
+from controllers.errors import GainError
+from controllers.linear import LinearLaw
+from controllers.registry import build_law
+from teleop.design.maps import VERDICTS, MapResult, stability_map
+from teleop.errors import UserError
+from teleop.pipeline import build, load
+from teleop.scenario import Scenario, apply_overrides, validate
+
+__all__ = ["Axis", "SweepResult", "parse_grid", "key_value", "unit_of", "setting", "sweep_laws", "sweep"]
+
+_UNITS = {"Kp": "N/m", "Kv": "N s/m", "Bd": "N s/m", "alpha": "-", "delay": "s", "velocity_cutoff": "rad/s"}
+
+
+@dataclass(frozen=True, eq=False)
+class Axis:
+    """One swept key: its name and values."""
+
+    key: str
+    values: np.ndarray
+
+    @property
+    def unit(self) -> str:
+        return unit_of(self.key)
+
+
+def parse_grid(text: str) -> Axis:
+    """``"controller.Kp.1=0.5:100:50"`` -> an :class:`Axis` of 50 values from 0.5 to 100.
+
+    Raises
+    ------
+    UserError
+        Not ``KEY=LO:HI:N`` with finite bounds and ``N >= 2``.
+    """
+    key, sep, rng = text.partition("=")
+    parts = rng.split(":")
+    try:
+        lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+    except (IndexError, ValueError):
+        raise UserError(f"--grid {text}: expected KEY=LO:HI:N") from None
+    if not sep or not key.strip() or len(parts) != 3 or n < 2 or not (np.isfinite(lo) and np.isfinite(hi)):
+        raise UserError(f"--grid {text}: expected KEY=LO:HI:N with N >= 2")
+    return Axis(key.strip(), np.linspace(lo, hi, n))
+
+
+def key_value(raw: dict[str, Any], key: str) -> float | None:
+    """The number at a dotted key of the scenario tree (``None`` when absent or not a number)."""
+    node: Any = raw
+    for part in key.split("."):
+        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        elif isinstance(node, dict) and part in node:
+            node = node[part]
+        else:
+            return None
+    return float(node) if isinstance(node, (int, float)) and not isinstance(node, bool) else None
+
+
+def unit_of(key: str) -> str:
+    """The unit of a key, from its name (``controller.Kp.1`` -> ``N/m``); ``SI`` when unknown."""
+    for part in reversed(key.split(".")):
+        if part in _UNITS:
+            return _UNITS[part]
+    return "SI"
+
+
+def setting(key: str, value: float) -> str:
+    """The ``--set`` line ``KEY=VALUE`` (the value written exactly)."""
+    return f"{key}={value!r}"
+
+
+def sweep_laws(scn: Scenario, axes: Sequence[Axis], sizes: Sequence[int]) -> list[LinearLaw]:
+    """One law per cell (C order over ``axes``), each from the scenario tree with the cell's values set."""
+    mesh = np.meshgrid(*[a.values for a in axes], indexing="ij")
+    cells = np.stack([m.ravel() for m in mesh], axis=1)
+    only_controller = all(a.key.startswith("controller.") for a in axes)
+    laws = []
+    for vals in cells:
+        sets = [setting(a.key, float(v)) for a, v in zip(axes, vals, strict=True)]
+        raw, _ = apply_overrides(scn.raw, sets)
+        if not only_controller:
+            cell = validate(raw, path=scn.path)
+            if cell.devices != scn.devices:
+                raise UserError(f"--grid {axes[0].key}: sweeping device keys is not supported")
+        try:
+            laws.append(build_law(raw["controller"], sizes))
+        except GainError as exc:
+            raise UserError(f"{exc} (at {', '.join(sets)})") from None
+    return laws
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """A stability map of one scenario (:func:`sweep`).
+
+    Attributes
+    ----------
+    scenario
+        The scenario's name.
+    axes
+        The swept keys.
+    map
+        Verdict, damping margin and the rest per cell (:class:`teleop.design.maps.MapResult`).
+    nominal
+        The scenario's own value of each key (``None`` where it has none).
+    elapsed
+        Wall time of the sweep (s).
+    """
+
+    scenario: str
+    axes: tuple[Axis, ...]
+    map: MapResult
+    nominal: tuple[float | None, ...]
+    elapsed: float
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(a.values.size for a in self.axes)
+
+    def counts(self) -> dict[str, int]:
+        """How many cells have each verdict."""
+        return {v: int(np.sum(self.map.verdict == v)) for v in VERDICTS}
+
+    def best(self) -> tuple[float, tuple[tuple[str, float], ...]]:
+        """The largest damping margin of the map and the ``(key, value)`` pairs of its cell."""
+        cell = np.unravel_index(int(np.argmax(self.map.margin)), self.shape)
+        where = tuple((a.key, float(a.values[i])) for a, i in zip(self.axes, cell, strict=True))
+        return float(self.map.margin[cell]), where
+
+    def to_json(self) -> dict[str, Any]:
+        """``scenario``, ``axes`` (key, unit, values), ``nominal``, ``elapsed_s`` and the map's arrays."""
+        out = {
+            "scenario": self.scenario,
+            "axes": [{"key": a.key, "unit": a.unit, "values": a.values} for a in self.axes],
+            "nominal": list(self.nominal),
+            "elapsed_s": self.elapsed,
+            **self.map.to_json(),
+        }
+        return jsonable(out)
+
+
+def sweep(
+    scenario: str | Path | Scenario,
+    overrides: Sequence[str],
+    axes: Sequence[Axis],
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> SweepResult:
+    """The exact verdict and damping margin of ``scenario`` on every cell of the grid ``axes``.
+
+    The devices are built once (:func:`teleop.pipeline.build`); every cell is one law
+    (:func:`sweep_laws`) closed around them, all analysed in one batch
+    (:func:`teleop.design.maps.stability_map`). ``progress(done, total)`` is called as cells finish.
+    """
+    t0 = time.perf_counter()
+    scn = load(scenario, overrides)
+    system = build(scn)
+    laws = sweep_laws(scn, axes, system.port_sizes)
+    shape = tuple(a.values.size for a in axes)
+    res = stability_map(system.device_impedance, laws, shape, progress=progress)
+    nominal = tuple(key_value(scn.raw, a.key) for a in axes)
+    return SweepResult(scn.name, tuple(axes), res, nominal, time.perf_counter() - t0)
