@@ -29,7 +29,7 @@ import numpy as np
 from controllers.tracking import desired_position_map
 from teleop.errors import UserError
 from teleop.sim.checks import CHECK_EVERY, first_bad, measure
-from teleop.sim.plan import DevicePlan, compile_plan
+from teleop.sim.plan import DevicePlan, StepPlan, compile_plan
 from teleop.system import System
 
 __all__ = ["BatchSimulation"]
@@ -56,8 +56,9 @@ class BatchSimulation:
     Parameters
     ----------
     systems
-        One :class:`teleop.system.System` per sample, all of the same scenario layout (devices, ports,
-        law structure); terminations, gains and inputs may differ.
+        One :class:`teleop.system.System` (or its compiled :class:`teleop.sim.plan.StepPlan`) per
+        sample, all of the same scenario layout (devices, ports, law structure); terminations, gains
+        and inputs may differ.
     nthread
         MuJoCo batch threads (0: all CPUs; per-tick stepping is fastest on one here, see the benchmark).
 
@@ -67,10 +68,10 @@ class BatchSimulation:
         Delayed channels or site ports, or variants whose loops do not share one layout.
     """
 
-    def __init__(self, systems: Sequence[System], nthread: int = 1) -> None:
+    def __init__(self, systems: Sequence[System | StepPlan], nthread: int = 1) -> None:
         if not systems:
             raise UserError("batch: no samples")
-        plans = [compile_plan(s) for s in systems]
+        plans = [s if isinstance(s, StepPlan) else compile_plan(s) for s in systems]
         first = plans[0]
         if first.delays or any(dv.sites for dv in first.devices):
             raise UserError("batch: delayed channels and site ports are not batched; use teleop run")
@@ -96,7 +97,7 @@ class BatchSimulation:
             self._inputs = inputs[0][:, None, :]  # (K, 1, n)
         else:
             self._inputs = np.stack(inputs, axis=1)  # (K, N, n)
-        self._maps = [desired_position_map(s.law, s.port_sizes) for s in systems]
+        self._maps = [desired_position_map(p.system.law, p.port_sizes) for p in plans]
         self._devs = [
             self._device_batch([p.devices[k] for p in plans], [d[k] for d in datas], nthread)
             for k in range(len(first.devices))

@@ -112,10 +112,11 @@ def device_transition(dv: DevicePlan) -> DeviceTransition:
     A[:nv, :nv] += np.eye(nv)
     B = np.zeros((nx, nv))
     q0 = np.asarray(dv.qpos)
+    d = mujoco.MjData(model)
     for j in range(nv):
         out = []
         for sign in (1.0, -1.0):
-            d = copy.copy(data)
+            mujoco.mj_copyData(d, model, data)
             d.qfrc_applied[j] = sign * _EPS_FORCE
             mujoco.mj_step(model, d)
             out.append(_state(model, q0, d))

@@ -1,4 +1,4 @@
-"""Batched simulation: one scenario against many sampled operators, environments and gains, in lockstep.
+"""Studies of one design: many variants of a scenario drawn from distributions, run in chunks.
 
 Variants
 --------
@@ -17,45 +17,58 @@ port ``P`` an ``msd`` port if it was not; any other key (``controller.alpha``, `
 ``duration``) is drawn and written as its own override. Draws are made in a fixed order (samples, then
 keys as given) from ``numpy.random.default_rng(seed)``.
 
-The batched loop
-----------------
-:class:`teleop.sim.batch.BatchSimulation` steps the variants in lockstep, each from its own compiled
-plan, with the single run's measurements and checks (each sample bit-identical to its run alone).
+Chunks
+------
+A sweep (:func:`run_sweep`) is split into chunks; each chunk is loaded, gated and simulated in one
+batch by :func:`teleop.pipeline.run_variants`, in this process or on Dask ``distributed`` workers
+(:func:`dask_client`: an embedded ``LocalCluster`` of single-threaded workers, or a running
+scheduler). Chunks stream back as they finish; a chunk that raises is resubmitted up to ``retries``
+times, every retry is reported, and a chunk that still fails raises :class:`ChunkFailure` with its
+samples listed, never dropped silently. The variants are drawn once, before any chunk runs, so the
+result does not depend on the chunking or on the workers.
+
+Results
+-------
+:func:`aggregate` (counts and distributions), :func:`disagreements` (samples the gate passes that
+diverged or lost energy), :func:`worst_samples`, and :func:`sweep_report` (all of it, as ``teleop
+batch --json`` writes it).
 """
 
 from __future__ import annotations
 
 import shlex
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from analysis.exact import ExactResult, absolute_stability
-from analysis.frequency import frequency_grid
+from analysis.results import jsonable
 from teleop.errors import UserError
-from teleop.gate import decide, sampled_check
-from teleop.scenario import Scenario, load_scenario
-from teleop.sim.batch import BatchSimulation
-from teleop.system import System, build_system
+from teleop.pipeline import run_variants
+from teleop.scenario import Scenario
 
 __all__ = [
     "HUMAN_ARM",
+    "ENERGY_TOL",
     "Distribution",
     "parse_vary",
     "default_variation",
     "draw_overrides",
     "rerun_command",
-    "BatchSimulation",
-    "simulate_variants",
-    "ENERGY_TOL",
-    "gate_variants",
-    "run_chunk",
+    "ChunkFailure",
+    "ChunkFn",
+    "run_sweep",
+    "dask_client",
     "aggregate",
     "disagreements",
     "worst_samples",
+    "sweep_report",
 ]
+
+ChunkFn = Callable[[str, list[list[str]], bool, int], list[dict[str, Any]]]
+"""``(scenario, overrides, allow_unstable, nthread) -> one dict per sample`` (:func:`run_variants`)."""
 
 ENERGY_TOL = 1e-9
 """Energy (J, relative to ``max(1, peak energy)``) below which a sample's energy counts as negative."""
@@ -213,82 +226,153 @@ def rerun_command(scenario: str, overrides: Sequence[str], allow_unstable: bool 
     return " ".join(parts)
 
 
-def simulate_variants(
+# ---------------------------------------------------------------------- chunks
+class ChunkFailure(RuntimeError):
+    """Chunks that still failed after their retries: ``failed`` maps a chunk index to its error."""
+
+    def __init__(self, failed: dict[int, str], retried: list[str]) -> None:
+        super().__init__("; ".join(f"chunk {c}: {e}" for c, e in failed.items()))
+        self.failed, self.retried = failed, retried
+
+
+def run_sweep(
     scenario: str,
     overrides: Sequence[Sequence[str]],
+    *,
+    chunk: int,
+    allow_unstable: bool = False,
     nthread: int = 1,
-    progress: Callable[[int, int], None] | None = None,
-) -> list[dict[str, Any]]:
-    """Load, build and simulate the variants ``scenario --set overrides[i]`` in one batch.
+    client: Any = None,
+    retries: int = 2,
+    progress: Callable[[int], None] | None = None,
+    chunk_fn: ChunkFn = run_variants,
+) -> tuple[list[dict[str, Any]], list[str]]:
+    """Run the variants in chunks, in this process (``client`` None) or on a Dask client.
 
-    Returns one summary dict per sample (:meth:`BatchSimulation.run`). Self-contained and picklable
-    by name, so that a Dask worker can run a chunk of a sweep (:mod:`teleop.cli.batch`).
+    Parameters
+    ----------
+    scenario, overrides
+        The base scenario and one override list per sample (:func:`draw_overrides`).
+    chunk
+        Samples per chunk.
+    allow_unstable, nthread
+        Passed to ``chunk_fn``.
+    client
+        A ``distributed.Client``, or ``None`` to run the chunks here, one after the other.
+    retries
+        How many times a chunk that raises is resubmitted.
+    progress
+        Called with the number of samples done after every chunk.
+    chunk_fn
+        The chunk function (default :func:`teleop.pipeline.run_variants`).
+
+    Returns
+    -------
+    (samples, retried)
+        One dict per sample in sample order, and one line per retry.
+
+    Raises
+    ------
+    ChunkFailure
+        A chunk failed ``retries + 1`` times (the other chunks are still completed).
     """
-    systems = [build_system(load_scenario(scenario, list(o))) for o in overrides]
-    return BatchSimulation(systems, nthread).run(progress)
+    parts = [[list(o) for o in overrides[i : i + chunk]] for i in range(0, len(overrides), chunk)]
+    results: dict[int, list[dict[str, Any]]] = {}
+    retried: list[str] = []
+    failed: dict[int, str] = {}
+    tries = dict.fromkeys(range(len(parts)), 0)
+    done = 0
+
+    def finish(c: int, recs: list[dict[str, Any]]) -> None:
+        nonlocal done
+        results[c] = recs
+        done += len(recs)
+        if progress is not None:
+            progress(done)
+
+    if client is None:
+        for c, part in enumerate(parts):
+            while c not in results and c not in failed:
+                try:
+                    finish(c, chunk_fn(scenario, part, allow_unstable, nthread))
+                except UserError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - a chunk's failure is reported, not dropped
+                    _failed_try(c, exc, tries, retries, retried, failed)
+    else:
+        from distributed import as_completed
+
+        def submit(c: int) -> Any:
+            fut = client.submit(chunk_fn, scenario, parts[c], allow_unstable, nthread, pure=False)
+            index[fut.key] = c
+            return fut
+
+        index: dict[str, int] = {}
+        queue = as_completed([submit(c) for c in range(len(parts))])
+        for fut in queue:
+            c = index[fut.key]
+            if fut.status == "finished":
+                finish(c, fut.result())
+                continue
+            exc = fut.exception()
+            if isinstance(exc, UserError):
+                raise exc
+            if _failed_try(c, exc, tries, retries, retried, failed):
+                queue.add(submit(c))
+    if failed:
+        raise ChunkFailure(failed, retried)
+    return [r for c in range(len(parts)) for r in results[c]], retried
 
 
-# ---------------------------------------------------------------------- the analysis side
-def _exact(system: System) -> ExactResult:
-    """The gate's exact test of the teleoperator (as :func:`analysis.verdicts.analyze` calls it)."""
-    net = system.teleoperator
-    grid = None if net.is_sampled else frequency_grid(net.characteristic_frequencies())
-    return absolute_stability(net, grid=grid)
+def _failed_try(
+    c: int,
+    exc: BaseException,
+    tries: dict[int, int],
+    retries: int,
+    retried: list[str],
+    failed: dict[int, str],
+) -> bool:
+    """Count a failed try of chunk ``c``; True when it is to be retried."""
+    tries[c] += 1
+    msg = f"{type(exc).__name__}: {exc}"
+    if tries[c] > retries:
+        failed[c] = msg
+        return False
+    retried.append(f"chunk {c} failed ({msg}); retry {tries[c]} of {retries}")
+    return True
 
 
-def _controller_key(overrides: Sequence[str]) -> tuple[str, ...]:
-    """The overrides that can change the teleoperator (all but terminations and inputs of ports)."""
-    return tuple(o for o in overrides if not o.startswith("ports."))
+@contextmanager
+def dask_client(workers: int = 1, scheduler: str | None = None) -> Iterator[Any]:
+    """A Dask ``distributed.Client`` for ``workers`` processes or a running ``scheduler``, closed on exit;
+    ``None`` (run the chunks in this process) when neither asks for Dask.
 
-
-def gate_variants(systems: Sequence[System], overrides: Sequence[Sequence[str]]) -> list[dict[str, Any]]:
-    """The gate's verdict and decision for every variant.
-
-    The exact test quantifies over every passive termination, so it depends on the devices and the
-    law only: it runs once per distinct controller setting (the overrides outside ``ports.``); the
-    sampled-loop check, which the terminations change, runs per variant.
+    Raises
+    ------
+    UserError
+        Dask ``distributed`` is not installed.
     """
-    cache: dict[tuple[str, ...], ExactResult] = {}
-    out = []
-    for system, ov in zip(systems, overrides, strict=True):
-        key = _controller_key(ov)
-        if key not in cache:
-            cache[key] = _exact(system)
-        exact, samp = cache[key], sampled_check(system)
-        decision, reason = decide(exact, samp)
-        out.append(
-            {
-                "verdict": exact.verdict,
-                "damping_margin": float(exact.damping_margin),
-                "sampled_radius": samp.spectral_radius,
-                "decision": decision,
-                "reason": reason,
-            }
+    if scheduler is None and workers <= 1:
+        yield None
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:  # pragma: no cover - a dependency
+        raise UserError("--workers/--scheduler need Dask distributed (pip install distributed)") from None
+    cluster = None
+    if scheduler is not None:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40
         )
-    return out
-
-
-def run_chunk(
-    scenario: str, overrides: Sequence[Sequence[str]], allow_unstable: bool = False, nthread: int = 1
-) -> list[dict[str, Any]]:
-    """Gate and simulate one chunk of a sweep: the variants ``scenario --set overrides[i]``.
-
-    Variants the gate refuses are simulated only with ``allow_unstable`` (else ``status`` is
-    ``"refused"``). Returns one JSON-able dict per variant: ``overrides``, the gate's fields
-    (:func:`gate_variants`) and the run's (:meth:`BatchSimulation.run`). A module-level function of
-    plain arguments, so that Dask can ship it to a worker.
-    """
-    systems = [build_system(load_scenario(scenario, list(o))) for o in overrides]
-    gates = gate_variants(systems, overrides)
-    out = [{"overrides": list(o), **g} for o, g in zip(overrides, gates, strict=True)]
-    run = [i for i, g in enumerate(gates) if allow_unstable or g["decision"] != "refuse"]
-    if run:
-        results = BatchSimulation([systems[i] for i in run], nthread).run()
-        for i, r in zip(run, results, strict=True):
-            out[i].update(r)
-    for rec in out:
-        rec.setdefault("status", "refused")
-    return out
+        client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 # ---------------------------------------------------------------------- aggregate
@@ -352,3 +436,32 @@ def aggregate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "energy_final": _stats([r["energy_final"] for r in ran]),
         "max_position_error": _stats([r["max_position_error"] for r in ran]),
     }
+
+
+def sweep_report(
+    base: Scenario,
+    scenario: str,
+    samples: list[dict[str, Any]],
+    *,
+    worst: int = 5,
+    **facts: Any,
+) -> dict[str, Any]:
+    """Everything about a finished sweep, as ``teleop batch --json`` writes it.
+
+    Every sample gets its ``index`` and the ``command`` that re-runs it alone (:func:`rerun_command`,
+    with ``--allow-unstable`` for a sample the gate refuses); then ``aggregate``, ``disagreements``,
+    the ``worst`` samples and the samples themselves, after ``scenario`` (the base's name) and
+    ``facts`` (seed, distributions, chunking, wall time: whatever the caller records).
+    """
+    for i, rec in enumerate(samples):
+        rec["index"] = i
+        rec["command"] = rerun_command(scenario, rec["overrides"], rec["decision"] == "refuse")
+    out = {
+        "scenario": base.name,
+        **facts,
+        "aggregate": aggregate(samples),
+        "disagreements": disagreements(samples),
+        "worst": [samples[i] for i in worst_samples(samples, worst)],
+        "samples": samples,
+    }
+    return jsonable(out)
