@@ -149,25 +149,28 @@ class Simulation:
         W, R, gdot = self.history, self.plan.columns.R, self.plan.G.dot  # bound: skips numpy's dispatch
         delays, plain, with_sites = self._delays, self._plain, self._with_sites
         hook = None if operator is None else self._hook(operator)
+        before = bool(delays) or hook is not None
         step = mujoco.mj_step
-        k = start
+        k, row = start, W[start]
         try:
-            for k in range(start, stop):
-                row = W[k]
-                for lag, line, ring in delays:
-                    if k >= lag - 1:
-                        row[line] = W[k - lag + 1, ring]
-                if hook is not None:
-                    hook(k, row)
-                nxt = W[k + 1]
+            for nxt in W[start + 1 : stop + 1]:
+                if before:  # delay lines, then the operator, write into the row of step k
+                    for lag, line, ring in delays:
+                        if k >= lag - 1:
+                            row[line] = W[k - lag + 1, ring]
+                    if hook is not None:
+                        hook(k, row)
                 gdot(row, out=nxt[:R])
                 for m, d, qfrc, qpos, qvel, cf, cq, cv in plain:
                     qfrc[:] = nxt[cf]
                     step(m, d)
                     nxt[cq] = qpos
                     nxt[cv] = qvel
-                for i in with_sites:
-                    self._site_step(i, nxt)
+                if with_sites:
+                    for i in with_sites:
+                        self._site_step(i, nxt)
+                row = nxt
+                k += 1
             return stop
         except KeyboardInterrupt:
             return k
