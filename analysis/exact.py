@@ -54,6 +54,7 @@ from analysis.witness import Witness
 
 __all__ = [
     "ExactResult",
+    "impedance_values",
     "Witness",
     "absolute_stability",
     "unit_damper_loop",
@@ -114,6 +115,14 @@ class ExactResult:
     detail: str
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        wit = "" if self.witness is None else f", witness pole {complex(self.witness.pole):.6g}"
+        return (
+            f"<ExactResult {self.verdict}: damping margin {self.damping_margin:.6g} N s/m at "
+            f"w = {self.omega_margin:.6g} rad/s, mu peak {self.mu_peak:.6g} "
+            f"at w = {self.omega_peak:.6g} rad/s{wit}>"
+        )
+
     def to_json(self) -> dict[str, Any]:
         """JSON-able dict (the witness included)."""
         d = asdict(self)
@@ -122,7 +131,7 @@ class ExactResult:
 
 
 # ---------------------------------------------------------------------------- frequency functions
-def _own_to_z(net: NPort, m: np.ndarray) -> np.ndarray | None:
+def impedance_values(net: NPort, m: np.ndarray) -> np.ndarray | None:
     """Impedance values from the network's own-form values (``None`` where it does not exist)."""
     with np.errstate(all="ignore"):
         try:
@@ -153,7 +162,7 @@ def _scattering(net: NPort, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             s = m
             allow = 1e-14 * (1.0 + np.linalg.norm(m, axis=(-1, -2)))
         else:
-            own = m if net.form != "scattering" else _own_to_z(net, m)
+            own = m if net.form != "scattering" else impedance_values(net, m)
             if own is None:
                 return np.full(m.shape, np.inf + 0j), np.full(m.shape[:-2], np.inf)
             try:
@@ -191,7 +200,7 @@ class _Sweep:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         m = self.net.freqresp(omega)
         if self.kind == "eps":
-            z = _own_to_z(self.net, m)
+            z = impedance_values(self.net, m)
             if z is None:  # sign-equivalent: the margin's sign is form independent
                 self.own_form = True
                 z = m
@@ -557,7 +566,7 @@ def _frequency_witness(
             continue
         tried.append(om)
         m = net.freqresp(np.array([om]))
-        z = _own_to_z(net, m)
+        z = impedance_values(net, m)
         options = []
         if z is not None:
             eps, x = mumod.damping_margin_batch(z, ports)

@@ -31,6 +31,7 @@ from math import factorial
 
 import numpy as np
 
+from analysis.errors import TeleopError
 from analysis.network import RationalMatrix
 
 __all__ = [
@@ -60,7 +61,7 @@ AXIS_RTOL = 1e-9
 _FAR = 1e12  # rad/s: a leading coefficient whose new root lies beyond this is rounding noise
 
 
-class LaurentError(ValueError):
+class LaurentError(TeleopError, ValueError):
     """The requested expansion does not exist (multiple pole, delay, batch of parameter sets)."""
 
 

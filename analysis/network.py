@@ -245,6 +245,24 @@ class NPort:
         if self.names is not None and len(self.names) != len(self.ports):
             raise NetworkError("one name per port expected")
 
+    def __repr__(self) -> str:
+        if self.rational is not None:
+            kind = "rational" + (", delays" if self.has_delay else "")
+        elif self.statespace is not None:
+            kind = f"state space, {self.statespace.a.shape[0]} states"
+        elif self.omega is not None:
+            kind = f"sampled at {self.omega.size} frequencies"
+        else:
+            kind = "callable"
+        names = f", names {list(self.names)}" if self.names is not None else ""
+        extra = ""
+        if self.form == "hybrid":
+            extra = f", effort ports {list(self.effort_ports)}"
+        elif self.form == "scattering":
+            extra = f", reference {self.reference:g} N s/m"
+        batch = f", batch {self.batch_shape}" if self.batch_shape else ""
+        return f"<NPort {self.form} {self.n}x{self.n}, ports {list(self.ports)}{names}{extra}; {kind}{batch}>"
+
     # ------------------------------------------------------------------ construction
     @staticmethod
     def _ports(ports: Sequence[int] | None, n: int) -> tuple[int, ...]:
@@ -312,9 +330,36 @@ class NPort:
     ) -> NPort:
         """Network from python-control objects.
 
-        ``sys`` is a MIMO ``TransferFunction``, a ``StateSpace``, or a nested list of SISO
-        ``TransferFunction`` s. Delays are not part of python-control LTI objects; use
-        :meth:`from_rational` for them.
+        Parameters
+        ----------
+        sys
+            A square continuous-time MIMO ``control.TransferFunction``, a ``control.StateSpace``, or
+            a nested ``n x n`` list of SISO ``TransferFunction`` s. Its output/input pair is the
+            network's immittance in ``form``: for an impedance, inputs are port velocities (m/s or
+            rad/s) and outputs port forces (N or N m). Delays are not part of python-control LTI
+            objects; use :meth:`from_rational` for them.
+        form, ports, effort_ports
+            See :class:`NPort`; ``ports`` defaults to one scalar port per input.
+        **kw
+            Further :class:`NPort` fields (``names``, ``reference``).
+
+        Returns
+        -------
+        NPort
+            Exact: rational entries for a transfer function, the state-space matrices for a
+            ``StateSpace`` (poles known in both cases).
+
+        Raises
+        ------
+        NetworkError
+            Not square, discrete-time, or not a python-control object.
+
+        Examples
+        --------
+        >>> import control
+        >>> net = NPort.from_control(control.tf([[[1, 0]]], [[[1, 2]]]))  # Z(s) = s / (s + 2)
+        >>> net.ports
+        (1,)
         """
         import control
 
@@ -335,6 +380,8 @@ class NPort:
         if isinstance(sys, control.TransferFunction):
             if sys.ninputs != sys.noutputs:
                 raise NetworkError("transfer matrix must be square")
+            if not sys.isctime():
+                raise NetworkError("discrete-time systems are not n-port immittances here")
             rows = [
                 [(sys.num_array[i, j], sys.den_array[i, j]) for j in range(sys.ninputs)]
                 for i in range(sys.noutputs)
@@ -421,6 +468,79 @@ class NPort:
             omega=w,
             **kw,
         )  # type: ignore[arg-type]
+
+    def to_control(self, *, pade: int | None = None) -> object:
+        """The network as a python-control MIMO system (exact).
+
+        Parameters
+        ----------
+        pade
+            Networks with pure delays ``exp(-s T)`` have no rational form: by default they raise
+            :class:`NetworkError`. With ``pade=N`` every delayed entry is multiplied by the
+            ``N``-th order Pade approximant of its delay (``control.pade``), which is an
+            approximation, not the network.
+
+        Returns
+        -------
+        control.TransferFunction or control.StateSpace
+            ``n x n``, continuous time, in this network's own immittance form (``self.form``;
+            an impedance maps velocities, m/s or rad/s, to forces, N or N m). A rational network
+            gives a ``TransferFunction`` with exactly its coefficients (improper entries such as
+            a mass ``M s`` included); a state-space network gives the ``StateSpace`` of its
+            matrices. Port names, when set, become the signal names (``name`` or
+            ``name[k]`` for a multi-DOF port).
+
+        Raises
+        ------
+        NetworkError
+            Delays without ``pade``; batch axes of parameter sets; a network known only through a
+            callable or sampled data (no finite description).
+        """
+        import control
+
+        labels = self._labels()
+        if self.statespace is not None and self.rational is None:
+            ss = self.statespace
+            return control.ss(ss.a, ss.b, ss.c, ss.d, inputs=labels, outputs=labels)
+        rm = self.rational
+        if rm is None:
+            raise NetworkError(
+                "this network has no finite description (callable or sampled data): "
+                "it cannot become a python-control system"
+            )
+        if rm.batch_shape:
+            raise NetworkError(f"the network carries parameter sets (batch axes {rm.batch_shape}); pick one")
+        if rm.has_delay and pade is None:
+            raise NetworkError(
+                "the network has pure delays, which python-control systems cannot hold exactly; "
+                "pass pade=N to approximate them"
+            )
+        if pade is not None and (not isinstance(pade, (int, np.integer)) or pade < 1):
+            raise NetworkError("pade must be a positive integer (the approximant's order)")
+        num: list[list[np.ndarray]] = []
+        den: list[list[np.ndarray]] = []
+        for i in range(rm.n):
+            num.append([])
+            den.append([])
+            for j in range(rm.n):
+                a = np.trim_zeros(rm.num[i, j], "f")
+                b = np.trim_zeros(rm.den[i, j], "f")
+                a = a if a.size else np.zeros(1)
+                if rm.delay[i, j] > 0 and pade is not None:
+                    pn, pd = control.pade(float(rm.delay[i, j]), int(pade))
+                    a, b = np.polymul(a, pn), np.polymul(b, pd)
+                num[i].append(a)
+                den[i].append(b)
+        return control.tf(num, den, inputs=labels, outputs=labels)
+
+    def _labels(self) -> list[str] | None:
+        if self.names is None:
+            return None
+        return [
+            name if m == 1 else f"{name}[{k}]"
+            for name, m in zip(self.names, self.ports, strict=True)
+            for k in range(m)
+        ]
 
     # ------------------------------------------------------------------ properties
     @property

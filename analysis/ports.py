@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from analysis.errors import UserError
+
 __all__ = [
     "AXES",
     "ModelError",
@@ -38,7 +40,7 @@ AXES = ("x", "y", "z")
 _ONE_DOF = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
-class ModelError(ValueError):
+class ModelError(UserError):
     """Bad model description or request: unknown port, joint or keyframe, malformed declaration, ..."""
 
 

@@ -47,6 +47,10 @@ class CriterionResult:
     detail: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        state = "n/a" if not self.applicable else ("holds" if self.holds else "fails")
+        return f"<CriterionResult {self.name}: {self.verdict} ({state}) {self.detail}>"
+
     def to_json(self) -> dict[str, Any]:
         """JSON-able dict (numpy scalars and arrays converted)."""
         return jsonable(asdict(self))

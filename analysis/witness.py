@@ -94,6 +94,12 @@ class Witness:
     detail: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        return (
+            f"<Witness {self.kind}: closed-loop pole s = {complex(self.pole):.6g} rad/s, "
+            f"{len(self.terminations)} passive terminations, verified {self.verified} ({self.method})>"
+        )
+
     def to_json(self) -> dict[str, Any]:
         """JSON-able dict."""
         return jsonable(asdict(self))

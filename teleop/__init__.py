@@ -1,0 +1,64 @@
+"""teleop: multilateral haptic teleoperation simulated in MuJoCo, gated by an exact n-port analysis.
+
+The Python interface (the command line ``teleop`` does the same and prints it)::
+
+    import teleop
+    sc = teleop.load("dual-user-peb", **{"controller.Kp": [5, 100, 5]})  # bundled name or TOML path
+    rep = teleop.check(sc)        # the gate: .decision, .verdict, .damping_margin (N s/m), .passive
+    res = teleop.simulate(sc, duration=2.0)   # .t (s), .position/.velocity/.force/.energy by port
+    z = teleop.linearize(sc)      # the closed-loop teleoperator, an analysis.NPort (impedance)
+
+Names are imported on first use: ``import teleop`` loads neither MuJoCo nor SciPy nor matplotlib.
+Every error the project raises on purpose is a :class:`TeleopError`; bad input is a
+:class:`UserError`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+__all__ = [
+    "GateReport",
+    "RunResult",
+    "Scenario",
+    "TeleopError",
+    "UserError",
+    "check",
+    "linearize",
+    "load",
+    "scenarios",
+    "simulate",
+]
+
+_WHERE = {
+    "RunResult": "teleop.api",
+    "check": "teleop.api",
+    "linearize": "teleop.api",
+    "load": "teleop.api",
+    "scenarios": "teleop.api",
+    "simulate": "teleop.api",
+    "GateReport": "teleop.gate",
+    "Scenario": "teleop.scenario",
+    "TeleopError": "analysis.errors",
+    "UserError": "analysis.errors",
+}
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from analysis.errors import TeleopError, UserError
+    from teleop.api import RunResult, check, linearize, load, scenarios, simulate
+    from teleop.gate import GateReport
+    from teleop.scenario import Scenario
+
+
+def __getattr__(name: str) -> Any:
+    where = _WHERE.get(name)
+    if where is None:
+        raise AttributeError(f"module 'teleop' has no attribute {name!r}")
+    value = getattr(importlib.import_module(where), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

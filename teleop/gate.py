@@ -30,6 +30,7 @@ from scipy.linalg import block_diag
 from analysis.exact import ExactResult
 from analysis.results import jsonable
 from analysis.verdicts import Analysis, analyze
+from analysis.witness import Witness
 from controllers.discrete import DiscreteLaw
 from teleop.system import System
 
@@ -225,7 +226,25 @@ def sampled_check(system: System) -> SampledCheck:
 
 @dataclass(frozen=True, eq=False)
 class GateReport:
-    """The gate's decision and everything behind it."""
+    """The gate's decision and everything behind it (what :func:`teleop.check` returns).
+
+    Attributes
+    ----------
+    scenario
+        Scenario name.
+    analysis
+        Every verdict about the continuous-time teleoperator (:class:`analysis.Analysis`).
+    sampled
+        The sampled-data loop as simulated (:class:`SampledCheck`).
+    decision
+        ``"pass"`` (strictly stable), ``"pass-marginal"`` (no damping margin) or ``"refuse"``.
+    reason
+        One sentence.
+    expect
+        The verdict the scenario file states it expects, if any.
+    warnings
+        Sentences worth reading even when the gate passes.
+    """
 
     scenario: str
     analysis: Analysis
@@ -237,11 +256,35 @@ class GateReport:
 
     @property
     def verdict(self) -> str:
+        """Absolute-stability verdict: ``stable``, ``marginal``, ``unstable`` or ``inconclusive``."""
         return self.analysis.exact.verdict
 
     @property
+    def damping_margin(self) -> float:
+        """Damping margin of the teleoperator, N s/m (N m s/rad on rotational DOFs)."""
+        return self.analysis.damping_margin
+
+    @property
+    def passive(self) -> bool:
+        """Whether the teleoperator n-port is passive."""
+        return self.analysis.passive
+
+    @property
+    def witness(self) -> Witness | None:
+        """For an ``unstable`` verdict: passive terminations with a verified right-half-plane pole."""
+        return self.analysis.witness
+
+    @property
     def passes(self) -> bool:
+        """Whether the scenario may run (``decision != "refuse"``)."""
         return self.decision != "refuse"
+
+    def __repr__(self) -> str:
+        return (
+            f"<GateReport {self.scenario}: {self.decision} ({self.verdict}, damping margin "
+            f"{self.damping_margin:.6g} N s/m, {'passive' if self.passive else 'not passive'}, "
+            f"sampled spectral radius {self.sampled.spectral_radius:.9g})>"
+        )
 
     def to_json(self) -> dict[str, Any]:
         """The ``teleop analyze --json`` schema plus ``gate``, ``scenario``, ``sampled``."""

@@ -56,6 +56,7 @@ error naming it.
 from __future__ import annotations
 
 import copy
+import os
 import tomllib
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
@@ -178,6 +179,13 @@ class Scenario:
     task: dict[str, Any] = field(default_factory=dict)
     """The scenario's ``[task]`` table (a scripted task, e.g. :mod:`teleop.peg`; validated there)."""
 
+    def __repr__(self) -> str:
+        ports = ", ".join(f"{k} ({p.dof} DOF)" for k, p in self.ports.items())
+        return (
+            f"<Scenario {self.name}: {len(self.devices)} devices, ports {ports}; "
+            f"{self.duration:g} s at dt = {self.dt:g} s>"
+        )
+
     @property
     def n_steps(self) -> int:
         """Number of simulation steps, ``round(duration / dt)``."""
@@ -194,13 +202,13 @@ class Scenario:
 
 
 # ---------------------------------------------------------------------- loading
-def _resolve(name_or_path: str) -> Path:
+def _resolve(name_or_path: str | os.PathLike[str]) -> Path:
     p = Path(name_or_path)
     if p.suffix == ".toml" or len(p.parts) > 1:
         if not p.is_file():
             raise UserError(f"scenario file not found: {p}")
         return p
-    f = SCENARIOS / f"{name_or_path}.toml"
+    f = SCENARIOS / f"{p}.toml"
     if not f.is_file():
         known = ", ".join(n for n, _ in list_scenarios())
         raise UserError(f"unknown scenario {name_or_path!r} (bundled: {known})")
@@ -226,7 +234,9 @@ def list_scenarios() -> list[tuple[str, str]]:
     return out
 
 
-def load_scenario(name_or_path: str, overrides: Sequence[str] = (), *, check_models: bool = True) -> Scenario:
+def load_scenario(
+    name_or_path: str | os.PathLike[str], overrides: Sequence[Override] = (), *, check_models: bool = True
+) -> Scenario:
     """Read, override and validate a scenario.
 
     Parameters
@@ -235,7 +245,8 @@ def load_scenario(name_or_path: str, overrides: Sequence[str] = (), *, check_mod
         A bundled scenario name (``"dual-user-peb"`` -> ``assets/scenarios/dual-user-peb.toml``) or a
         path to a TOML file.
     overrides
-        ``"KEY=VALUE"`` strings (``--set``), applied in order before validation.
+        ``"KEY=VALUE"`` strings (``--set``) or ``(KEY, value)`` pairs, applied in order before
+        validation.
     check_models
         Read every model file for its ports and joints (see the module docstring).
 
@@ -274,12 +285,23 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key, parsed
 
 
-def apply_overrides(raw: dict[str, Any], overrides: Sequence[str]) -> tuple[dict[str, Any], list[str]]:
+Override = str | tuple[str, Any]
+"""``"KEY=VALUE"`` (``--set``: a TOML literal) or a ``(KEY, value)`` pair (Python value, same rules)."""
+
+
+def apply_overrides(raw: dict[str, Any], overrides: Sequence[Override]) -> tuple[dict[str, Any], list[str]]:
     """A copy of ``raw`` with every override applied, and the keys they set."""
     tree = copy.deepcopy(raw)
     keys = []
-    for text in overrides:
-        key, value = parse_override(text)
+    for item in overrides:
+        if isinstance(item, str):
+            key, value = parse_override(item)
+            text = item
+        else:
+            key, value = item
+            text = f"{key}={value!r}"
+            if not isinstance(key, str) or not key or any(not p.strip() for p in key.split(".")):
+                raise UserError(f"override {text}: expected a dotted KEY")
         parts = key.split(".")
         node: Any = tree
         for depth, part in enumerate(parts):

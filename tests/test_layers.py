@@ -33,7 +33,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("teleop.sim",),
     ("teleop.gate",),
     ("teleop.summary", "teleop.record", "teleop.batch", "teleop.peg", "teleop.design"),
+    ("teleop.plots",),
     ("teleop.reproduce",),
+    ("teleop.api",),
     ("teleop.cli",),
 )
 # The package ``teleop`` itself (its ``__init__``: the public API) sits on top, beside the command line.
