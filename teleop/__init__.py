@@ -22,6 +22,7 @@ __all__ = [
     "GateReport",
     "RunResult",
     "Scenario",
+    "StabilityMap",
     "TeleopError",
     "UserError",
     "check",
@@ -29,6 +30,7 @@ __all__ = [
     "load",
     "scenarios",
     "simulate",
+    "stability_map",
 ]
 
 _WHERE = {
@@ -38,6 +40,8 @@ _WHERE = {
     "load": "teleop.api",
     "scenarios": "teleop.api",
     "simulate": "teleop.api",
+    "stability_map": "teleop.api",
+    "StabilityMap": "teleop.api",
     "GateReport": "teleop.gate",
     "Scenario": "teleop.scenario",
     "TeleopError": "analysis.errors",
@@ -46,7 +50,7 @@ _WHERE = {
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from analysis.errors import TeleopError, UserError
-    from teleop.api import RunResult, check, linearize, load, scenarios, simulate
+    from teleop.api import RunResult, StabilityMap, check, linearize, load, scenarios, simulate, stability_map
     from teleop.gate import GateReport
     from teleop.scenario import Scenario
 

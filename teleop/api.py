@@ -24,7 +24,16 @@ from teleop.scenario import Scenario, apply_overrides, list_scenarios, load_scen
 from teleop.sim import SimResult
 from teleop.system import System, build_system
 
-__all__ = ["RunResult", "check", "linearize", "load", "scenarios", "simulate"]
+__all__ = [
+    "RunResult",
+    "StabilityMap",
+    "check",
+    "linearize",
+    "load",
+    "scenarios",
+    "simulate",
+    "stability_map",
+]
 
 ScenarioLike = Scenario | str | os.PathLike[str]
 
@@ -325,3 +334,97 @@ def linearize(
     if port is not None or qpos is not None or lock:
         raise UserError("linearize: port, qpos and lock apply to model files; a scenario has its own")
     return _system(target).teleoperator
+
+
+class StabilityMap:
+    """The exact verdict and damping margin over a grid of scenario values (:func:`stability_map`).
+
+    Attributes
+    ----------
+    scenario
+        Scenario name.
+    axes
+        ``(dotted key, values)`` per swept axis, in order.
+    verdict
+        ``"stable"``, ``"marginal"`` or ``"unstable"`` per cell, shape ``(len(values_1), ...)``.
+    margin
+        Damping margin per cell, N s/m (0 where marginal, may be ``-inf``).
+    nominal
+        The scenario's own value of each key (``None`` where it has none).
+    result
+        The underlying :class:`teleop.design.maps.MapResult`.
+    """
+
+    def __init__(
+        self, scenario: str, axes: list[tuple[str, np.ndarray]], result: Any, nominal: list[float | None]
+    ) -> None:
+        self.scenario, self.axes, self.result, self.nominal = scenario, axes, result, nominal
+        self.verdict = result.verdict
+        self.margin = result.margin
+
+    def to_json(self) -> dict[str, Any]:
+        """The schema of ``teleop sweep --json`` (without its timing)."""
+        from teleop.design.plots import unit_of
+
+        return jsonable(
+            {
+                "scenario": self.scenario,
+                "axes": [{"key": k, "unit": unit_of(k), "values": v} for k, v in self.axes],
+                "nominal": self.nominal,
+                **self.result.to_json(),
+            }
+        )
+
+    def plot(self, ax: Any = None) -> Any:
+        """Draw the map as ``teleop sweep --png`` does: margin colours, verdict regions outlined.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from teleop.design.plots import draw_map
+
+        return draw_map(self.scenario, self.axes, self.result, self.nominal, ax)
+
+    def __repr__(self) -> str:
+        kinds = ("stable", "marginal", "unstable")
+        counts = ", ".join(f"{v}: {int(np.sum(self.verdict == v))}" for v in kinds)
+        keys = " x ".join(f"{k} ({len(v)})" for k, v in self.axes)
+        return f"<StabilityMap {self.scenario} over {keys}: {counts}>"
+
+
+def stability_map(scenario: ScenarioLike, **axes: Sequence[float]) -> StabilityMap:
+    """Exact absolute stability over a grid of controller values (what ``teleop sweep`` computes).
+
+    Parameters
+    ----------
+    scenario
+        A :class:`~teleop.scenario.Scenario`, a bundled name or a TOML path.
+    **axes
+        One or two dotted keys with the values to sweep, the same keys as :func:`load`'s overrides:
+        ``stability_map("dual-user-peb", **{"controller.Kp.1": np.linspace(1, 100, 30)})``.
+
+    Returns
+    -------
+    StabilityMap
+        Verdicts and damping margins (N s/m) per cell; every cell is the exact test of the closed
+        loop of the scenario's devices with that cell's law (batched over cells).
+
+    Raises
+    ------
+    UserError
+        No axis or more than two, a key that changes the devices, a cell without a valid law.
+    """
+    from teleop.design.maps import key_value, sweep_laws
+    from teleop.design.maps import stability_map as compute_map
+
+    if not 1 <= len(axes) <= 2:
+        raise UserError("stability_map: give one or two keys to sweep")
+    grid = [(k, np.asarray(v, dtype=float).ravel()) for k, v in axes.items()]
+    if any(v.size < 2 or not np.all(np.isfinite(v)) for _, v in grid):
+        raise UserError("stability_map: every axis needs at least two finite values")
+    scn = _scenario(scenario)
+    system = build_system(scn)
+    laws = sweep_laws(scn, grid, system.port_sizes)
+    res = compute_map(system.device_impedance, laws, tuple(v.size for _, v in grid))
+    return StabilityMap(scn.name, grid, res, [key_value(scn.raw, k) for k, _ in grid])

@@ -21,19 +21,16 @@ import numpy as np
 
 from analysis.exact import ExactResult, absolute_stability
 from analysis.results import jsonable
-from controllers.errors import GainError
 from controllers.linear import LinearLaw
-from controllers.registry import build_law
-from teleop.design.maps import VERDICTS, MapResult, stability_map
+from teleop.design.maps import VERDICTS, MapResult, key_value, stability_map
+from teleop.design.maps import sweep_laws as maps_sweep_laws
+from teleop.design.plots import draw_map, unit_of
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
-from teleop.scenario import Scenario, apply_overrides, load_scenario, validate
+from teleop.scenario import Scenario, load_scenario
 from teleop.system import build_system
 
 __all__ = ["register", "parse_grid", "key_value", "unit_of", "sweep_laws", "bisect", "Axis"]
-
-_UNITS = {"Kp": "N/m", "Kv": "N s/m", "Bd": "N s/m", "alpha": "-", "delay": "s", "velocity_cutoff": "rad/s"}
-
 
 class Axis:
     """One swept key: its name and values."""
@@ -55,49 +52,13 @@ def parse_grid(text: str) -> Axis:
     return Axis(key.strip(), np.linspace(lo, hi, n))
 
 
-def key_value(raw: dict[str, Any], key: str) -> float | None:
-    """The number at a dotted key of the scenario tree (``None`` when absent or not a number)."""
-    node: Any = raw
-    for part in key.split("."):
-        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
-            node = node[int(part)]
-        elif isinstance(node, dict) and part in node:
-            node = node[part]
-        else:
-            return None
-    return float(node) if isinstance(node, (int, float)) and not isinstance(node, bool) else None
-
-
-def unit_of(key: str) -> str:
-    """The unit of a key, from its name (``controller.Kp.1`` -> ``N/m``); ``SI`` when unknown."""
-    for part in reversed(key.split(".")):
-        if part in _UNITS:
-            return _UNITS[part]
-    return "SI"
-
-
 def _sets(key: str, value: float) -> str:
     return f"{key}={value!r}"
 
 
 def sweep_laws(scn: Scenario, axes: Sequence[Axis], sizes: Sequence[int]) -> list[LinearLaw]:
-    """One law per cell (C order over ``axes``), each from the scenario tree with the cell's values set."""
-    mesh = np.meshgrid(*[a.values for a in axes], indexing="ij")
-    cells = np.stack([m.ravel() for m in mesh], axis=1)
-    only_controller = all(a.key.startswith("controller.") for a in axes)
-    laws = []
-    for vals in cells:
-        sets = [_sets(a.key, float(v)) for a, v in zip(axes, vals, strict=True)]
-        raw, _ = apply_overrides(scn.raw, sets)
-        if not only_controller:
-            cell = validate(raw, path=scn.path)
-            if cell.devices != scn.devices:
-                raise UserError(f"--grid {axes[0].key}: sweeping device keys is not supported")
-        try:
-            laws.append(build_law(raw["controller"], sizes))
-        except GainError as exc:
-            raise UserError(f"{exc} (at {', '.join(sets)})") from None
-    return laws
+    """One law per cell (C order over ``axes``): :func:`teleop.design.maps.sweep_laws`."""
+    return maps_sweep_laws(scn, [(a.key, a.values) for a in axes], sizes)
 
 
 def _progress(label: str) -> Any:
@@ -152,61 +113,8 @@ def _draw(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.colors import TwoSlopeNorm
 
-    code = np.vectorize({v: i for i, v in enumerate(VERDICTS)}.get)(res.verdict).astype(float)
-    margin = np.where(np.isfinite(res.margin), res.margin, np.nan)
-    finite = margin[np.isfinite(margin)]
-    low = float(min(np.min(finite, initial=0.0), 0.0))
-    high = float(max(np.max(finite, initial=0.0), 0.0))
-    # each side of zero scaled on its own, so that small positive margins still read as green
-    norm = TwoSlopeNorm(vcenter=0.0, vmin=low if low < 0 else -1e-12, vmax=high if high > 0 else 1e-12)
-    fig, ax = plt.subplots(figsize=(7.5, 5.8))
-    x = axes[0].values
-    ax.set_xlabel(f"{axes[0].key} ({unit_of(axes[0].key)})")
-    if len(axes) == 2:
-        y = axes[1].values
-        im = ax.pcolormesh(x, y, margin.T, cmap="RdYlGn", norm=norm, shading="nearest")
-        for i in range(len(VERDICTS) - 1):  # the boundary of each region (once where two regions meet)
-            mask = (code <= i).astype(float)
-            if 0 < mask.sum() < mask.size and (i == 0 or np.any(code == i)):
-                ax.contour(x, y, mask.T, levels=[0.5], colors="k", linewidths=1.2)
-        for i, v in enumerate(VERDICTS):
-            ii, jj = np.nonzero(code == i)
-            if ii.size:
-                k = np.argmin((ii - ii.mean()) ** 2 + (jj - jj.mean()) ** 2)
-                ax.text(
-                    x[ii[k]],
-                    y[jj[k]],
-                    v,
-                    ha="center",
-                    va="center",
-                    fontsize=12,
-                    weight="bold",
-                    bbox={"facecolor": "white", "alpha": 0.7, "edgecolor": "none"},
-                )
-        ax.set_ylabel(f"{axes[1].key} ({unit_of(axes[1].key)})")
-        if nominal[0] is not None and nominal[1] is not None:
-            ax.plot(
-                [nominal[0]], [nominal[1]], marker="*", ms=16, mfc="white", mec="k", ls="", label="nominal"
-            )
-            ax.legend(loc="upper right")
-        bar = fig.colorbar(im, ax=ax, label="damping margin (N s/m)")
-        bar.set_ticks(np.unique(np.concatenate([np.linspace(low, 0.0, 5), np.linspace(0.0, high, 3)])))
-    else:
-        colors = {"stable": "tab:green", "marginal": "tab:olive", "unstable": "tab:red"}
-        ax.plot(x, margin, "k-", lw=1.5, label="damping margin")
-        ax.axhline(0.0, color="0.3", lw=0.8)
-        for i, v in enumerate(VERDICTS):
-            sel = code == i
-            if sel.any():
-                ax.scatter(x[sel], margin[sel], color=colors[v], s=18, zorder=3, label=v)
-        if nominal[0] is not None:
-            ax.axvline(nominal[0], color="k", ls="--", lw=1, label="nominal")
-        ax.set_ylabel("damping margin (N s/m)")
-        ax.legend()
-    ax.set_title(f"{name}: exact absolute stability ({res.grid_points} frequencies per cell)")
-    fig.tight_layout()
+    fig = draw_map(name, [(a.key, a.values) for a in axes], res, nominal)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -49,10 +49,14 @@ from analysis.exact import unit_damper_loop
 from analysis.frequency import base_range
 from analysis.network import NetworkError, NPort
 from analysis.results import jsonable
+from controllers.errors import GainError
 from controllers.linear import LinearLaw
 from controllers.port_impedance import close_loop
+from controllers.registry import build_law
+from teleop.errors import UserError
+from teleop.scenario import Scenario, apply_overrides, validate
 
-__all__ = ["CellStack", "MapResult", "stability_map", "union_grid", "VERDICTS"]
+__all__ = ["CellStack", "MapResult", "key_value", "stability_map", "sweep_laws", "union_grid", "VERDICTS"]
 
 VERDICTS: tuple[str, str, str] = ("stable", "marginal", "unstable")
 _CLUSTER = np.log10(1.0 + np.array([-0.03, 0.0, 0.03]))
@@ -175,6 +179,57 @@ class MapResult:
                 "grid_points": self.grid_points,
             }
         )
+
+
+def key_value(raw: dict[str, Any], key: str) -> float | None:
+    """The number at a dotted key of the scenario tree (``None`` when absent or not a number)."""
+    node: Any = raw
+    for part in key.split("."):
+        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        elif isinstance(node, dict) and part in node:
+            node = node[part]
+        else:
+            return None
+    return float(node) if isinstance(node, (int, float)) and not isinstance(node, bool) else None
+
+
+def sweep_laws(
+    scn: Scenario, axes: Sequence[tuple[str, np.ndarray]], sizes: Sequence[int]
+) -> list[LinearLaw]:
+    """One law per cell of a sweep (C order over ``axes``), each from the scenario with the cell's values.
+
+    Parameters
+    ----------
+    scn
+        The scenario (its ``raw`` tree is overridden per cell, the same rules as ``--set``).
+    axes
+        ``(dotted key, values)`` per axis (``("controller.Kp.1", np.linspace(1, 100, 20))``).
+    sizes
+        The scenario's port sizes.
+
+    Raises
+    ------
+    UserError
+        A key that changes the devices, or a cell whose gains define no law.
+    """
+    mesh = np.meshgrid(*[np.asarray(v, dtype=float) for _, v in axes], indexing="ij")
+    cells = np.stack([m.ravel() for m in mesh], axis=1)
+    only_controller = all(k.startswith("controller.") for k, _ in axes)
+    laws = []
+    for vals in cells:
+        sets = [(k, float(v)) for (k, _), v in zip(axes, vals, strict=True)]
+        raw, _ = apply_overrides(scn.raw, sets)
+        where = ", ".join(f"{k}={v!r}" for k, v in sets)
+        if not only_controller:
+            cell = validate(raw, path=scn.path)
+            if cell.devices != scn.devices:
+                raise UserError(f"--grid {axes[0][0]}: sweeping device keys is not supported")
+        try:
+            laws.append(build_law(raw["controller"], sizes))
+        except GainError as exc:
+            raise UserError(f"{exc} (at {where})") from None
+    return laws
 
 
 def union_grid(chars: np.ndarray, *, points: int = 240) -> np.ndarray:
