@@ -15,8 +15,7 @@ from typing import Any
 import numpy as np
 
 from analysis import immittance as imm
-from analysis.exact import impedance_values
-from analysis.frequency import frequency_grid
+from analysis.exact import analysis_grid, impedance_values
 from analysis.mu import damping_margin_batch, mu_upper_batch
 from analysis.network import NetworkError, NPort
 
@@ -108,8 +107,9 @@ def margin_response(net: NPort, omega: np.ndarray | None = None) -> MarginRespon
     net
         The network, any immittance form; its port structure ``net.ports`` is the block structure.
     omega
-        Frequencies, rad/s (positive); by default the grid the exact test uses (designed from the
-        network's poles and zeros), or the sampled frequencies of a sampled network.
+        Frequencies, rad/s (positive); by default the grid the exact test uses
+        (:func:`analysis.exact.analysis_grid`: designed from the network's poles and zeros, or the
+        sampled frequencies of a sampled network).
 
     Returns
     -------
@@ -122,13 +122,7 @@ def margin_response(net: NPort, omega: np.ndarray | None = None) -> MarginRespon
     """
     if net.batch_shape:
         raise NetworkError(f"the network carries parameter sets (batch axes {net.batch_shape}); pick one")
-    if omega is None:
-        if net.is_sampled:
-            assert net.omega is not None
-            omega = net.omega[net.omega > 0]
-        else:
-            omega = frequency_grid(net.characteristic_frequencies())
-    w = np.atleast_1d(np.asarray(omega, dtype=float))
+    w = analysis_grid(net) if omega is None else np.atleast_1d(np.asarray(omega, dtype=float))
     if w.ndim != 1 or w.size == 0 or not np.all(np.isfinite(w)) or np.any(w <= 0):
         raise NetworkError("frequencies must be a non-empty list of positive finite numbers (rad/s)")
     values = net.freqresp(w)

@@ -24,16 +24,16 @@ m = teleop.stability_map(sc, **{"controller.Kp.1": kp, "controller.Kv.1": kv})
 print(m)
 
 # %% [markdown]
-# ``m.verdict`` and ``m.margin`` have the grid's shape (Kp.1 along the first axis). The largest
+# ``m.map.verdict`` and ``m.map.margin`` have the grid's shape (Kp.1 along the first axis). The largest
 # margin, and a spot check of one cell against the full gate:
 
 # %%
-i, j = np.unravel_index(np.argmax(m.margin), m.margin.shape)
-print(f"largest margin {m.margin[i, j]:.4g} N s/m at Kp.1 = {kp[i]:.3g} N/m, Kv.1 = {kv[j]:.3g} N s/m")
+i, j = np.unravel_index(np.argmax(m.map.margin), m.map.margin.shape)
+print(f"largest margin {m.map.margin[i, j]:.4g} N s/m at Kp.1 = {kp[i]:.3g} N/m, Kv.1 = {kv[j]:.3g} N s/m")
 one = teleop.check(teleop.load(sc.path, **{"controller.Bd": [1.0, 1.0, 1.0], "controller.Kp.1": kp[i],
                                            "controller.Kv.1": kv[j]}))
 print("the gate on that cell:", one.verdict, f"{one.damping_margin:.4g} N s/m")
-assert one.verdict == m.verdict[i, j] and abs(one.damping_margin - m.margin[i, j]) < 1e-3
+assert one.verdict == m.map.verdict[i, j] and abs(one.damping_margin - m.map.margin[i, j]) < 1e-3
 
 # %%
 fig = m.plot()

@@ -19,10 +19,10 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 __all__ = [
-    "GateReport",
+    "Check",
+    "SweepResult",
     "RunResult",
     "Scenario",
-    "StabilityMap",
     "TeleopError",
     "UserError",
     "check",
@@ -41,8 +41,8 @@ _WHERE = {
     "scenarios": "teleop.api",
     "simulate": "teleop.api",
     "stability_map": "teleop.api",
-    "StabilityMap": "teleop.api",
-    "GateReport": "teleop.gate",
+    "Check": "teleop.pipeline",
+    "SweepResult": "teleop.design.sweep",
     "Scenario": "teleop.scenario",
     "TeleopError": "analysis.errors",
     "UserError": "analysis.errors",
@@ -50,8 +50,9 @@ _WHERE = {
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from analysis.errors import TeleopError, UserError
-    from teleop.api import RunResult, StabilityMap, check, linearize, load, scenarios, simulate, stability_map
-    from teleop.gate import GateReport
+    from teleop.api import RunResult, check, linearize, load, scenarios, simulate, stability_map
+    from teleop.design.sweep import SweepResult
+    from teleop.pipeline import Check
     from teleop.scenario import Scenario
 
 

@@ -12,21 +12,23 @@ import os
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from analysis.errors import UserError
 from analysis.network import NPort
 from analysis.results import jsonable
-from teleop.gate import GateReport, evaluate_gate
-from teleop.scenario import Scenario, apply_overrides, list_scenarios, load_scenario, validate
+from teleop import pipeline
+from teleop.pipeline import Check
+from teleop.scenario import Scenario, list_scenarios
 from teleop.sim import SimResult
-from teleop.system import System, build_system
+
+if TYPE_CHECKING:  # pragma: no cover
+    from teleop.design.sweep import SweepResult
 
 __all__ = [
     "RunResult",
-    "StabilityMap",
     "check",
     "linearize",
     "load",
@@ -43,13 +45,14 @@ def scenarios() -> list[str]:
     return [name for name, _ in list_scenarios()]
 
 
-def load(scenario: str | os.PathLike[str], **overrides: Any) -> Scenario:
-    """Read and validate a scenario.
+def load(scenario: ScenarioLike, **overrides: Any) -> Scenario:
+    """Read and validate a scenario (:func:`teleop.pipeline.load`).
 
     Parameters
     ----------
     scenario
-        A bundled scenario name (see :func:`scenarios`) or the path to a scenario TOML file.
+        A bundled scenario name (see :func:`scenarios`), the path to a scenario TOML file, or a
+        loaded scenario to override further.
     **overrides
         Dotted keys and Python values, the same rules as the command line's ``--set KEY=VALUE``:
         ``teleop.load("dual-user-peb", **{"controller.Kp": [5, 100, 5], "duration": 1.0})``. A key
@@ -67,21 +70,11 @@ def load(scenario: str | os.PathLike[str], **overrides: Any) -> Scenario:
         An unknown scenario, a missing file, an unknown key or a value out of range (one line naming
         the key).
     """
-    if isinstance(scenario, Scenario):
-        raise UserError("load() takes a scenario name or path; this is already a loaded Scenario")
-    return load_scenario(scenario, list(overrides.items()))
+    return pipeline.load(scenario, list(overrides.items()))
 
 
-def _scenario(scenario: ScenarioLike) -> Scenario:
-    return scenario if isinstance(scenario, Scenario) else load(scenario)
-
-
-def _system(scenario: ScenarioLike) -> System:
-    return build_system(_scenario(scenario))
-
-
-def check(scenario: ScenarioLike) -> GateReport:
-    """The stability gate of a scenario: every verdict and whether it may run.
+def check(scenario: ScenarioLike) -> Check:
+    """The stability gate of a scenario: every verdict and whether it may run (:func:`teleop.pipeline.check`).
 
     Parameters
     ----------
@@ -90,19 +83,19 @@ def check(scenario: ScenarioLike) -> GateReport:
 
     Returns
     -------
-    teleop.gate.GateReport
+    teleop.pipeline.Check
         ``.decision`` (``"pass"``, ``"pass-marginal"`` or ``"refuse"``), ``.verdict`` (absolute
         stability of the closed-loop teleoperator: ``stable``, ``marginal``, ``unstable``,
         ``inconclusive``), ``.damping_margin`` (N s/m), ``.passive``, ``.witness`` (for ``unstable``),
-        ``.analysis`` (all criteria), ``.sampled`` (the 1 kHz loop as simulated) and
-        ``.to_json()``, the dictionary ``teleop check --json`` prints.
+        ``.analysis`` (all criteria), ``.sampled`` (the 1 kHz loop as simulated), ``.gate`` (the
+        gate's full report) and ``.to_json()``, the dictionary ``teleop check --json`` prints.
 
     Raises
     ------
     UserError
         Bad scenario input.
     """
-    return evaluate_gate(_system(scenario))
+    return pipeline.check(scenario)
 
 
 class RunResult:
@@ -129,14 +122,14 @@ class RunResult:
         The JSON-able summary that ``teleop run --summary`` writes (energies, peak forces,
         tracking errors, the gate's decision, timing); for a refused run, the gate's decision only.
     report
-        The gate's report (:class:`teleop.gate.GateReport`; the gate runs before every simulation).
+        The gate's decision (:class:`teleop.pipeline.Check`; the gate runs before every simulation).
     result
         The underlying :class:`teleop.sim.SimResult` (all arrays by DOF, the simulated models), or
         ``None`` when the gate refused.
     """
 
     def __init__(
-        self, result: SimResult | None, summary: dict[str, Any], report: GateReport, ports: Mapping[str, int]
+        self, result: SimResult | None, summary: dict[str, Any], report: Check, ports: Mapping[str, int]
     ) -> None:
         self.result = result
         self.summary = summary
@@ -193,13 +186,13 @@ class RunResult:
         from teleop.plots import plot_refused, plot_run
 
         if self.result is None:
-            return plot_refused(self.report.scenario, self.report.reason, axes)
+            return plot_refused(self.report.scenario.name, self.report.reason, axes)
         return plot_run(self.result, axes)
 
     def __repr__(self) -> str:
         r = self.result
         if r is None:
-            return f"<RunResult {self.report.scenario}: refused by the gate ({self.report.reason})>"
+            return f"<RunResult {self.report.scenario.name}: refused by the gate ({self.report.reason})>"
         e = self.summary["energy"]
         return (
             f"<RunResult {r.scenario}: {r.status} after {r.steps * r.dt:.6g} s of {r.n_steps * r.dt:.6g} s "
@@ -238,49 +231,29 @@ def simulate(
     UserError
         Bad scenario input, a non-positive duration, a recording path in a missing directory.
     """
-    from teleop.summary import summarize
-
-    scn = _scenario(scenario)
-    if duration is not None:
-        if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not duration > 0:
-            raise UserError(f"duration must be a positive number of seconds, got {duration!r}")
-        raw, _ = apply_overrides(scn.raw, [("duration", float(duration))])
-        scn = validate(raw, path=scn.path)
+    if duration is not None and (
+        isinstance(duration, bool) or not isinstance(duration, (int, float)) or not duration > 0
+    ):
+        raise UserError(f"duration must be a positive number of seconds, got {duration!r}")
     if record is not None and not Path(record).resolve().parent.is_dir():
         raise UserError(f"record {record}: directory {Path(record).resolve().parent} does not exist")
-    system = build_system(scn)
-    report = evaluate_gate(system)
+    chk = pipeline.check(pipeline.load(scenario, duration=None if duration is None else float(duration)))
+    system = chk.system
     ports = dict(zip(system.port_names, system.port_sizes, strict=True))
-    if not report.passes and not allow_unstable:
-        warnings.warn(
-            f"the gate refuses {scn.name}: {report.reason}; nothing was simulated "
-            "(allow_unstable=True runs it anyway)",
-            stacklevel=2,
-        )
-        gate = {"decision": report.decision, "verdict": report.verdict, "reason": report.reason}
-        summary = jsonable({"scenario": scn.name, "status": "refused", "gate": gate})
-        return RunResult(None, summary, report, ports)
-    result, task = _run(system)
-    summary = summarize(result, system.law, report)
-    if task is not None:
-        summary["task"] = task.metrics(result)
+    try:
+        run = pipeline.simulate(chk, allow_unstable=allow_unstable)
+    except pipeline.Refused:
+        why = f"{chk.refusal}; nothing was simulated (allow_unstable=True runs it anyway)"
+        warnings.warn(why, stacklevel=2)
+        gate = {"decision": chk.decision, "verdict": chk.verdict, "reason": chk.reason}
+        summary = jsonable({"scenario": chk.scenario.name, "status": "refused", "gate": gate})
+        return RunResult(None, summary, chk, ports)
+    summary = run.summary()
     if record is not None:
         from teleop.record import write_recording
 
-        write_recording(record, result)
-    return RunResult(result, summary, report, ports)
-
-
-def _run(system: System) -> tuple[SimResult, Any]:
-    from teleop.sim import Simulation
-
-    sim = Simulation(system)
-    task = None
-    if system.scenario.task:
-        from teleop.peg import PegTask
-
-        task = PegTask.attach(system, sim)
-    return sim.run(operator=task.operator if task is not None else None), task
+        write_recording(record, run.result)
+    return RunResult(run.result, summary, chk, ports)
 
 
 def linearize(
@@ -333,68 +306,11 @@ def linearize(
         return linearize_model(path, ports, qpos=q, lock=list(lock)).network
     if port is not None or qpos is not None or lock:
         raise UserError("linearize: port, qpos and lock apply to model files; a scenario has its own")
-    return _system(target).teleoperator
+    return pipeline.build(target).teleoperator
 
 
-class StabilityMap:
-    """The exact verdict and damping margin over a grid of scenario values (:func:`stability_map`).
-
-    Attributes
-    ----------
-    scenario
-        Scenario name.
-    axes
-        ``(dotted key, values)`` per swept axis, in order.
-    verdict
-        ``"stable"``, ``"marginal"`` or ``"unstable"`` per cell, shape ``(len(values_1), ...)``.
-    margin
-        Damping margin per cell, N s/m (0 where marginal, may be ``-inf``).
-    nominal
-        The scenario's own value of each key (``None`` where it has none).
-    result
-        The underlying :class:`teleop.design.maps.MapResult`.
-    """
-
-    def __init__(
-        self, scenario: str, axes: list[tuple[str, np.ndarray]], result: Any, nominal: list[float | None]
-    ) -> None:
-        self.scenario, self.axes, self.result, self.nominal = scenario, axes, result, nominal
-        self.verdict = result.verdict
-        self.margin = result.margin
-
-    def to_json(self) -> dict[str, Any]:
-        """The schema of ``teleop sweep --json`` (without its timing)."""
-        from teleop.design.plots import unit_of
-
-        return jsonable(
-            {
-                "scenario": self.scenario,
-                "axes": [{"key": k, "unit": unit_of(k), "values": v} for k, v in self.axes],
-                "nominal": self.nominal,
-                **self.result.to_json(),
-            }
-        )
-
-    def plot(self, ax: Any = None) -> Any:
-        """Draw the map as ``teleop sweep --png`` does: margin colours, verdict regions outlined.
-
-        Returns
-        -------
-        matplotlib.figure.Figure
-        """
-        from teleop.design.plots import draw_map
-
-        return draw_map(self.scenario, self.axes, self.result, self.nominal, ax)
-
-    def __repr__(self) -> str:
-        kinds = ("stable", "marginal", "unstable")
-        counts = ", ".join(f"{v}: {int(np.sum(self.verdict == v))}" for v in kinds)
-        keys = " x ".join(f"{k} ({len(v)})" for k, v in self.axes)
-        return f"<StabilityMap {self.scenario} over {keys}: {counts}>"
-
-
-def stability_map(scenario: ScenarioLike, **axes: Sequence[float]) -> StabilityMap:
-    """Exact absolute stability over a grid of controller values (what ``teleop sweep`` computes).
+def stability_map(scenario: ScenarioLike, **axes: Sequence[float]) -> SweepResult:
+    """Exact absolute stability over a grid of controller values (:func:`teleop.design.sweep.sweep`).
 
     Parameters
     ----------
@@ -406,25 +322,20 @@ def stability_map(scenario: ScenarioLike, **axes: Sequence[float]) -> StabilityM
 
     Returns
     -------
-    StabilityMap
-        Verdicts and damping margins (N s/m) per cell; every cell is the exact test of the closed
-        loop of the scenario's devices with that cell's law (batched over cells).
+    teleop.design.sweep.SweepResult
+        ``.map.verdict`` and ``.map.margin`` (N s/m) per cell (arrays of the grid's shape, first key
+        first), ``.best()``, ``.to_json()`` (what ``teleop sweep --json`` writes) and ``.plot()``.
 
     Raises
     ------
     UserError
         No axis or more than two, a key that changes the devices, a cell without a valid law.
     """
-    from teleop.design.maps import key_value, sweep_laws
-    from teleop.design.maps import stability_map as compute_map
+    from teleop.design.sweep import Axis, sweep
 
     if not 1 <= len(axes) <= 2:
         raise UserError("stability_map: give one or two keys to sweep")
-    grid = [(k, np.asarray(v, dtype=float).ravel()) for k, v in axes.items()]
-    if any(v.size < 2 or not np.all(np.isfinite(v)) for _, v in grid):
+    grid = [Axis(k, np.asarray(v, dtype=float).ravel()) for k, v in axes.items()]
+    if any(a.values.size < 2 or not np.all(np.isfinite(a.values)) for a in grid):
         raise UserError("stability_map: every axis needs at least two finite values")
-    scn = _scenario(scenario)
-    system = build_system(scn)
-    laws = sweep_laws(scn, grid, system.port_sizes)
-    res = compute_map(system.device_impedance, laws, tuple(v.size for _, v in grid))
-    return StabilityMap(scn.name, grid, res, [key_value(scn.raw, k) for k, _ in grid])
+    return sweep(scenario, [], grid)

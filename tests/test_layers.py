@@ -32,9 +32,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("teleop.system",),
     ("teleop.sim",),
     ("teleop.gate",),
-    ("teleop.summary", "teleop.record", "teleop.batch", "teleop.peg", "teleop.design"),
-    ("teleop.plots",),
-    ("teleop.reproduce",),
+    ("teleop.summary", "teleop.record", "teleop.batch", "teleop.peg", "teleop.plots"),
+    ("teleop.pipeline",),
+    ("teleop.design", "teleop.study", "teleop.reproduce"),
     ("teleop.api",),
     ("teleop.cli",),
 )

@@ -56,7 +56,8 @@ def draw(model_path: Path, out: Path, title: str) -> None:
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
     G = mujoco.mjtGeom
-    capsule, cylinder, box, plane = (int(x) for x in (G.mjGEOM_CAPSULE, G.mjGEOM_CYLINDER, G.mjGEOM_BOX, G.mjGEOM_PLANE))
+    kinds = (G.mjGEOM_CAPSULE, G.mjGEOM_CYLINDER, G.mjGEOM_BOX, G.mjGEOM_PLANE)
+    capsule, cylinder, box, plane = (int(x) for x in kinds)
     pts = [np.zeros(3)]
     for g in range(m.ngeom):
         if m.geom_rgba[g, 3] == 0 or int(m.geom_type[g]) == plane:

@@ -1,56 +1,58 @@
-"""Figures of the design tools: stability maps (computing is in :mod:`teleop.design.maps`).
+"""Pictures of the design computations (matplotlib, drawn to files; the computing is elsewhere).
 
-Matplotlib is imported when a figure is drawn.
+:func:`sweep_plot` draws a :class:`teleop.design.sweep.SweepResult` (python-control's
+``*_response`` / ``*_plot`` split: :func:`teleop.design.sweep.sweep` computes, this draws).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from teleop.design.maps import VERDICTS, MapResult
+from teleop.design.maps import VERDICTS
+from teleop.design.sweep import SweepResult, unit_of
 
-__all__ = ["draw_map", "unit_of"]
-
-_UNITS = {"Kp": "N/m", "Kv": "N s/m", "Bd": "N s/m", "alpha": "-", "delay": "s", "velocity_cutoff": "rad/s"}
-
-
-def unit_of(key: str) -> str:
-    """The unit of a key, from its name (``controller.Kp.1`` -> ``N/m``); ``SI`` when unknown."""
-    for part in reversed(key.split(".")):
-        if part in _UNITS:
-            return _UNITS[part]
-    return "SI"
+__all__ = ["sweep_figure", "sweep_plot"]
 
 
-def draw_map(
-    name: str,
-    axes: Sequence[tuple[str, np.ndarray]],
-    res: MapResult,
-    nominal: Sequence[float | None],
-    ax: Any = None,
-) -> Any:
-    """Draw a stability map: the damping margin over one or two swept keys, verdict regions outlined.
+def sweep_plot(result: SweepResult, path: str | Path) -> None:
+    """Draw a stability map (:func:`sweep_figure`) into a PNG file, off screen.
 
     Parameters
     ----------
-    name
-        Scenario name (the title).
-    axes
-        ``(dotted key, values)`` per swept axis (one or two).
-    res
-        The map (:func:`teleop.design.maps.stability_map`).
-    nominal
-        The scenario's own value of each key (marked), or ``None``.
-    ax
-        A matplotlib axes to draw into; by default a new figure.
+    result
+        The map (:func:`teleop.design.sweep.sweep`), one or two axes.
+    path
+        The PNG file to write.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = sweep_figure(result)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def sweep_figure(result: SweepResult) -> Any:
+    """A stability map as a figure: the damping margin over one or two keys, the verdicts' regions and
+    their boundaries, and the scenario's nominal point.
+
+    Parameters
+    ----------
+    result
+        The map (:func:`teleop.design.sweep.sweep`), one or two axes.
 
     Returns
     -------
     matplotlib.figure.Figure
     """
+    name, axes, res, nominal = result.scenario, result.axes, result.map, result.nominal
+    if not 1 <= len(axes) <= 2:
+        raise ValueError("a map of one or two axes can be drawn")
     import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
 
@@ -61,14 +63,11 @@ def draw_map(
     high = float(max(np.max(finite, initial=0.0), 0.0))
     # each side of zero scaled on its own, so that small positive margins still read as green
     norm = TwoSlopeNorm(vcenter=0.0, vmin=low if low < 0 else -1e-12, vmax=high if high > 0 else 1e-12)
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.5, 5.8), layout="constrained")
-    else:
-        fig = ax.figure
-    x = np.asarray(axes[0][1])
-    ax.set_xlabel(f"{axes[0][0]} ({unit_of(axes[0][0])})")
+    fig, ax = plt.subplots(figsize=(7.5, 5.8))
+    x = axes[0].values
+    ax.set_xlabel(f"{axes[0].key} ({unit_of(axes[0].key)})")
     if len(axes) == 2:
-        y = np.asarray(axes[1][1])
+        y = axes[1].values
         im = ax.pcolormesh(x, y, margin.T, cmap="RdYlGn", norm=norm, shading="nearest")
         for i in range(len(VERDICTS) - 1):  # the boundary of each region (once where two regions meet)
             mask = (code <= i).astype(float)
@@ -88,7 +87,7 @@ def draw_map(
                     weight="bold",
                     bbox={"facecolor": "white", "alpha": 0.7, "edgecolor": "none"},
                 )
-        ax.set_ylabel(f"{axes[1][0]} ({unit_of(axes[1][0])})")
+        ax.set_ylabel(f"{axes[1].key} ({unit_of(axes[1].key)})")
         if nominal[0] is not None and nominal[1] is not None:
             ax.plot(
                 [nominal[0]], [nominal[1]], marker="*", ms=16, mfc="white", mec="k", ls="", label="nominal"
@@ -109,4 +108,5 @@ def draw_map(
         ax.set_ylabel("damping margin (N s/m)")
         ax.legend()
     ax.set_title(f"{name}: exact absolute stability ({res.grid_points} frequencies per cell)")
+    fig.tight_layout()
     return fig
