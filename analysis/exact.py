@@ -1,6 +1,6 @@
 """The exact absolute-stability test of an n-port, its damping margin and mu peak, with witnesses.
 
-Absolute stability of a network with block structure ``ports = [m_1, ..., m_p]`` (``DESIGN.md``):
+Absolute stability of a network with block structure ``ports = [m_1, ..., m_p]`` (``docs/conventions.md``):
 stable for every passive termination (positive-real ``m_k x m_k`` blocks). The test:
 
 1. **Terminated stability.** The network closed by a unit damper on every DOF (poles of

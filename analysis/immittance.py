@@ -3,7 +3,7 @@
 Every function takes arrays of shape ``(..., n, n)`` and returns the same shape, so the
 conversions broadcast over frequencies and parameter sets at once.
 
-Conventions (``DESIGN.md``): impedance ``F = Z V``; admittance ``V = Y F``; a hybrid matrix
+Conventions (``docs/conventions.md``): impedance ``F = Z V``; admittance ``V = Y F``; a hybrid matrix
 with effort-driven DOF set ``E`` maps the inputs ``u`` (``F_k`` for ``k`` in ``E``, ``V_k``
 otherwise) to the outputs ``y`` (``V_k`` for ``k`` in ``E``, ``F_k`` otherwise), ``y = H u``;
 scattering with reference ``R`` is ``S = (Z - R)(Z + R)^-1``.

@@ -10,7 +10,7 @@ A bare joint name (given on the command line, say) is also a port: ``joint NAME`
 
 For a port with ``m`` DOFs the port Jacobian ``J`` (``m x nv``) gives the port velocity ``V = J qdot``
 and the generalized force of a port force ``F`` is ``J^T F``, so the power ``F . V = (J^T F) . qdot``
-flows into the device (``DESIGN.md``: ``F`` is the force the outside applies to the teleoperator).
+flows into the device (``docs/conventions.md``: ``F`` is the force the outside applies to the teleoperator).
 Joint ports are restricted to hinge and slide joints (one DOF each); a site port takes the rows of
 the site's translational Jacobian (``mj_jacSite``) for the listed world axes.
 """

@@ -1,6 +1,6 @@
 """Passivity observers: the energy that flows into the teleoperator through each port.
 
-Sign convention (DESIGN.md): ``F_k`` is the force the outside applies *to* the teleoperator at port
+Sign convention (docs/conventions.md): ``F_k`` is the force the outside applies *to* the teleoperator at port
 ``k``, so ``F_k . V_k > 0`` is power flowing in; a passive teleoperator started at rest has
 ``E(t) = sum_k E_k(t) >= 0``.
 

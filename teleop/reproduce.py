@@ -2,7 +2,8 @@
 
 Every claim of a paper (a table verdict, a figure's energy profile) becomes a :class:`Claim`: what
 the paper says, what this project measures (the gate's exact verdicts on the scenario as simulated,
-the MuJoCo run, or an exact LTI simulation), whether they agree, and why not (citing ``ERRATA.md``).
+the MuJoCo run, or an exact LTI simulation), whether they agree, and why not (citing the errata of
+``docs/theory.md``).
 :func:`reproduce` writes ``report.md``, the PNG figures and ``results.json`` (the numbers behind
 every row).
 
@@ -80,7 +81,8 @@ class Claim:
     agree
         ``"agree"``, ``"disagree"``, ``"partly"`` or ``"not yet measured"``.
     why
-        The reason (citing ``ERRATA.md``) when they differ; what the measurement rests on otherwise.
+        The reason (citing the errata of ``docs/theory.md``) when they differ; what the measurement rests
+        on otherwise.
     key
         The entry of ``results.json`` that holds the numbers.
     """
@@ -383,7 +385,7 @@ def _paper000(duration: float, out: Path, plt: Any) -> tuple[list[Claim], dict[s
             f"{_fmt(a['eq26']['physical']['port1_energy_min'])} J (physical), "
             f"{_fmt(a['eq26']['printed']['port1_energy_min'])} J (printed)",
             "agree",
-            "E(t) >= 0 in one run is necessary for passivity, not a certificate (DESIGN.md)",
+            "E(t) >= 0 in one run is necessary for passivity, not a certificate (docs/conventions.md)",
             "paper000.A",
         ),
         Claim(
@@ -468,7 +470,7 @@ def _paper001(duration: float, out: Path, plt: Any) -> tuple[list[Claim], dict[s
             "total energy delivered is positive at all times (A)",
             f"MuJoCo: min total E = {_fmt(nums['A']['run']['total_energy_min'])} J",
             "agree",
-            "a passivity observer is a necessary sign, not a certificate (DESIGN.md)",
+            "a passivity observer is a necessary sign, not a certificate (docs/conventions.md)",
             "paper001.A",
         ),
         Claim(
@@ -652,8 +654,9 @@ def _report_md(claims: Sequence[Claim], duration: float, figures: Sequence[str])
         "",
         f"Simulations: {duration:g} s (paper 002: {FULL_DURATION:g} s) at 1 kHz (MuJoCo) "
         "and exact LTI (paper 000's eq. (26)). Verdicts: the "
-        "exact test of the gate on the scenario as simulated. Corrections: `ERRATA.md` in the shared papers "
-        "folder. The numbers behind every row are in `results.json` under the row's key.",
+        "exact test of the gate on the scenario as simulated. Corrections (ERRATA 000, 001, 002): the theory "
+        "page of the documentation, `docs/theory.md`. The numbers behind every row are in `results.json` "
+        "under the row's key.",
         "",
         "| paper | item | the paper says | this project measures | agree? | why | key |",
         "|---|---|---|---|---|---|---|",

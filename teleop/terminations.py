@@ -1,8 +1,8 @@
 """Port terminations: passive impedances ``T(s)`` for the analysis and their exact discrete realization.
 
-A termination closes one port of ``m`` DOFs: ``F_k = F*_k - T_k(s) V_k`` (DESIGN.md), with ``F*_k`` the
-exogenous force (:mod:`teleop.inputs`) and ``T_k`` an ``m x m`` positive-real impedance. Types, as
-written in a scenario (``ports.<name>.termination``):
+A termination closes one port of ``m`` DOFs: ``F_k = F*_k - T_k(s) V_k`` (docs/conventions.md), with
+``F*_k`` the exogenous force (:mod:`teleop.inputs`) and ``T_k`` an ``m x m`` positive-real impedance.
+Types, as written in a scenario (``ports.<name>.termination``):
 
 ``force_source``
     ``T = 0``: the port is driven by ``F*`` alone.

@@ -27,7 +27,7 @@ eigenvalue of ``R' = [[r11, rho], [rho, r22]]`` with ``rho^2 = (|P| + Re P) / 2 
 ``eps(omega) = (r11 + r22)/2 - sqrt(((r11 - r22)/2)^2 + (|P| + Re P)/2)``,
 
 ``>= 0`` iff 3 holds at ``omega``. The margin is its minimum over frequency (the damping margin
-of ``DESIGN.md``); the classic ``eta = (2 r11 r22 - Re P)/|P| - 1`` is not used because it blows up
+of ``docs/conventions.md``); the classic ``eta = (2 r11 r22 - Re P)/|P| - 1`` is not used because it blows up
 as ``|P| -> 0``.
 """
 

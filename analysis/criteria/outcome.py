@@ -1,6 +1,6 @@
 """From pole checks and a frequency sweep to one :class:`~analysis.results.CriterionResult`.
 
-Verdict words (``DESIGN.md``): absolute-stability criteria answer ``"stable"`` (positive damping
+Verdict words (``docs/conventions.md``): absolute-stability criteria answer ``"stable"`` (positive damping
 margin), ``"marginal"`` (holds with zero margin) or ``"unstable"``; passivity criteria answer
 ``"passive"`` (``extra["marginal"]`` tells whether the margin is zero) or ``"not_passive"``.
 
