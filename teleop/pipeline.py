@@ -27,8 +27,9 @@ from pathlib import Path
 from typing import Any
 
 from analysis.exact import ExactResult, Witness, absolute_stability
+from analysis.verdicts import Analysis
 from teleop.errors import TeleopError
-from teleop.gate import GateReport, decide, evaluate_gate, sampled_check
+from teleop.gate import GateReport, SampledCheck, decide, evaluate_gate, sampled_check
 from teleop.peg import PegTask, contact_gate, run_task
 from teleop.scenario import Scenario, load_scenario, with_overrides
 from teleop.sim import SimResult, Simulation, StepPlan, compile_plan
@@ -177,6 +178,23 @@ class Check:
     @property
     def warnings(self) -> tuple[str, ...]:
         return self.gate.warnings
+
+    @property
+    def analysis(self) -> Analysis:
+        """Every verdict about the teleoperator n-port (criteria included)."""
+        return self.gate.analysis
+
+    @property
+    def sampled(self) -> SampledCheck:
+        """The sampled-data loop as simulated (spectral radius, growth over the run)."""
+        return self.gate.sampled
+
+    def __repr__(self) -> str:
+        return (
+            f"<Check {self.scenario.name}: {self.decision} ({self.verdict}, damping margin "
+            f"{self.damping_margin:.6g} N s/m, {'passive' if self.passive else 'not passive'}, "
+            f"sampled spectral radius {self.sampled.spectral_radius:.9g})>"
+        )
 
     def to_json(self) -> dict[str, Any]:
         """The gate's JSON (:meth:`teleop.gate.GateReport.to_json`) plus ``gate_contact`` for a task."""

@@ -41,7 +41,7 @@ def _list(args: argparse.Namespace) -> int:
 def _check(args: argparse.Namespace) -> int:
     chk = check(load(args.scenario, args.overrides))
     scn, system, report = chk.scenario, chk.system, chk.gate
-    rep = report.to_json()
+    rep = chk.to_json()
     if args.json:
         print(json.dumps(rep, indent=2))
     else:
