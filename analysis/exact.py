@@ -1,6 +1,6 @@
 """The exact absolute-stability test of an n-port, its damping margin and mu peak, with witnesses.
 
-Absolute stability of a network with block structure ``ports = [m_1, ..., m_p]`` (``DESIGN.md``):
+Absolute stability of a network with block structure ``ports = [m_1, ..., m_p]`` (``docs/conventions.md``):
 stable for every passive termination (positive-real ``m_k x m_k`` blocks). The test:
 
 1. **Terminated stability.** The network closed by a unit damper on every DOF (poles of
@@ -66,8 +66,10 @@ from analysis.witness import Witness
 
 __all__ = [
     "ExactResult",
+    "impedance_values",
     "Witness",
     "absolute_stability",
+    "analysis_grid",
     "unit_damper_loop",
     "TerminatedLoop",
     "damping_margin_batch",
@@ -126,6 +128,14 @@ class ExactResult:
     detail: str
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        wit = "" if self.witness is None else f", witness pole {complex(self.witness.pole):.6g}"
+        return (
+            f"<ExactResult {self.verdict}: damping margin {self.damping_margin:.6g} N s/m at "
+            f"w = {self.omega_margin:.6g} rad/s, mu peak {self.mu_peak:.6g} "
+            f"at w = {self.omega_peak:.6g} rad/s{wit}>"
+        )
+
     def to_json(self) -> dict[str, Any]:
         """JSON-able dict (the witness included)."""
         d = asdict(self)
@@ -134,7 +144,7 @@ class ExactResult:
 
 
 # ---------------------------------------------------------------------------- frequency functions
-def _own_to_z(net: NPort, m: np.ndarray) -> np.ndarray | None:
+def impedance_values(net: NPort, m: np.ndarray) -> np.ndarray | None:
     """Impedance values from the network's own-form values (``None`` where it does not exist)."""
     with np.errstate(all="ignore"):
         try:
@@ -165,7 +175,7 @@ def _scattering(net: NPort, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             s = m
             allow = 1e-14 * (1.0 + np.linalg.norm(m, axis=(-1, -2)))
         else:
-            own = m if net.form != "scattering" else _own_to_z(net, m)
+            own = m if net.form != "scattering" else impedance_values(net, m)
             if own is None:
                 return np.full(m.shape, np.inf + 0j), np.full(m.shape[:-2], np.inf)
             try:
@@ -203,7 +213,7 @@ class _Sweep:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         m = self.net.freqresp(omega)
         if self.kind == "eps":
-            z = _own_to_z(self.net, m)
+            z = impedance_values(self.net, m)
             if z is None:  # sign-equivalent: the margin's sign is form independent
                 self.own_form = True
                 z = m
@@ -406,7 +416,7 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
         raise NetworkError("absolute_stability takes one parameter set; use damping_margin_batch for sweeps")
     ports = tuple(int(k) for k in net.ports)
     exact = len(ports) <= 3
-    w = _grid(net, grid)
+    w = analysis_grid(net, grid)
     model = not net.is_sampled
     system = None
     if not net.has_delay and (net.rational is not None or net.statespace is not None):
@@ -611,7 +621,18 @@ def _as_list(x: np.ndarray | None) -> list[complex]:
     return [] if x is None else [complex(v) for v in np.ravel(x)]
 
 
-def _grid(net: NPort, grid: np.ndarray | None) -> np.ndarray:
+def analysis_grid(net: NPort, grid: np.ndarray | None = None) -> np.ndarray:
+    """The frequencies (rad/s) every verdict about ``net`` is computed on: the one grid rule.
+
+    Default: :func:`analysis.frequency.frequency_grid` of the network's characteristic
+    frequencies, or the positive sampled frequencies of sampled data. A given ``grid`` is sorted
+    and checked (at least 3 positive finite frequencies; for sampled data, sampled ones).
+
+    Raises
+    ------
+    NetworkError
+        A grid that does not meet those conditions.
+    """
     if net.is_sampled:
         known = net.omega[net.omega > 0]  # type: ignore[index]
         if grid is None:
@@ -654,7 +675,7 @@ def _frequency_witness(
             continue
         tried.append(om)
         m = net.freqresp(np.array([om]))
-        z = _own_to_z(net, m)
+        z = impedance_values(net, m)
         options = []
         if z is not None:
             eps, x = mumod.damping_margin_batch(z, ports)
