@@ -131,3 +131,43 @@ def test_sweep_command_writes_map_and_numbers(tmp_path, capsys) -> None:
     assert "sweep [" in capsys.readouterr().err
     assert main(["sweep", "dual-user-peb", "--grid", "controller.Kp.1=1:2"]) == 2
     assert main(["sweep", "dual-user-peb", "--grid", "controller.nope=1:2:3"]) == 2
+
+
+def _printed_line(out: str) -> list[str]:
+    line = out.splitlines()[-1]
+    return [s.strip() for s in line.split("--set ") if s.strip()]
+
+
+@pytest.mark.parametrize(
+    ("sets", "goal", "key", "rng", "subject"),
+    [
+        # issue 11: the continuous boundary is 0.0027906 s; bisection in seconds printed 0.0027893, a
+        # delay of no whole number of 1 ms samples that 'check' refuses (exit 2)
+        (
+            ["controller.Kp=[100,100,100]", "controller.Kv=[1,1,1]", "controller.Bd=[0.001,0.001,0.001]"],
+            "--maximize",
+            "controller.delay",
+            "0.0:0.01",
+            "margin>=0",
+        ),
+        # a gain searched from zero: zero itself is refused by the scenario, the line must not be
+        (["controller.Bd=[1.0,1.0,1.0]"], "--minimize", "controller.Kv.1", "0:10", "margin>=0.5"),
+    ],
+)
+def test_every_printed_design_line_is_accepted_by_check_with_the_same_verdict(
+    capsys, sets, goal, key, rng, subject
+) -> None:
+    argv = ["design", "dual-user-peb", *[a for s in sets for a in ("--set", s)], goal, key]
+    assert main([*argv, "--range", rng, "--subject-to", subject]) == 0
+    printed = _printed_line(capsys.readouterr().out)
+    assert printed[: len(sets)] == sets and printed[-1].startswith(key + "=")
+    value = float(printed[-1].split("=", 1)[1])
+    if key.endswith("delay"):
+        assert value == pytest.approx(0.002, abs=1e-15)  # whole samples below 0.0027906 s
+    code = main(["check", "dual-user-peb", *[a for s in printed for a in ("--set", s)]])
+    report = capsys.readouterr().out
+    assert code in (0, 1), report  # the gate may refuse on the sampled loop, but the line is valid
+    verdict_line = next(x for x in report.splitlines() if x.startswith("absolute stability"))
+    assert verdict_line.split()[-1] == "STABLE", report
+    r = absolute_stability(build_system(load_scenario("dual-user-peb", printed)).teleoperator)
+    assert r.verdict == "stable" and r.damping_margin >= float(subject.split(">=")[1])

@@ -15,7 +15,7 @@ from typing import Any
 
 from analysis.exact import ExactResult
 from analysis.results import jsonable
-from teleop.design.bisection import bisect, search_range
+from teleop.design.bisection import bisect, sample_step, search_range
 from teleop.design.maps import VERDICTS
 from teleop.design.sweep import parse_grid, setting, sweep, unit_of
 from teleop.errors import UserError
@@ -85,20 +85,24 @@ def _cmd_design(args: argparse.Namespace) -> int:
         lo, hi = search_range(scn, key, maximize=args.maximize is not None)
     if not lo < hi:
         raise UserError(f"--range {lo:g}:{hi:g}: needs LO < HI")
-    out = bisect(args.scenario, args.set, key, lo, hi, margin, maximize=args.maximize is not None)
-    r: ExactResult = out["result"]
+    step = sample_step(scn, key)
+    out = bisect(args.scenario, args.set, key, lo, hi, margin, maximize=args.maximize is not None, step=step)
+    r: ExactResult | None = out["result"]
     goal = "largest" if args.maximize else "smallest"
     cond = f"stable with damping margin >= {margin:g} N s/m"
+    grid = "" if step is None else f" (whole samples of dt = {step:g} s)"
     if not out["found"]:
-        print(
-            f"{scn.name}: no {goal} {key} in [{lo:g}, {hi:g}] is {cond}: "
-            f"at {out['value']:.6g} the verdict is {r.verdict} (margin {r.damping_margin:.4g} N s/m)"
+        why = (
+            "the scenario refuses that value"
+            if r is None
+            else f"the verdict is {r.verdict} (margin {r.damping_margin:.4g} N s/m)"
         )
+        print(f"{scn.name}: no {goal} {key} in [{lo:g}, {hi:g}]{grid} is {cond}: at {out['value']:.6g} {why}")
         code = 1
     else:
         v = out["value"]
         edge = "" if out["infeasible"] is not None else f" (the whole range is; {goal} in range)"
-        print(f"{scn.name}: {goal} {key} = {v:.6g} {unit_of(key)} keeps it {cond}{edge}")
+        print(f"{scn.name}: {goal} {key} = {v:.6g} {unit_of(key)}{grid} keeps it {cond}{edge}")
         print(
             f"  verdict {r.verdict}, damping margin {r.damping_margin:.4g} N s/m "
             f"at {r.omega_margin:.4g} rad/s, mu peak {r.mu_peak:.6g} ({out['evaluations']} exact tests)"
@@ -110,7 +114,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
             "key": key,
             "margin_required": margin,
             "range": [lo, hi],
-            "exact": r.to_json(),
+            "exact": None if r is None else r.to_json(),
         }
         Path(args.json).write_text(json.dumps(jsonable(doc), indent=1))
     return code

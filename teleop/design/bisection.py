@@ -2,7 +2,11 @@
 admissible, each candidate decided by the exact absolute-stability test of the scenario as built.
 
 Admissible (:func:`admissible`): the exact verdict is ``stable`` with a damping margin of at least
-the required one (N s/m).
+the required one (N s/m). The search runs over the values the scenario accepts, so that the
+reported value, written as a ``--set`` line, is one ``teleop check`` runs and decides the same way:
+a delay over whole samples of the scenario's ``dt`` (the sampled loop holds delays as sample
+counts; :func:`sample_step`), and a value the scenario refuses (a gain that must be positive, a
+delay that is negative) counts as not admissible.
 """
 
 from __future__ import annotations
@@ -10,23 +14,40 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from analysis.exact import ExactResult, absolute_stability
 from teleop.design.sweep import key_value, setting
 from teleop.errors import UserError
 from teleop.pipeline import build
 from teleop.scenario import Scenario
 
-__all__ = ["evaluate", "admissible", "bisect", "search_range"]
+__all__ = ["evaluate", "admissible", "bisect", "search_range", "sample_step"]
 
 
-def evaluate(name: str, sets: Sequence[str], key: str, value: float) -> ExactResult:
-    """The exact test of scenario ``name`` with ``--set`` lines ``sets`` and ``key = value``."""
-    return absolute_stability(build(name, [*sets, setting(key, value)]).teleoperator)
+def evaluate(name: str, sets: Sequence[str], key: str, value: float) -> ExactResult | None:
+    """The exact test of scenario ``name`` with ``--set`` lines ``sets`` and ``key = value``;
+    ``None`` when the scenario refuses the value (it is outside the admissible set)."""
+    try:
+        system = build(name, [*sets, setting(key, value)])
+    except UserError:
+        return None
+    return absolute_stability(system.teleoperator)
 
 
-def admissible(r: ExactResult, margin: float) -> bool:
+def admissible(r: ExactResult | None, margin: float) -> bool:
     """Whether an exact result meets the design condition: ``stable`` with damping margin ``>= margin``."""
-    return r.verdict == "stable" and r.damping_margin >= margin
+    return r is not None and r.verdict == "stable" and r.damping_margin >= margin
+
+
+def sample_step(scn: Scenario, key: str) -> float | None:
+    """The grid the values of ``key`` live on: the scenario's ``dt`` for a delay, else ``None``."""
+    return float(scn.dt) if "delay" in key.split(".") else None
+
+
+def _on_grid(k: int, step: float) -> float:
+    """``k`` samples of ``step`` written as the shortest decimal (``3 * 0.001`` is ``0.003``)."""
+    return float(f"{k * step:.12g}")
 
 
 def search_range(scn: Scenario, key: str, *, maximize: bool) -> tuple[float, float]:
@@ -55,13 +76,15 @@ def bisect(
     *,
     maximize: bool,
     rtol: float = 1e-6,
+    step: float | None = None,
 ) -> dict[str, Any]:
     """The largest (``maximize``) or smallest value of ``key`` in ``[lo, hi]`` that keeps the design
     :func:`admissible` (exact verdict ``stable``, damping margin ``>= margin``), by bisection.
 
     The feasible end (``lo`` when maximizing, ``hi`` when minimizing) must be feasible; when the other
     end is feasible too, it is the answer. Bisection assumes one boundary in between and stops when
-    the bracket is below ``rtol * max(|lo|, |hi|, 1)``.
+    the bracket is below ``rtol * max(|lo|, |hi|, 1)``. With ``step`` (:func:`sample_step`) the
+    values are the multiples of ``step`` in ``[lo, hi]`` and the bisection runs over their count.
 
     Returns
     -------
@@ -69,6 +92,8 @@ def bisect(
         ``value`` (feasible side), ``infeasible`` (the other side of the final bracket or ``None``),
         ``result`` (:class:`ExactResult` at ``value``), ``evaluations``, ``found``.
     """
+    if step is not None:
+        return _bisect_samples(name, sets, key, lo, hi, margin, maximize=maximize, step=step)
     good, bad = (lo, hi) if maximize else (hi, lo)
     r_good = evaluate(name, sets, key, good)
     count = 1
@@ -88,3 +113,51 @@ def bisect(
         else:
             bad = mid
     return {"found": True, "value": good, "infeasible": bad, "result": r_good, "evaluations": count}
+
+
+def _bisect_samples(
+    name: str,
+    sets: Sequence[str],
+    key: str,
+    lo: float,
+    hi: float,
+    margin: float,
+    *,
+    maximize: bool,
+    step: float,
+) -> dict[str, Any]:
+    """:func:`bisect` over the whole multiples ``k step`` in ``[lo, hi]``."""
+    k_lo, k_hi = int(np.ceil(lo / step - 1e-9)), int(np.floor(hi / step + 1e-9))
+    if k_lo > k_hi:
+        raise UserError(f"{key}: no whole number of samples of dt = {step:g} s in [{lo:g}, {hi:g}]")
+    good, bad = (k_lo, k_hi) if maximize else (k_hi, k_lo)
+    r_good = evaluate(name, sets, key, _on_grid(good, step))
+    count = 1
+    if not admissible(r_good, margin):
+        value = _on_grid(good, step)
+        return {"found": False, "value": value, "infeasible": value, "result": r_good, "evaluations": count}
+    r_bad = evaluate(name, sets, key, _on_grid(bad, step))
+    count += 1
+    if admissible(r_bad, margin):
+        return {
+            "found": True,
+            "value": _on_grid(bad, step),
+            "infeasible": None,
+            "result": r_bad,
+            "evaluations": count,
+        }
+    while abs(bad - good) > 1:
+        mid = (good + bad) // 2
+        r = evaluate(name, sets, key, _on_grid(mid, step))
+        count += 1
+        if admissible(r, margin):
+            good, r_good = mid, r
+        else:
+            bad = mid
+    return {
+        "found": True,
+        "value": _on_grid(good, step),
+        "infeasible": _on_grid(bad, step),
+        "result": r_good,
+        "evaluations": count,
+    }
