@@ -32,7 +32,7 @@ from analysis.verdicts import Analysis, analyze
 from analysis.witness import Witness
 from teleop.sim.linear import LinearStep
 from teleop.sim.plan import StepPlan, compile_plan
-from teleop.system import System
+from teleop.system import System, free_modes
 
 __all__ = ["SampledCheck", "GateReport", "sampled_step_matrix", "sampled_check", "decide", "evaluate_gate"]
 
@@ -255,6 +255,27 @@ def evaluate_gate(system: System, plan: StepPlan | None = None) -> GateReport:
     samp = sampled_check(system, plan)
     warnings = [] if samp.stable or not samp.acceptable else [samp.detail]
     decision, reason = decide(ana.exact, samp)
+    if decision == "pass-marginal":
+        reason += _free_text(system)
     return GateReport(
         system.scenario.name, ana, samp, decision, reason, system.scenario.expect, tuple(warnings)
     )
+
+
+def _free_text(system: System) -> str:
+    """The free (rigid-body) modes of the terminated loop, in words (empty when there is none)."""
+    modes = free_modes(system)
+    if not modes.size:
+        return ""
+    labels = [
+        lab for name, m in zip(system.port_names, system.port_sizes, strict=True) for lab in _dofs(name, m)
+    ]
+    parts = []
+    for v in modes.T:
+        v = v * np.sign(v[np.argmax(np.abs(v))])
+        parts.append(", ".join(f"{lab} {c:+.3g}" for lab, c in zip(labels, v, strict=True) if abs(c) > 1e-9))
+    return "; free mode (positions may drift along it): " + "; ".join(f"[{p}]" for p in parts)
+
+
+def _dofs(name: str, m: int) -> list[str]:
+    return [name] if m == 1 else [f"{name}[{k}]" for k in range(m)]

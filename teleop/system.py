@@ -23,7 +23,7 @@ from controllers.registry import build_law
 from teleop.errors import UserError
 from teleop.scenario import DeviceSpec, Scenario
 
-__all__ = ["Device", "System", "build_system"]
+__all__ = ["Device", "System", "build_system", "free_modes"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,3 +128,41 @@ def build_system(scn: Scenario) -> System:
         if d.lin.locked
     ]
     return System(scn, tuple(devices), law, z_dev, tele, tuple(names), sizes, notes)
+
+
+def free_modes(system: System) -> np.ndarray:
+    """Orthonormal port-DOF directions along which the terminated teleoperator moves as a free mass.
+
+    With the scenario's terminations ``T`` added to the teleoperator impedance, a direction ``v``
+    is free (a rigid-body mode of the loop as simulated) when ``(Z + T)(s) v`` vanishes like ``s``
+    as ``s -> 0``: no spring and no damper holds it, so a net impulse makes the positions drift
+    along ``v`` at a bounded velocity (what ``marginal`` allows). Found from the singular values of
+    ``(Z + T)(j w)`` at two low frequencies a decade apart: the free ones are tiny and shrink
+    tenfold with ``w`` (a spring's grow, a damper's stay); their directions are the singular
+    vectors at the lower one. Returns ``(n, r)``, ``r = 0`` when nothing is free.
+    """
+    tele = system.teleoperator
+    chars = tele.characteristic_frequencies()
+    w1 = 1e-3 * min(1.0, float(np.min(chars, initial=1.0)))
+    omega = np.array([w1, 0.1 * w1])
+    terms = [system.scenario.ports[p].termination.freqresp(omega) for p in system.port_names]
+    n = tele.n
+    tv = np.zeros((2, n, n), dtype=complex)
+    off = 0
+    for t in terms:
+        m = t.shape[-1]
+        tv[:, off : off + m, off : off + m] = t
+        off += m
+    z = tele.freqresp(omega) + tv
+    if not np.all(np.isfinite(z)):
+        return np.zeros((n, 0))
+    sv1 = np.linalg.svd(z[0], compute_uv=False)
+    _, sv2, vh = np.linalg.svd(z[1])
+    big = float(sv1[0]) if sv1.size else 0.0
+    r = int(np.sum((sv1 <= 1e-6 * big) & (sv2 <= 0.2 * sv1)))  # singular values shrinking like w
+    if r == 0:
+        return np.zeros((n, 0))
+    vecs = vh[n - r :].conj()
+    vecs = vecs * np.exp(-1j * np.angle(vecs[np.arange(r), np.argmax(np.abs(vecs), axis=1)]))[:, None]
+    q, _ = np.linalg.qr(np.real(vecs).T)
+    return q

@@ -2,9 +2,11 @@
 
 Over a chunk of history rows: the port positions, velocities and forces, the energies through every
 port (:mod:`teleop.energy`), and the first offending sample: non-finite values, a port position or an
-energy beyond the plan's bounds, or a MuJoCo reset (a bad acceleration makes MuJoCo put a device back
-at ``qpos0`` at rest; the last state before that jump is kept). The run stops with ``diverged at t =
-...`` and keeps everything up to that sample.
+energy beyond the plan's bounds (positions with their component along the loop's free, rigid-body
+modes removed: a marginal loop may drift along them at bounded velocity and energy), or a MuJoCo
+reset (a bad acceleration makes MuJoCo put a device back at ``qpos0`` at rest; the last state before
+that jump is kept). The run stops with ``diverged at t = ...`` and keeps everything up to that
+sample.
 """
 
 from __future__ import annotations
@@ -99,10 +101,14 @@ def first_bad(
     if not finite.all():
         found.append((base + int(np.argmin(finite)), "non-finite state"))  # keep up to the last finite
     x, e, max_x, max_e = chunk.position[1:], chunk.energy, plan.max_abs_position, plan.max_abs_energy
+    drift = ""
+    if plan.free is not None and plan.free.size:  # a drift along a free mode is not a divergence
+        x = x - (x @ plan.free) @ plan.free.T
+        drift = " (drift along the free mode excluded)"
     big_x = np.abs(x) > max_x
     if big_x.any():
         j, c = np.argwhere(big_x)[0]
-        found.append((base + 1 + int(j), f"|x| of {plan.labels[c]} beyond {max_x:g}"))
+        found.append((base + 1 + int(j), f"|x| of {plan.labels[c]} beyond {max_x:g}{drift}"))
     big_e = (np.abs(e) > max_e).any(axis=1) | (np.abs(e.sum(axis=1)) > max_e)
     if big_e.any():
         found.append((base + 1 + int(np.argmax(big_e)), f"|energy| beyond {max_e:g} J"))

@@ -48,7 +48,7 @@ from analysis.ports import ModelError, Port
 from controllers.discrete import DiscreteLaw
 from teleop.energy import port_matrix
 from teleop.errors import UserError
-from teleop.system import Device, System
+from teleop.system import Device, System, free_modes
 from teleop.terminations import DiscreteTermination
 
 __all__ = [
@@ -203,6 +203,9 @@ class StepPlan:
         The divergence bounds.
     notes
         What was added to the models.
+    free
+        ``(n, r)`` orthonormal free (rigid-body) directions of the terminated loop
+        (:func:`teleop.system.free_modes`): the position bound does not count a drift along them.
     """
 
     system: System
@@ -226,6 +229,7 @@ class StepPlan:
     max_abs_position: float
     max_abs_energy: float
     notes: tuple[str, ...]
+    free: np.ndarray | None = None
 
     @property
     def scenario(self) -> str:
@@ -512,6 +516,7 @@ def compile_plan(system: System) -> StepPlan:
         else DEFAULT_MAX_ABS_POSITION,
         max_abs_energy=bounds.max_abs_energy if bounds.max_abs_energy is not None else DEFAULT_MAX_ABS_ENERGY,
         notes=tuple(notes),
+        free=_readonly(free_modes(system)),
     )
 
 
