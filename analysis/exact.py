@@ -531,6 +531,10 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
         margin = -np.inf  # a pole of Z stays a pole of Z - eps I: no eps makes it absolutely stable
     elif verdict == "inconclusive" and margin > 0:
         margin = float("nan")  # the routes disagree: no margin is claimed next to a possible RHP pole
+    if verdict == "unstable" and witness is not None:
+        obs = wit.assess(witness, net.names)
+        if not obs["physical"]:
+            detail += f"; no witness within physical ranges found: the most observable needs {obs['extreme']}"
     if eps_sw.own_form:
         detail += "; the impedance form does not exist there: margin taken on the network's own form"
     if loop.assumed:
@@ -663,12 +667,18 @@ def _frequency_witness(
     ports: tuple[int, ...],
     system: cl.Descriptor | None,
 ) -> Witness | None:
-    """Try the most negative finite frequencies: D-scaling eigenvector first, then the mu lower bound."""
+    """Try the most negative finite frequencies: D-scaling eigenvector first, then the mu lower bound.
+
+    Verified candidates are ranked by observability (terminations within physical ranges first,
+    then the fastest growth; :func:`analysis.witness.rank_key`); the search stops at the first
+    physical one or after six frequencies.
+    """
     finite = np.isfinite(omega) & (omega > 0) & (rel < -1.0) & np.isfinite(scale) & (scale > 0)
     # the strongest violation relative to the size of Z there (well-scaled terminations)
     order = np.flatnonzero(finite)[np.argsort((value / np.where(finite, scale, 1.0))[finite])]
     tried: list[float] = []
     best: Witness | None = None
+    verified: list[Witness] = []  # ranked by observability (analysis.witness.rank_key)
     for k in order:
         om = float(omega[k])
         if any(abs(np.log(om / t)) < 1e-3 for t in tried):
@@ -695,8 +705,8 @@ def _frequency_witness(
                 continue
             found = wit.frequency_witness(net, om, blocks, system)
             if found is not None and found.verified:
-                return found
+                verified.append(found)
             best = best or found
-        if len(tried) >= 6:
+        if len(tried) >= 6 or (verified and wit.rank_key(min(verified, key=wit.rank_key))[0] == 0.0):
             break
-    return best
+    return min(verified, key=wit.rank_key) if verified else best

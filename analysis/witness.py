@@ -58,6 +58,10 @@ __all__ = [
     "unit_damper_witness",
     "frequency_witness",
     "large_damper_witness",
+    "PHYSICAL_RANGES",
+    "termination_sizes",
+    "assess",
+    "rank_key",
 ]
 
 Entries = list[list[dict[str, list[float]]]]
@@ -113,6 +117,84 @@ class Witness:
     def to_json(self) -> dict[str, Any]:
         """JSON-able dict."""
         return jsonable(asdict(self))
+
+
+PHYSICAL_RANGES: dict[str, float] = {"mass": 2.0, "damping": 100.0, "stiffness": 1e5}
+"""Largest termination sizes a person or an object at a port plausibly presents, per DOF (SI: kg,
+N s/m, N/m; the same numbers in kg m^2, N m s/rad, N m/rad on rotational DOFs). A hand: 0.05 to
+2 kg, 0.5 to 40 N s/m, 0 to 1000 N/m (light grip to co-contracted); an environment: free space,
+springs of 100 to 1000 N/m, stiff walls of 1e4 to 1e5 N/m with 10 to 100 N s/m. A witness whose
+terminations exceed these shows an instability that needs an extreme operator or object."""
+
+_SIZE_GRID = np.logspace(-3, 5, 161)
+
+
+# ---------------------------------------------------------------------------- observability
+def termination_sizes(entries: Entries) -> dict[str, float]:
+    """Equivalent mass, damping and stiffness of one termination block (impedance entries).
+
+    ``mass``: the norm of the ``s`` coefficient of the polynomial part (``T ~ M s`` at high
+    frequency); ``stiffness``: the norm of the residue at ``s = 0`` (``T ~ K / s`` at low
+    frequency); ``damping``: the largest eigenvalue of ``He T(j w)`` over ``1e-3 .. 1e5`` rad/s
+    (what a resonant or band-pass part dissipates at its peak).
+    """
+    m = len(entries)
+    mass = np.zeros((m, m))
+    stiff = np.zeros((m, m))
+    for i in range(m):
+        for j in range(m):
+            num = np.trim_zeros(np.asarray(entries[i][j]["num"], dtype=float), "f")
+            den = np.trim_zeros(np.asarray(entries[i][j].get("den", [1.0]), dtype=float), "f")
+            if num.size == 0:
+                continue
+            quo, _ = np.polydiv(num, den)
+            if quo.size >= 2:
+                mass[i, j] = quo[-2]
+            if den.size >= 2 and den[-1] == 0.0:
+                stiff[i, j] = np.polyval(num, 0.0) / np.polyval(np.polyder(den), 0.0)
+    vals = _block_eval(entries, 1j * _SIZE_GRID)
+    herm = 0.5 * (vals + np.conj(np.swapaxes(vals, -1, -2)))
+    damp = float(np.max(np.linalg.eigvalsh(herm)[:, -1]))
+    return {
+        "mass": float(np.linalg.norm(mass, 2)),
+        "damping": max(damp, 0.0),
+        "stiffness": float(np.linalg.norm(stiff, 2)),
+    }
+
+
+def assess(w: Witness, names: Sequence[str] | None = None) -> dict[str, Any]:
+    """How observable a witness is: growth rate, e-folding time, termination sizes per port, and
+    whether every size lies within :data:`PHYSICAL_RANGES` (else the worst excess, in words).
+    The result is also stored in ``w.extra["observability"]``."""
+    ports = []
+    worst: tuple[float, str] = (1.0, "")
+    for k, t in enumerate(w.terminations):
+        sizes = termination_sizes(t)
+        name = names[k] if names is not None and k < len(names) else f"port {k}"
+        ports.append({"port": name, **sizes})
+        for q, lim in PHYSICAL_RANGES.items():
+            ratio = sizes[q] / lim
+            if ratio > worst[0]:
+                unit = {"mass": "kg", "damping": "N s/m", "stiffness": "N/m"}[q]
+                worst = (ratio, f"a {q} of {sizes[q]:.3g} {unit} at {name} (physical: <= {lim:g} {unit})")
+    growth = float(w.pole.real) if np.isfinite(w.pole.real) else float("nan")
+    out = {
+        "growth_rate": growth,
+        "e_folding_time": 1.0 / growth if growth > 0 else float("inf"),
+        "ports": ports,
+        "physical": worst[0] <= 1.0,
+        "excess": worst[0],
+        "extreme": worst[1],
+    }
+    w.extra["observability"] = out
+    return out
+
+
+def rank_key(w: Witness) -> tuple[float, float]:
+    """Sort key, most observable first: terminations within physical ranges (else by how far
+    beyond), then the fastest growth."""
+    obs = w.extra.get("observability") or assess(w)
+    return (float(np.log10(max(obs["excess"], 1.0))), -float(obs["growth_rate"]))
 
 
 # ---------------------------------------------------------------------------- rational terminations

@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 
+from analysis.results import jsonable
 from teleop.cli.analyze import format_report
+from teleop.confirm import describe
 from teleop.pipeline import check, load
 from teleop.scenario import list_scenarios
 
@@ -27,6 +29,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="override any scenario field (dotted key, TOML value); repeatable",
     )
     c.add_argument("--json", action="store_true", help="machine-readable output")
+    c.add_argument(
+        "--confirm-witness",
+        action="store_true",
+        help="for an unstable verdict, simulate the witness terminations and compare growth and pole",
+    )
     c.set_defaults(func=_check)
 
 
@@ -42,6 +49,9 @@ def _check(args: argparse.Namespace) -> int:
     chk = check(load(args.scenario, args.overrides))
     scn, system, report = chk.scenario, chk.system, chk.gate
     rep = chk.to_json()
+    run = describe(system, report.witness) if args.confirm_witness else None
+    if run is not None:
+        rep["witness_run"] = jsonable(run)
     if args.json:
         print(json.dumps(rep, indent=2))
     else:
@@ -53,4 +63,6 @@ def _check(args: argparse.Namespace) -> int:
         for w in report.warnings:
             print(f"warning            {w}")
         print(f"gate               {report.decision.upper()}: {report.reason}")
+        if run is not None:
+            print(f"witness run        {run['detail']}")
     return 0 if report.passes else 1

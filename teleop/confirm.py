@@ -1,0 +1,99 @@
+"""A witness confirmed by simulating it: the scenario run with the witness's terminations.
+
+The analysis reports an ``unstable`` verdict with a witness: passive terminations and the
+right-half-plane pole ``p`` they give the closed loop. :func:`confirm_witness` replaces every
+port's termination by the witness's (as ``tf`` entries), excites every port with a step of
+``1e-6`` (tiny, so the run stays in the linear regime while the unstable mode grows out of it),
+and fits the growth rate of ``max |x|`` over the samples between ``1e-4`` and ``1e-2`` (past the
+forced response, before the position bound of 0.1 that ends the run). The pole is confirmed when
+the rate is within 5 % of ``Re p``. A run lasts ``14 / Re p + 1`` seconds at most; when that is
+longer than ``max_duration`` (a slow pole, typically one that needs extreme terminations) the
+result says so instead of running.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+
+from analysis.witness import Witness
+from teleop.pipeline import build
+from teleop.sim import Simulation
+from teleop.system import System
+
+__all__ = ["MAX_DURATION", "TOLERANCE", "confirm_witness", "describe"]
+
+MAX_DURATION = 30.0
+"""Longest confirming run (simulated seconds)."""
+
+TOLERANCE = 0.05
+"""Relative agreement of the measured growth rate with ``Re p``."""
+
+
+def _tf(entries: list[list[dict[str, Any]]]) -> str:
+    rows = ", ".join(
+        "[" + ", ".join(f"{{num = {json.dumps(e['num'])}, den = {json.dumps(e['den'])}}}" for e in row) + "]"
+        for row in entries
+    )
+    return f'{{type = "tf", entries = [{rows}]}}'
+
+
+def confirm_witness(
+    system: System, witness: Witness, *, max_duration: float = MAX_DURATION
+) -> dict[str, Any]:
+    """Simulate ``system`` with ``witness``'s terminations and compare the growth with ``Re p``.
+
+    Returns
+    -------
+    dict
+        ``confirmed`` (bool), ``predicted`` (``Re p``, 1/s), ``measured`` (1/s or ``None``),
+        ``duration`` (s, the run's length or the one it would need), ``detail`` (one sentence).
+    """
+    growth = float(witness.pole.real)
+    out: dict[str, Any] = {"confirmed": False, "predicted": growth, "measured": None, "duration": None}
+    if not (np.isfinite(growth) and growth > 0):
+        return out | {"detail": "the witness has no right-half-plane pole to simulate"}
+    duration = 14.0 / growth + 1.0
+    out["duration"] = duration
+    if duration > max_duration:
+        return out | {
+            "detail": (
+                f"not simulated: the pole grows by e in {1.0 / growth:.3g} s, a run showing it would "
+                f"last {duration:.3g} s (more than {max_duration:g} s)"
+            )
+        }
+    sets = []
+    for name, m, t in zip(system.port_names, system.port_sizes, witness.terminations, strict=True):
+        sets.append(f"ports.{name}.termination={_tf(t)}")
+        sets.append(f'ports.{name}.input={{type = "step", amplitude = {json.dumps([1e-6] * m)}, t0 = 0.0}}')
+    sets += [f"duration={duration!r}", "bounds.max_abs_position=0.1"]
+    res = Simulation(build(system.scenario, sets)).run()
+    x = np.abs(res.position[: res.steps]).max(axis=1)
+    t = res.time[: res.steps]
+    grown = (x > 1e-4) & (x < 1e-2)
+    if np.count_nonzero(grown) < 20:
+        return out | {"detail": f"simulated {t[-1]:.3g} s: the run did not grow from 1e-4 to 1e-2"}
+    rate = float(np.polyfit(t[grown], np.log(x[grown]), 1)[0])
+    ok = abs(rate / growth - 1.0) <= TOLERANCE
+    word = "confirmed" if ok else "NOT confirmed"
+    off = 100.0 * (rate / growth - 1.0)
+    return out | {
+        "confirmed": ok,
+        "measured": rate,
+        "duration": float(t[-1]),
+        "detail": (
+            f"{word} by simulation: growth {rate:.4g} 1/s over a {t[-1]:.3g} s run with the witness "
+            f"terminations and 1e-6 steps, predicted Re p = {growth:.4g} 1/s ({off:+.2f} %)"
+        ),
+    }
+
+
+def describe(
+    system: System, witness: Witness | None, *, max_duration: float = MAX_DURATION
+) -> dict[str, Any] | None:
+    """:func:`confirm_witness` for a verified witness, ``None`` when there is none."""
+    if witness is None or not witness.verified:
+        return None
+    return confirm_witness(system, witness, max_duration=max_duration)
