@@ -174,6 +174,13 @@ class Linearization:
     qpos_shift: float
     hold: np.ndarray
 
+    def __repr__(self) -> str:
+        locked = f", locked {list(self.locked)}" if self.locked else ""
+        return (
+            f"<Linearization ports {list(self.port_names)} (rows {list(self.labels)}), {self.form} form, "
+            f"{self.route} route, {len(self.coordinates)} coordinates{locked}>"
+        )
+
     @property
     def port_names(self) -> tuple[str, ...]:
         """Port names in order."""
