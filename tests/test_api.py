@@ -170,7 +170,8 @@ def test_check_is_what_the_cli_prints() -> None:
 
 
 def test_simulate_by_port(tmp_path: Path) -> None:
-    res = teleop.simulate("two-handed-3dof-fixed", duration=0.2)
+    res = teleop.simulate("two-handed-3dof-fixed", duration=0.2, record=tmp_path / "run.rrd")
+    assert (tmp_path / "run.rrd").stat().st_size > 1000
     assert res.status == "completed" and not res.diverged and not res.refused
     assert res.t.shape == (201,) and abs(res.t[-1] - 0.2) < 1e-12
     sizes = {"m1": 1, "m2": 2, "slave": 3}
