@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from teleop.batch import BatchSimulation
 from teleop.cli import main
 from teleop.errors import UserError
 from teleop.gate import evaluate_gate
 from teleop.pipeline import build, gate_variants, run_variants
 from teleop.scenario import load_scenario
 from teleop.sim import Simulation
+from teleop.sim.batch import BatchSimulation
 from teleop.study import (
     HUMAN_ARM,
     ChunkFailure,
