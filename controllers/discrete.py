@@ -1,7 +1,7 @@
 """The sampled control law run in the fixed-rate loop, and its exact discrete transfer matrix.
 
 Built once from a :class:`controllers.law_realization.Realization`: the states are discretized exactly for
-inputs held over one sample (zero-order hold, ``scipy.signal.cont2discrete``), and each delay group
+inputs held over one sample (zero-order hold: the exponential of ``[[A, B], [0, 0]] dt``), and each delay group
 ``T_g = N_g dt`` becomes a ring buffer of ``N_g`` output samples. At sample ``k``
 
 ``U[k] = sum_g ( C_g z[k - N_g] + D_g u[k - N_g] )``,  ``z[k + 1] = A_d z[k] + B_d u[k]``,
@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.signal import cont2discrete
+from scipy.linalg import expm
 
 from controllers.errors import GainError
 from controllers.law_realization import Realization
@@ -115,8 +115,10 @@ class DiscreteLaw:
         np.add.at(c, inv, real.c)
         np.add.at(d, inv, real.d)
         if ns:
-            sys = (real.a, real.b, np.zeros((1, ns)), np.zeros((1, n3)))
-            ad, bd, *_ = cont2discrete(sys, dt, method="zoh")
+            em = np.zeros((ns + n3, ns + n3))
+            em[:ns, :ns], em[:ns, ns:] = real.a, real.b
+            ms = expm(dt * em)
+            ad, bd = ms[:ns, :ns], ms[:ns, ns:]
         else:
             ad, bd = np.zeros((0, 0)), np.zeros((0, n3))
         return cls(dt, ports, np.asarray(ad), np.asarray(bd), c, d, uniq)

@@ -66,6 +66,7 @@ from typing import Any
 import numpy as np
 
 from analysis.ports import ModelError, parse_port
+from teleop.catalog import ASSETS, SCENARIOS, list_scenarios, read_toml
 from teleop.errors import UserError
 from teleop.inputs import Input, input_from_spec
 from teleop.inputs import implied_dof as input_dof
@@ -99,8 +100,6 @@ __all__ = [
     "model_ports",
 ]
 
-ASSETS = Path(__file__).resolve().parents[1] / "assets"
-SCENARIOS = ASSETS / "scenarios"
 EXPECT = ("stable", "marginal", "unstable", "inconclusive")
 
 _TOP = (
@@ -207,25 +206,6 @@ def _resolve(name_or_path: str) -> Path:
     return f
 
 
-def _read(path: Path) -> dict[str, Any]:
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{path}: invalid TOML: {exc}") from None
-    except OSError as exc:
-        raise UserError(f"{path}: {exc.strerror or exc}") from None
-
-
-def list_scenarios() -> list[tuple[str, str]]:
-    """The bundled scenarios as ``(name, description)`` pairs, sorted by name."""
-    out = []
-    for f in sorted(SCENARIOS.glob("*.toml")):
-        d = _read(f).get("description", "")
-        out.append((f.stem, d if isinstance(d, str) else ""))
-    return out
-
-
 def load_scenario(name_or_path: str, overrides: Sequence[str] = (), *, check_models: bool = True) -> Scenario:
     """Read, override and validate a scenario.
 
@@ -245,7 +225,7 @@ def load_scenario(name_or_path: str, overrides: Sequence[str] = (), *, check_mod
         One line naming the file, the override or the dotted key at fault.
     """
     path = _resolve(name_or_path)
-    raw, keys = apply_overrides(_read(path), overrides)
+    raw, keys = apply_overrides(read_toml(path), overrides)
     try:
         return validate(raw, path=path, check_models=check_models)
     except SchemaError as exc:

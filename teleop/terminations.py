@@ -67,7 +67,6 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from analysis.frequency import frequency_grid, refine_minima
 from analysis.network import NPort, RationalMatrix
@@ -95,6 +94,23 @@ TERMINATION_TYPES: dict[str, tuple[str, ...]] = {
 _AXIS_TOL = 1e-7  # |Re p| below this (relative) puts a pole on the imaginary axis
 _CLUSTER_TOL = 1e-6  # poles closer than this (relative) are the same pole
 _HE_TOL = 1e-9  # He T(jw) eigenvalue tolerance, relative to max(1, |T(jw)|)
+
+
+def _controller_form(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C)`` of the controller (companion) form of a strictly proper ``num / den``.
+
+    The realization of ``scipy.signal.tf2ss``: ``A`` has ``-den[1:] / den[0]`` as its first row and
+    an identity below, ``B = e_1``, ``C`` the numerator padded to ``len(den) - 1`` (divided by
+    ``den[0]``).
+    """
+    den = _trim(den)
+    num = np.asarray(num, dtype=float) / den[0]
+    den = den / den[0]
+    k = den.size - 1
+    a = np.vstack([-den[None, 1:], np.eye(k - 1, k)])
+    c = np.zeros((1, k))
+    c[0, k - num.size :] = num
+    return a, np.eye(k, 1), c
 
 
 def _trim(c: np.ndarray) -> np.ndarray:
@@ -355,7 +371,7 @@ class Termination:
                 r, den = sp.rest[i][j]
                 if not np.any(r != 0):
                     continue
-                a, b, c, _ = scipy.signal.tf2ss(r, den)
+                a, b, c = _controller_form(r, den)
                 blocks.append((i, j, a, b, c))
         n = sum(blk[2].shape[0] for blk in blocks)
         A, B, C = np.zeros((n, n)), np.zeros((n, m)), np.zeros((m, n))

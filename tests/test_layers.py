@@ -21,6 +21,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("controllers",),
     (
         "teleop.errors",
+        "teleop.catalog",
         "teleop.schema",
         "teleop.inputs",
         "teleop.terminations",

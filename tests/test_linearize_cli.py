@@ -15,12 +15,6 @@ MODELS = Path(__file__).parent / "models"
 ARM = str(MODELS / "planar_arm.xml")
 
 
-@pytest.fixture(autouse=True)
-def only_this_command(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Register only ``linearize``, so these tests do not depend on the other subcommands' imports."""
-    monkeypatch.setattr(cli, "_COMMANDS", ("teleop.cli.linearize",))
-
-
 def _run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
     try:
         rc = cli.main(["linearize", *args])

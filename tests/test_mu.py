@@ -24,24 +24,26 @@ from analysis.mu import (
 
 
 def _scale(m: np.ndarray, x: np.ndarray, ports: tuple[int, ...]) -> np.ndarray:
-    """``D M D^-1`` written out independently: block k is multiplied by exp(x_k) (x_0 = 0)."""
-    d = np.repeat(np.exp(np.concatenate([[0.0], x])), ports)
-    return m * d[:, None] / d[None, :]
+    """``D M D^-1`` written out independently: block k is multiplied by exp(x_k) (x_0 = 0).
+
+    ``x`` may carry leading grid axes (``(..., q)``); the result then has shape ``(..., n, n)``.
+    """
+    x = np.asarray(x, dtype=float)
+    zero = np.zeros(x.shape[:-1] + (1,))
+    d = np.repeat(np.exp(np.concatenate([zero, x], axis=-1)), ports, axis=-1)
+    return m * d[..., :, None] / d[..., None, :]
 
 
 def _brute(m: np.ndarray, ports: tuple[int, ...], kind: str, half: float, points: int, centre=None) -> float:
+    """Best value over a dense grid of log-scalings (every grid point evaluated, batched)."""
     q = len(ports) - 1
     c = np.zeros(q) if centre is None else centre
     axes = [np.linspace(ci - half, ci + half, points) for ci in c]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, q)
-    best = -np.inf if kind == "eps" else np.inf
-    for x in grid:
-        ms = _scale(m, x, ports)
-        if kind == "eps":
-            best = max(best, np.linalg.eigvalsh((ms + ms.conj().T) / 2)[0])
-        else:
-            best = min(best, np.linalg.svd(ms, compute_uv=False)[0])
-    return float(best)
+    ms = _scale(m, grid, ports)
+    if kind == "eps":
+        return float(np.max(np.linalg.eigvalsh((ms + np.conj(np.swapaxes(ms, -1, -2))) / 2)[:, 0]))
+    return float(np.min(np.linalg.svd(ms, compute_uv=False)[:, 0]))
 
 
 def _random(rng: np.random.Generator, n: int, count: int, shift: float = 2.0) -> np.ndarray:

@@ -6,40 +6,50 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from analysis.network import NetworkError
 from teleop.errors import UserError
 
-# (module, name) pairs; each module defines ``register(subparsers) -> None`` which adds its parser and
-# sets ``func`` (a callable ``args -> int`` exit status) on it.
-_COMMANDS: tuple[str, ...] = (
-    "teleop.cli.analyze",
-    "teleop.cli.linearize",
-    "teleop.cli.scenarios",
-    "teleop.cli.run",
-    "teleop.cli.design",
-    "teleop.cli.reproduce",
-    "teleop.cli.batch",
-)
+# The module of every subcommand; each module defines ``register(subparsers) -> None`` which adds
+# its parsers and sets ``func`` (a callable ``args -> int`` exit status) on each. Only the module of
+# the command being run is imported (``teleop list`` stays free of numpy, scipy and mujoco); help
+# and usage errors register them all.
+COMMANDS: dict[str, str] = {
+    "analyze": "teleop.cli.analyze",
+    "linearize": "teleop.cli.linearize",
+    "list": "teleop.cli.scenarios",
+    "check": "teleop.cli.scenarios",
+    "run": "teleop.cli.run",
+    "sweep": "teleop.cli.design",
+    "design": "teleop.cli.design",
+    "reproduce": "teleop.cli.reproduce",
+    "batch": "teleop.cli.batch",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand registered."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser: with ``command``, only that subcommand's module; else every subcommand."""
     import importlib
 
     parser = argparse.ArgumentParser(prog="teleop", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    for mod in _COMMANDS:
+    mods = [COMMANDS[command]] if command in COMMANDS else list(dict.fromkeys(COMMANDS.values()))
+    for mod in mods:
         importlib.import_module(mod).register(sub)
     return parser
 
 
+def _command(argv: Sequence[str]) -> str | None:
+    """The subcommand named in ``argv`` (its first word not starting with ``-``), if any."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0 ok, 1 refused/unstable gate, 2 bad input, 3 diverged)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command(words))
+    args = parser.parse_args(words)
     try:
         return int(args.func(args))
-    except (UserError, NetworkError) as exc:
+    except UserError as exc:  # analysis.network.NetworkError included
         print(f"teleop: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours

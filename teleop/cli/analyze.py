@@ -6,9 +6,6 @@ import argparse
 import json
 from typing import Any
 
-from analysis.netjson import load_network
-from analysis.verdicts import analyze
-
 __all__ = ["register", "run", "format_report"]
 
 
@@ -64,6 +61,9 @@ def format_report(name: str, form: str, ports: list[int], rep: dict[str, Any]) -
 
 def run(args: argparse.Namespace) -> int:
     """Analyze the network file; exit 0 whatever the verdict."""
+    from analysis.netjson import load_network
+    from analysis.verdicts import analyze
+
     net = load_network(args.network)
     rep = analyze(net).to_json()
     if args.json:

@@ -10,12 +10,13 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
-from teleop.scenario import load_scenario
-from teleop.system import System, build_system
+
+if TYPE_CHECKING:
+    from teleop.system import System
 
 __all__ = ["register", "run", "Progress", "evaluate"]
 
@@ -76,7 +77,7 @@ def _check_output(path: Path | None, what: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
-    from teleop.record import write_recording
+    from teleop.scenario import load_scenario
     from teleop.sim import Simulation
     from teleop.summary import format_summary, summarize, write_json
 
@@ -86,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
     if args.duration is not None:
         overrides.append(f"duration={args.duration!r}")
     scn = load_scenario(args.scenario, overrides)
+    from teleop.system import build_system
+
     system = build_system(scn)
     report = evaluate(system)
     if report.decision == "refuse" and not args.allow_unstable:
@@ -123,7 +126,9 @@ def run(args: argparse.Namespace) -> int:
             "verdict": contact.verdict,
             "reason": contact.reason,
         }
-    if args.record is not None:
+    if args.record is not None:  # rerun is imported only to record
+        from teleop.record import write_recording
+
         write_recording(args.record, result)
     if args.summary is not None:
         write_json(args.summary, summary)

@@ -5,10 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from teleop.cli.analyze import format_report
-from teleop.gate import evaluate_gate
-from teleop.scenario import list_scenarios, load_scenario
-from teleop.system import build_system
+from teleop.catalog import list_scenarios
 
 __all__ = ["register"]
 
@@ -40,6 +37,11 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from teleop.cli.analyze import format_report
+    from teleop.gate import evaluate_gate
+    from teleop.scenario import load_scenario
+    from teleop.system import build_system
+
     scn = load_scenario(args.scenario, args.overrides)
     system = build_system(scn)
     report = evaluate_gate(system)

@@ -1,0 +1,38 @@
+"""The bundled scenario files: where they live and what each one says it is.
+
+Kept free of numpy and of the scenario schema so that ``teleop list`` starts in a few tens of
+milliseconds; :mod:`teleop.scenario` loads and validates the files themselves.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from teleop.errors import UserError
+
+__all__ = ["ASSETS", "SCENARIOS", "read_toml", "list_scenarios"]
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+SCENARIOS = ASSETS / "scenarios"
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file; an unreadable or malformed file is a one-line :class:`UserError`."""
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: invalid TOML: {exc}") from None
+    except OSError as exc:
+        raise UserError(f"{path}: {exc.strerror or exc}") from None
+
+
+def list_scenarios() -> list[tuple[str, str]]:
+    """The bundled scenarios as ``(name, description)`` pairs, sorted by name."""
+    out = []
+    for f in sorted(SCENARIOS.glob("*.toml")):
+        d = read_toml(f).get("description", "")
+        out.append((f.stem, d if isinstance(d, str) else ""))
+    return out
