@@ -40,6 +40,7 @@ __all__ = [
     "scaled",
     "damping_margin_batch",
     "eps_at_scaling",
+    "lambda_min_herm3",
     "mu_upper_batch",
     "mu_upper_with_scalings",
     "mu_at_scaling",
@@ -81,6 +82,49 @@ def _herm(m: np.ndarray) -> np.ndarray:
 
 def _skew(m: np.ndarray) -> np.ndarray:
     return 0.5 * (m - np.conj(np.swapaxes(m, -1, -2)))
+
+
+def lambda_min_herm3(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest eigenvalue of Hermitian ``3 x 3`` matrices in closed form (batched, ``(N, 3, 3)``).
+
+    The trigonometric solution of the characteristic cubic: with ``q = tr H / 3`` and
+    ``p = ||H - q I||_F / sqrt(6)``, ``r = det((H - q I) / p) / 2`` and
+    ``lambda_min = q + 2 p cos(acos(r) / 3 + 2 pi / 3)``. Only the upper triangle is read.
+
+    Returns
+    -------
+    (lam, ok)
+        ``lam`` with shape ``(N,)`` and the mask of the matrices where it is accurate to a few
+        ``eps ||H||``. Elsewhere (``1 - r < 1e-2``: the two smallest eigenvalues nearly coalesce,
+        where ``d lambda / d r`` grows like ``1 / sqrt(1 - r)``; or values that are not finite)
+        ``lam`` must be recomputed (``numpy.linalg.eigvalsh``).
+    """
+    a, b, c = h[:, 0, 0].real, h[:, 1, 1].real, h[:, 2, 2].real
+    d, e, f = h[:, 0, 1], h[:, 1, 2], h[:, 0, 2]
+    q = (a + b + c) / 3.0
+    a, b, c = a - q, b - q, c - q
+    d2, e2, f2 = d.real**2 + d.imag**2, e.real**2 + e.imag**2, f.real**2 + f.imag**2
+    p2 = (a * a + b * b + c * c + 2.0 * (d2 + e2 + f2)) / 6.0
+    p = np.sqrt(p2)
+    det = a * b * c - a * e2 - b * f2 - c * d2 + 2.0 * (d * e * np.conj(f)).real
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = det / (2.0 * p2 * p)
+    ok = (r < 1.0 - 1e-2) & np.isfinite(r)
+    r = np.where(ok, np.maximum(r, -1.0), 0.0)
+    lam = q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0)
+    return lam, ok
+
+
+def _lambda_min(h: np.ndarray) -> np.ndarray:
+    """Smallest eigenvalue of Hermitian matrices ``(N, n, n)``: closed form for ``n = 3`` where it is
+    accurate (:func:`lambda_min_herm3`), ``numpy.linalg.eigvalsh`` otherwise."""
+    if h.shape[-1] != 3:
+        return np.linalg.eigvalsh(h)[..., 0]
+    lam, ok = lambda_min_herm3(h)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        lam[bad] = np.linalg.eigvalsh(h[bad])[:, 0]
+    return lam
 
 
 def _block_norms(m: np.ndarray, ports: Sequence[int]) -> np.ndarray:
@@ -146,7 +190,7 @@ class _Model:
         return -np.conj(np.swapaxes(ms, -1, -2)) @ ms
 
     def value(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        return np.linalg.eigvalsh(self.matrix(x, idx))[..., 0]
+        return _lambda_min(self.matrix(x, idx))
 
     def ceiling(self, idx: np.ndarray) -> np.ndarray:
         """A scaling-independent upper bound of ``phi`` (optimality certificate when attained).

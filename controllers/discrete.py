@@ -1,7 +1,7 @@
 """The sampled control law run in the fixed-rate loop, and its exact discrete transfer matrix.
 
 Built once from a :class:`controllers.law_realization.Realization`: the states are discretized exactly for
-inputs held over one sample (zero-order hold: the exponential of ``[[A, B], [0, 0]] dt``), and each delay group
+inputs held over one sample (zero-order hold: ``expm([[A, B], [0, 0]] dt)``), and each delay group
 ``T_g = N_g dt`` becomes a ring buffer of ``N_g`` output samples. At sample ``k``
 
 ``U[k] = sum_g ( C_g z[k - N_g] + D_g u[k - N_g] )``,  ``z[k + 1] = A_d z[k] + B_d u[k]``,

@@ -11,7 +11,7 @@ import pytest
 from paper_cases import dual_user_peb, table002, trilateral_mesh, two_handed_3dof
 
 from teleop.cli import main
-from teleop.gate import evaluate_gate, sampled_check, sampled_step_matrix
+from teleop.gate import sampled_check, sampled_step_matrix
 from teleop.scenario import load_scenario
 from teleop.system import build_system
 
@@ -35,8 +35,8 @@ def systems() -> dict:
 
 
 @pytest.mark.parametrize("name", sorted(ERRATA_VERDICTS))
-def test_scenario_verdict_matches_errata(systems: dict, name: str) -> None:
-    rep = evaluate_gate(systems[name])
+def test_scenario_verdict_matches_errata(bundled_gate, name: str) -> None:
+    rep = bundled_gate(name)
     assert rep.verdict == ERRATA_VERDICTS[name]
     if rep.verdict == "unstable":
         assert rep.decision == "refuse"

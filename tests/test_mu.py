@@ -16,6 +16,7 @@ from analysis.mu import (
     LOG_D_BOUND,
     damping_margin_batch,
     eps_at_scaling,
+    lambda_min_herm3,
     mu_at_scaling,
     mu_lower_batch,
     mu_upper_batch,
@@ -219,3 +220,40 @@ def test_property_margin_at_least_unstructured_and_at_most_diagonal(seed: int, p
     offs = np.concatenate([[0], np.cumsum(ports)])
     for a, b in zip(offs[:-1], offs[1:], strict=True):  # diagonal blocks do not change under D
         assert np.all(eps <= np.linalg.eigvalsh(herm[:, a:b, a:b])[:, 0] + 1e-12)
+
+
+def test_closed_form_smallest_eigenvalue_of_hermitian_3x3() -> None:
+    # against LAPACK (eigvalsh) on random matrices and on spectra placed by hand: within 1e-14 ||H||
+    # wherever the closed form claims accuracy, and it refuses where the two smallest coalesce
+    rng = np.random.default_rng(17)
+    n = 4000
+    u, _ = np.linalg.qr(rng.normal(size=(n, 3, 3)) + 1j * rng.normal(size=(n, 3, 3)))
+    spectra = {
+        "random": None,
+        "top pair close": [1.0, 3.0, 3.0 + 1e-7],
+        "shifted": [1e6, 1e6 + 1.0, 1e6 + 3.0],
+        "clustered": [1.0, 1.0 + 1e-3, 1.0 + 2e-3],
+        "indefinite": [-5.0, -1e-9, 1e-9],
+        "bottom pair close": [1.0, 1.0 + 1e-6, 3.0],
+        "wide": [-1e-8, 1.0, 1e8],
+    }
+    for name, lam in spectra.items():
+        if lam is None:
+            m = rng.normal(size=(n, 3, 3)) + 1j * rng.normal(size=(n, 3, 3))
+            h = (m + np.conj(np.swapaxes(m, -1, -2))) / 2
+        else:
+            scale = rng.uniform(0.5, 2.0, size=(n, 1))
+            h = (u * (np.array(lam) * scale)[:, None, :]) @ np.conj(np.swapaxes(u, -1, -2))
+        ref = np.linalg.eigvalsh(h)[:, 0]
+        got, ok = lambda_min_herm3(h)
+        norm = np.linalg.norm(h, 2, axis=(-1, -2))
+        assert np.all(np.abs(got[ok] - ref[ok]) <= 1e-14 * norm[ok]), name
+        if name.startswith("bottom") or name == "wide":
+            assert not ok.any(), name  # lambda_1 ~ lambda_2 relative to the spread: eigvalsh decides
+        else:
+            assert ok.mean() > 0.99, name
+    # a diagonal matrix by hand, and the triple eigenvalue (no spread: refused, not NaN)
+    got, ok = lambda_min_herm3(np.diag([2.0, -1.0, 5.0]).astype(complex)[None])
+    assert ok[0] and got[0] == pytest.approx(-1.0, abs=1e-14)
+    _, ok = lambda_min_herm3(2.0 * np.eye(3, dtype=complex)[None])
+    assert not ok[0]

@@ -15,10 +15,7 @@ import pytest
 from paper_cases import trilateral_mesh
 
 from teleop.cli import main
-from teleop.gate import evaluate_gate
 from teleop.reproduce import TABLE000, mesh_network, mesh_port1_energy, mesh_port1_realization
-from teleop.scenario import load_scenario
-from teleop.system import build_system
 
 ROWS = {
     ("000", "Table 1 (A)"),
@@ -88,12 +85,12 @@ def test_disagreements(results: dict) -> None:
         ("two-handed-3dof-fixed", ("paper002", "fixed")),
     ],
 )
-def test_json_matches_gate(results: dict, scenario: str, path: tuple[str, ...]) -> None:
+def test_json_matches_gate(results: dict, bundled_gate, scenario: str, path: tuple[str, ...]) -> None:
     node = results
     for k in path:
         node = node[k]
     g = node["gate"]
-    rep = evaluate_gate(build_system(load_scenario(scenario)))
+    rep = bundled_gate(scenario)  # the gate evaluated on its own (shared with tests/test_gate.py)
     ex = rep.analysis.exact
     assert g["verdict"] == ex.verdict and g["decision"] == rep.decision
     assert g["passive"] == rep.analysis.passive

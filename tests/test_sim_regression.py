@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from teleop.gate import evaluate_gate
 from teleop.scenario import load_scenario
 from teleop.sim import Simulation
 from teleop.system import System, build_system
@@ -37,19 +36,19 @@ def test_passive_scenarios_never_show_negative_energy(name: str, omega: float) -
     assert e.min() >= -1e-6 * e.max()
 
 
-def test_two_handed_fixed_stays_bounded() -> None:
+def test_two_handed_fixed_stays_bounded(bundled_gate) -> None:
     sys_ = system("two-handed-3dof-fixed")
-    assert evaluate_gate(sys_).decision != "refuse"
+    assert bundled_gate("two-handed-3dof-fixed").decision != "refuse"
     r = Simulation(sys_).run()
     assert r.status == "completed"
     assert np.abs(r.position).max() < 0.1  # m or rad, under unit forces for 20 s
     assert r.total_energy.min() >= -1e-6 * r.total_energy.max()
 
 
-def test_dual_user_peb_b_is_refused_and_shows_negative_energy() -> None:
+def test_dual_user_peb_b_is_refused_and_shows_negative_energy(bundled_gate) -> None:
     """Table 1 (B) of paper 001 under the paper's setup (every port on 1/(1+s), sine at master 1)."""
     sys_ = system("dual-user-peb-b")
-    gate = evaluate_gate(sys_)
+    gate = bundled_gate("dual-user-peb-b")
     assert gate.decision == "refuse" and gate.verdict == "unstable"
     r = Simulation(sys_).run()
     assert r.status == "completed"
@@ -58,11 +57,11 @@ def test_dual_user_peb_b_is_refused_and_shows_negative_energy() -> None:
 
 
 @pytest.mark.parametrize("name", ["two-handed-3dof", "two-handed-3dof-b"])
-def test_unstable_two_handed_designs_diverge(name: str) -> None:
+def test_unstable_two_handed_designs_diverge(bundled_gate, name: str) -> None:
     """The k_pmyz = 30 design the paper calls stable (ERRATA 002) and the k_pmyz = 300 one, under
     their scenarios' passive terminations (force sources and diag 1/(s+1))."""
     sys_ = system(name)
-    gate = evaluate_gate(sys_)
+    gate = bundled_gate(name)
     assert gate.decision == "refuse" and gate.verdict == "unstable"
     r = Simulation(sys_).run()
     assert r.diverged and r.stop_time < sys_.scenario.duration

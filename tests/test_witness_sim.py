@@ -9,7 +9,6 @@ import json
 import numpy as np
 import pytest
 
-from teleop.gate import evaluate_gate
 from teleop.scenario import load_scenario
 from teleop.sim import Simulation
 from teleop.system import build_system
@@ -24,9 +23,9 @@ def _toml(entries: list[list[dict]]) -> str:
 
 
 @pytest.mark.parametrize("name", ["two-handed-3dof", "two-handed-3dof-b"])
-def test_witness_terminations_make_the_simulation_diverge(name: str) -> None:
+def test_witness_terminations_make_the_simulation_diverge(bundled_gate, name: str) -> None:
     system = build_system(load_scenario(name))
-    witness = evaluate_gate(system).analysis.exact.witness
+    witness = bundled_gate(name).analysis.exact.witness
     assert witness is not None and witness.verified
     pole = witness.to_json()["pole"]["re"]
     assert pole > 0
