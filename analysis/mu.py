@@ -115,6 +115,48 @@ def lambda_min_herm3(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lam, ok
 
 
+def _min_eigenpair(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest eigenvalue and a unit eigenvector of Hermitian matrices ``(N, n, n)``.
+
+    For ``n = 3`` the eigenvalue is the closed form (:func:`lambda_min_herm3`) and the vector the
+    largest cross product of two rows of ``H - lambda I`` (each row is orthogonal to the null vector
+    in the bilinear product); kept where the residual ``||H v - lambda v||`` is below
+    ``1e-14 ||H||_F``, ``numpy.linalg.eigh`` elsewhere and for other sizes.
+    """
+    if h.shape[-1] != 3:
+        lam, vec = np.linalg.eigh(h)
+        return lam[:, 0], vec[..., 0]
+    lam, ok = lambda_min_herm3(h)
+    a, b, c = h[:, 0, 0].real - lam, h[:, 1, 1].real - lam, h[:, 2, 2].real - lam
+    d, e, f = h[:, 0, 1], h[:, 1, 2], h[:, 0, 2]
+    dc, ec, fc = np.conj(d), np.conj(e), np.conj(f)
+    # rows (a, d, f), (d*, b, e), (f*, e*, c): their pairwise cross products
+    crosses = (
+        (d * e - f * b, f * dc - a * e, a * b - d * dc),
+        (d * c - f * ec, f * fc - a * c, a * ec - d * fc),
+        (b * c - e * ec, e * fc - dc * c, dc * ec - b * fc),
+    )
+    sizes = [sum(x.real**2 + x.imag**2 for x in cr) for cr in crosses]
+    pick = np.argmax(np.stack(sizes), axis=0)
+    v = np.empty((h.shape[0], 3), dtype=complex)
+    size = np.choose(pick, sizes)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = 1.0 / np.sqrt(size)
+        for j in range(3):
+            v[:, j] = np.choose(pick, [cr[j] for cr in crosses]) * scale
+        r0 = a * v[:, 0] + d * v[:, 1] + f * v[:, 2]
+        r1 = dc * v[:, 0] + b * v[:, 1] + e * v[:, 2]
+        r2 = fc * v[:, 0] + ec * v[:, 1] + c * v[:, 2]
+        res = (r0.real**2 + r0.imag**2 + r1.real**2 + r1.imag**2 + r2.real**2 + r2.imag**2) ** 0.5
+        hn = np.sqrt(np.einsum("nij,nij->n", h.real, h.real) + np.einsum("nij,nij->n", h.imag, h.imag))
+    ok &= res <= 1e-14 * hn
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        lb, vb = np.linalg.eigh(h[bad])
+        lam[bad], v[bad] = lb[:, 0], vb[..., 0]
+    return lam, v
+
+
 def _lambda_min(h: np.ndarray) -> np.ndarray:
     """Smallest eigenvalue of Hermitian matrices ``(N, n, n)``: closed form for ``n = 3`` where it is
     accurate (:func:`lambda_min_herm3`), ``numpy.linalg.eigvalsh`` otherwise."""
@@ -211,15 +253,14 @@ class _Model:
         """Value and a supergradient ``(d/dx_k) v^H H v`` for any unit eigenvector ``v`` of ``lambda_min``."""
         ms = self._scaled(x, idx)
         h = _herm(ms) if self.kind == "eps" else -np.conj(np.swapaxes(ms, -1, -2)) @ ms
-        lam, vec = np.linalg.eigh(h)
-        v0 = vec[..., 0]
+        lam, v0 = _min_eigenpair(h)
         if self.kind == "eps":
             kv0 = _skew(ms) @ v0[..., None]
             p0 = 2.0 * (np.conj(v0) * kv0[..., 0]).real
         else:
             t0 = (ms @ v0[..., None])[..., 0]
-            p0 = -2.0 * (np.abs(t0) ** 2 + lam[:, :1] * np.abs(v0) ** 2)
-        return lam[:, 0], p0 @ self.ind.T
+            p0 = -2.0 * (np.abs(t0) ** 2 + lam[:, None] * np.abs(v0) ** 2)
+        return lam, p0 @ self.ind.T
 
     def derivatives(
         self, x: np.ndarray, idx: np.ndarray

@@ -19,46 +19,50 @@ import teleop.cli as cli
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _modules_after(argv: list[str], tmp_path: Path) -> tuple[int, set[str]]:
+def _modules_after_each(commands: list[list[str]], tmp_path: Path) -> list[tuple[int, set[str]]]:
+    """Run ``commands`` in order in one fresh interpreter; exit status and ``sys.modules`` after each.
+
+    ``sys.modules`` only grows, so a module absent after a command was imported by none before it.
+    """
     out = tmp_path / "modules.json"
     code = (
         "import json, sys\n"
         "from teleop.cli import main\n"
-        f"rc = main({argv!r})\n"
-        f"open({str(out)!r}, 'w').write(json.dumps(sorted(sys.modules)))\n"
-        "sys.exit(rc)\n"
+        "seen = []\n"
+        f"for argv in {commands!r}:\n"
+        "    seen.append([main(argv), sorted(sys.modules)])\n"
+        f"open({str(out)!r}, 'w').write(json.dumps(seen))\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
-    return proc.returncode, set(json.loads(out.read_text()))
+    assert proc.returncode == 0, proc.stderr
+    return [(rc, set(mods)) for rc, mods in json.loads(out.read_text())]
 
 
 def _loaded(mods: set[str], top: str) -> bool:
     return any(m == top or m.startswith(top + ".") for m in mods)
 
 
-def test_list_imports_no_numpy(tmp_path: Path) -> None:
-    rc, mods = _modules_after(["list"], tmp_path)
-    assert rc == 0
-    for heavy in ("numpy", "scipy", "mujoco", "rerun", "controllers", "teleop.scenario", "analysis.network"):
-        assert not _loaded(mods, heavy), heavy
-    assert {m for m in mods if m.startswith("analysis.")} == {"analysis.errors"}
-
-
-def test_check_and_run_stay_off_scipy_signal_and_rerun(tmp_path: Path) -> None:
-    rc, mods = _modules_after(["check", "dual-user-peb"], tmp_path)
-    assert rc == 0
-    rc, run_mods = _modules_after(["run", "dual-user-peb", "--duration", "0.01"], tmp_path)
-    assert rc == 0
-    for m in (mods, run_mods):
-        for heavy in ("scipy.signal", "scipy.stats", "scipy.interpolate", "rerun", "matplotlib"):
-            assert not _loaded(m, heavy), heavy
-    assert _loaded(run_mods, "mujoco")
-
-
-def test_record_imports_rerun(tmp_path: Path) -> None:
+def test_each_command_imports_only_what_it_needs(tmp_path: Path) -> None:
     rrd = tmp_path / "r.rrd"
-    rc, mods = _modules_after(["run", "dual-user-peb", "--duration", "0.01", "--record", str(rrd)], tmp_path)
-    assert rc == 0 and rrd.is_file() and _loaded(mods, "rerun")
+    short = ["--duration", "0.01"]
+    steps = _modules_after_each(
+        [
+            ["list"],
+            ["check", "dual-user-peb"],
+            ["run", "dual-user-peb", *short],
+            ["run", "dual-user-peb", *short, "--record", str(rrd)],
+        ],
+        tmp_path,
+    )
+    assert [rc for rc, _ in steps] == [0, 0, 0, 0]
+    (_, listed), (_, checked), (_, ran), (_, recorded) = steps
+    for heavy in ("numpy", "scipy", "mujoco", "rerun", "controllers", "teleop.scenario", "analysis.network"):
+        assert not _loaded(listed, heavy), heavy
+    assert {m for m in listed if m.startswith("analysis.")} == {"analysis.errors"}
+    for heavy in ("scipy.signal", "scipy.stats", "scipy.interpolate", "rerun", "matplotlib"):
+        assert not _loaded(ran, heavy), heavy  # ran includes everything check imported
+    assert _loaded(checked, "analysis.exact") and _loaded(ran, "mujoco")
+    assert _loaded(recorded, "rerun") and rrd.is_file()
 
 
 @pytest.mark.parametrize("command", sorted(cli.COMMANDS))
