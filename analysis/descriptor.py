@@ -41,6 +41,7 @@ __all__ = [
     "dof_roles",
     "closed_loop_pencil",
     "finite_eigenvalues",
+    "finite_eigenvalues_batch",
     "closed_loop_poles",
     "unit_damper_poles",
     "network_poles",
@@ -346,19 +347,23 @@ def closed_loop_pencil(
 
 
 def _equilibrate(a: np.ndarray, e: np.ndarray, sweeps: int = 12) -> tuple[np.ndarray, np.ndarray]:
-    """Ruiz scaling ``D1 (s E - A) D2`` by powers of two (exact, eigenvalues unchanged)."""
-    r = np.ones(a.shape[0])
-    c = np.ones(a.shape[1])
+    """Ruiz scaling ``D1 (s E - A) D2`` by powers of two (exact, eigenvalues unchanged).
+
+    Batched over leading axes (``(..., m, m)``; ``e`` broadcasts against ``a``), each pencil scaled
+    on its own.
+    """
     mag = np.abs(a) + np.abs(e)
+    r = np.ones(mag.shape[:-1])
+    c = np.ones(mag.shape[:-2] + mag.shape[-1:])
     for _ in range(sweeps):
-        m = mag * r[:, None] * c[None, :]
-        rn = np.max(m, axis=1)
-        cn = np.max(m, axis=0)
+        m = mag * r[..., :, None] * c[..., None, :]
+        rn = np.max(m, axis=-1)
         r = r * np.where(rn > 0, 2.0 ** -np.round(np.log2(np.sqrt(np.where(rn > 0, rn, 1.0)))), 1.0)
-        m = mag * r[:, None] * c[None, :]
-        cn = np.max(m, axis=0)
+        m = mag * r[..., :, None] * c[..., None, :]
+        cn = np.max(m, axis=-2)
         c = c * np.where(cn > 0, 2.0 ** -np.round(np.log2(np.sqrt(np.where(cn > 0, cn, 1.0)))), 1.0)
-    return a * r[:, None] * c[None, :], e * r[:, None] * c[None, :]
+    scale = r[..., :, None] * c[..., None, :]
+    return a * scale, e * scale
 
 
 def finite_eigenvalues(a: np.ndarray, e: np.ndarray, *, tol: float = 1e-9) -> np.ndarray:
@@ -369,24 +374,42 @@ def finite_eigenvalues(a: np.ndarray, e: np.ndarray, *, tol: float = 1e-9) -> np
     A pair with both ``alpha`` and ``beta`` negligible is dropped, unless the pencil is singular
     (``det(s E - A)`` vanishes at random points), which raises :class:`NetworkError`.
     """
-    if a.shape[0] == 0 or not np.any(e):
-        return np.zeros(0, complex)
+    return finite_eigenvalues_batch(a[None], e[None], tol=tol)[0]
+
+
+def finite_eigenvalues_batch(a: np.ndarray, e: np.ndarray, *, tol: float = 1e-9) -> list[np.ndarray]:
+    """:func:`finite_eigenvalues` of a batch of pencils ``(N, m, m)`` (``e`` may be one ``(m, m)``).
+
+    The scaling is batched; the QZ step runs per pencil. Returns one array per pencil.
+    """
+    a = np.asarray(a, dtype=float)
+    e = np.broadcast_to(np.asarray(e, dtype=float), a.shape)
+    if a.shape[-1] == 0:
+        return [np.zeros(0, complex) for _ in range(a.shape[0])]
+    empty = ~np.any(e, axis=(-1, -2))
     a, e = _equilibrate(a, e)
-    na = max(np.linalg.norm(a, 1), 1e-300)
-    ne = max(np.linalg.norm(e, 1), 1e-300)
-    w = sla.eig(a / na, e / ne, right=False, homogeneous_eigvals=True)
-    alpha, beta = w[0], w[1]
-    vague = (np.abs(alpha) < 1e-12) & (np.abs(beta) < 1e-12)
-    if vague.any():
-        rng = np.random.default_rng(0)
-        for z in rng.normal(size=2) + 1j * rng.normal(size=2):
-            sv = np.linalg.svd(z * e / ne - a / na, compute_uv=False)
-            if sv[-1] > 1e-13 * sv[0]:
-                break
-        else:
-            raise NetworkError("the closed loop is singular (det(sE - A) vanishes identically)")
-    fin = (np.abs(beta) > tol * np.abs(alpha)) & ~vague
-    return (alpha[fin] / beta[fin]) * (na / ne)
+    na = np.maximum(np.max(np.sum(np.abs(a), axis=-2), axis=-1), 1e-300)  # 1-norms
+    ne = np.maximum(np.max(np.sum(np.abs(e), axis=-2), axis=-1), 1e-300)
+    an, en = a / na[:, None, None], e / ne[:, None, None]
+    out = []
+    for i in range(a.shape[0]):
+        if empty[i]:
+            out.append(np.zeros(0, complex))
+            continue
+        w = sla.eig(an[i], en[i], right=False, homogeneous_eigvals=True)
+        alpha, beta = w[0], w[1]
+        vague = (np.abs(alpha) < 1e-12) & (np.abs(beta) < 1e-12)
+        if vague.any():
+            rng = np.random.default_rng(0)
+            for z in rng.normal(size=2) + 1j * rng.normal(size=2):
+                sv = np.linalg.svd(z * en[i] - an[i], compute_uv=False)
+                if sv[-1] > 1e-13 * sv[0]:
+                    break
+            else:
+                raise NetworkError("the closed loop is singular (det(sE - A) vanishes identically)")
+        fin = (np.abs(beta) > tol * np.abs(alpha)) & ~vague
+        out.append((alpha[fin] / beta[fin]) * (na[i] / ne[i]))
+    return out
 
 
 def _terms_of(net: NPort, terminations: Sequence[TerminationSpec]) -> list[tuple[Descriptor, bool]]:

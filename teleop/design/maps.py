@@ -75,6 +75,14 @@ class CellStack:
         ``(N, G)`` seconds.
     force
         Whether any cell has a force channel.
+    ports
+        Port sizes of every cell's law.
+    chars
+        Per cell the law's characteristic frequencies
+        (:meth:`~controllers.linear.LinearLaw.characteristic_frequencies`).
+    laws
+        The law of every cell where it was built (needed for cells with delays); ``None`` for a
+        stack assembled from probes (:func:`teleop.design.cells.sweep_stack`, delay-free only).
     """
 
     a: np.ndarray
@@ -83,6 +91,14 @@ class CellStack:
     d: np.ndarray
     delays: np.ndarray
     force: bool
+    ports: tuple[int, ...] = ()
+    chars: tuple[np.ndarray, ...] = ()
+    laws: tuple[LinearLaw, ...] | None = None
+
+    @property
+    def size(self) -> int:
+        """Number of cells."""
+        return self.a.shape[0]
 
     @classmethod
     def of(cls, laws: Sequence[LinearLaw]) -> CellStack:
@@ -103,7 +119,17 @@ class CellStack:
             ks, gs = r.n_states, r.delays.size
             a[i, :ks, :ks], b[i, :ks] = r.a, r.b
             c[i, :gs, :, :ks], d[i, :gs], t[i, :gs] = r.c, r.d, r.delays
-        return cls(a, b, c, d, t, any(law.has_force_channel for law in laws))
+        return cls(
+            a,
+            b,
+            c,
+            d,
+            t,
+            any(law.has_force_channel for law in laws),
+            tuple(int(m) for m in laws[0].ports),
+            tuple(law.characteristic_frequencies() for law in laws),
+            tuple(laws),
+        )
 
     def closed_loop(self, z_dev: np.ndarray, s: np.ndarray) -> np.ndarray:
         """``Z = (I + G)^-1 (Z_dev + C)`` at per-cell frequencies.
@@ -193,35 +219,43 @@ def union_grid(chars: np.ndarray, *, points: int = 240) -> np.ndarray:
     return g[(g >= lo) & (g <= hi)]
 
 
-def _pencils(dev: cl.Descriptor, stack: CellStack, i: int) -> tuple[np.ndarray, ...]:
-    """The delay-free pencils of cell ``i``: unit-damper loop ``(A, E)`` and ``Z``'s poles ``(A0, E0)``.
+def _pencils(dev: cl.Descriptor, stack: CellStack) -> tuple[np.ndarray, ...]:
+    """The delay-free pencils of every cell: unit-damper loop ``(A, E)`` and ``Z``'s poles ``(A0, E)``.
 
     Unknowns ``[x_dev, x, x_law, V]`` with the device ``E x_dev' = A x_dev + B V``,
     ``F_dev = C x_dev + D V``, position integrators ``x' = V``, the law
     ``x_law' = a x_law + b [x; V; F]``, ``U = c x_law + d [x; V; F]`` (all delay groups summed,
     since ``exp(-sT)`` moves no pole of ``Z``) and the port balance ``F_dev = F + U``. The unit
     damper sets ``F = -V``; for the poles of ``Z`` the last unknown is ``F`` with ``V = 0``.
+    Returns ``(damper, free, e)`` with shapes ``(N, M, M)``, ``(N, M, M)`` and ``(M, M)``.
     """
     n = dev.b.shape[1]
-    k = stack.a.shape[-1]
-    a, b = stack.a[i], stack.b[i]
-    c, d = stack.c[i].sum(axis=0), stack.d[i].sum(axis=0)
-    bx, bv, bf = b[:, :n], b[:, n : 2 * n], b[:, 2 * n :]
-    dx, dv, df = d[:, :n], d[:, n : 2 * n], d[:, 2 * n :]
+    N, k = stack.size, stack.a.shape[-1]
+    c, d = stack.c.sum(axis=1), stack.d.sum(axis=1)
+    b = stack.b
     nd = dev.nx
     eye = np.eye(n)
-    z_nn, z_dn = np.zeros((n, n)), np.zeros((nd, n))
-    e = sla.block_diag(dev.e, eye, np.eye(k), z_nn)
-    top = [
-        np.hstack([dev.a, z_dn, np.zeros((nd, k))]),
-        np.hstack([np.zeros((n, nd)), z_nn, np.zeros((n, k))]),
-        np.hstack([np.zeros((k, nd)), bx, a]),
-        np.hstack([dev.c, -dx, -c]),
-    ]
-    damper = np.vstack(
-        [np.hstack([t, c2]) for t, c2 in zip(top, [dev.b, eye, bv - bf, dev.d - dv + df + eye], strict=True)]
-    )
-    free = np.vstack([np.hstack([t, col]) for t, col in zip(top, [z_dn, z_nn, bf, -(eye + df)], strict=True)])
+    e = sla.block_diag(dev.e, eye, np.eye(k), np.zeros((n, n)))
+    m = nd + 2 * n + k
+    rows = np.cumsum([0, nd, n, k, n])
+    cols = rows  # blocks [x_dev, x, x_law, last]
+    top = np.zeros((N, m, m))
+    top[:, rows[0] : rows[1], cols[0] : cols[1]] = dev.a
+    top[:, rows[2] : rows[3], cols[1] : cols[2]] = b[:, :, :n]
+    top[:, rows[2] : rows[3], cols[2] : cols[3]] = stack.a
+    top[:, rows[3] : rows[4], cols[0] : cols[1]] = dev.c
+    top[:, rows[3] : rows[4], cols[1] : cols[2]] = -d[:, :, :n]
+    top[:, rows[3] : rows[4], cols[2] : cols[3]] = -c
+    bv, bf = b[:, :, n : 2 * n], b[:, :, 2 * n :]
+    dv, df = d[:, :, n : 2 * n], d[:, :, 2 * n :]
+    damper, free = top, top.copy()
+    last = slice(cols[3], cols[4])
+    damper[:, rows[0] : rows[1], last] = dev.b
+    damper[:, rows[1] : rows[2], last] = eye
+    damper[:, rows[2] : rows[3], last] = bv - bf
+    damper[:, rows[3] : rows[4], last] = dev.d - dv + df + eye
+    free[:, rows[2] : rows[3], last] = bf
+    free[:, rows[3] : rows[4], last] = -(eye + df)
     return damper, free, e
 
 
@@ -231,7 +265,7 @@ def _rhp(poles: np.ndarray) -> bool:
 
 def stability_map(
     z_dev: NPort,
-    laws: Sequence[LinearLaw],
+    laws: Sequence[LinearLaw] | CellStack,
     shape: tuple[int, ...] | None = None,
     *,
     tol: float = 1e-9,
@@ -245,7 +279,7 @@ def stability_map(
     z_dev
         Device impedance at the port DOFs (single parameter set).
     laws
-        One law per cell (same port layout), in C order of ``shape``.
+        One law per cell (same port layout), in C order of ``shape``, or their :class:`CellStack`.
     shape
         The sweep's shape (default ``(len(laws),)``).
     tol
@@ -259,14 +293,16 @@ def stability_map(
     -------
     MapResult
     """
-    shape = (len(laws),) if shape is None else tuple(shape)
-    if int(np.prod(shape)) != len(laws) or not laws:
-        raise NetworkError(f"{len(laws)} laws do not fill a sweep of shape {shape}")
+    if not isinstance(laws, CellStack) and not laws:
+        raise NetworkError("a sweep needs at least one cell")
+    stack = laws if isinstance(laws, CellStack) else CellStack.of(laws)
+    N = stack.size
+    shape = (N,) if shape is None else tuple(shape)
+    if int(np.prod(shape)) != N:
+        raise NetworkError(f"{N} laws do not fill a sweep of shape {shape}")
     if z_dev.batch_shape:
         raise NetworkError("the device network must be a single parameter set")
-    ports = tuple(int(m) for m in laws[0].ports)
-    N = len(laws)
-    stack = CellStack.of(laws)
+    ports = stack.ports
     dev = cl.descriptor_of(z_dev)
     dev_chars = z_dev.characteristic_frequencies()
     term = np.ones(N, dtype=bool)
@@ -274,15 +310,16 @@ def stability_map(
     band = np.zeros((N, 2))
     chars = []
     delayed = []
+    damper, free, e = _pencils(dev, stack)
+    loops = cl.finite_eigenvalues_batch(damper, e)
+    nets = cl.finite_eigenvalues_batch(free, e)
     for i in range(N):
-        damper, free, e = _pencils(dev, stack, i)
-        p_loop = cl.finite_eigenvalues(damper, e)
-        p_net = cl.finite_eigenvalues(free, e)
+        p_loop, p_net = loops[i], nets[i]
         mags = np.concatenate([np.abs(p_loop), np.abs(p_loop.imag)])
         own = np.concatenate(
             [
                 dev_chars,
-                laws[i].characteristic_frequencies(),
+                stack.chars[i],
                 mags[mags > 1e-9 * max(1.0, float(np.max(mags, initial=0.0)))],
             ]
         )
@@ -290,6 +327,8 @@ def stability_map(
         band[i] = base_range(own)
         rhp[i] = _rhp(p_net)
         if np.any(stack.delays[i] > 0):
+            if stack.laws is None:
+                raise NetworkError("cells with delays need their laws (CellStack.of)")
             delayed.append(i)
         else:
             term[i] = not _rhp(p_loop)
@@ -297,7 +336,7 @@ def stability_map(
             progress(i, N + len(delayed))
     grid = union_grid(np.concatenate(chars), points=points)
     for j, i in enumerate(delayed):  # the argument principle on det(Z + I), as the exact test
-        term[i] = unit_damper_loop(close_loop(z_dev, laws[i]), grid, None).stable
+        term[i] = unit_damper_loop(close_loop(z_dev, stack.laws[i]), grid, None).stable
         if progress is not None:
             progress(N + j, N + len(delayed))
     F = grid.size

@@ -23,13 +23,25 @@ from analysis.results import jsonable
 from controllers.errors import GainError
 from controllers.linear import LinearLaw
 from controllers.registry import build_law
-from teleop.design.maps import VERDICTS, MapResult, stability_map
+from teleop.design.maps import VERDICTS, CellStack, MapResult, stability_map
 from teleop.errors import UserError
 from teleop.pipeline import build, load
 from teleop.scenario import Scenario, apply_overrides, validate
 
-__all__ = ["Axis", "SweepResult", "parse_grid", "key_value", "unit_of", "setting", "sweep_laws", "sweep"]
+__all__ = [
+    "Axis",
+    "SweepResult",
+    "parse_grid",
+    "key_value",
+    "unit_of",
+    "setting",
+    "cell_law",
+    "sweep_laws",
+    "sweep_stack",
+    "sweep",
+]
 
+_CONFIRM = 4  # random cells built directly to confirm an assembled stack (besides the far corner)
 _UNITS = {"Kp": "N/m", "Kv": "N s/m", "Bd": "N s/m", "alpha": "-", "delay": "s", "velocity_cutoff": "rad/s"}
 
 
@@ -90,24 +102,105 @@ def setting(key: str, value: float) -> str:
     return f"{key}={value!r}"
 
 
+def cell_law(scn: Scenario, axes: Sequence[Axis], values: Sequence[float], sizes: Sequence[int]) -> LinearLaw:
+    """The law of one cell: the scenario tree with each axis' key set to its value (bad values: UserError)."""
+    sets = [setting(a.key, float(v)) for a, v in zip(axes, values, strict=True)]
+    raw, _ = apply_overrides(scn.raw, sets)
+    if not all(a.key.startswith("controller.") for a in axes):
+        cell = validate(raw, path=scn.path)
+        if cell.devices != scn.devices:
+            raise UserError(f"--grid {axes[0].key}: sweeping device keys is not supported")
+    try:
+        return build_law(raw["controller"], sizes)
+    except GainError as exc:
+        raise UserError(f"{exc} (at {', '.join(sets)})") from None
+
+
 def sweep_laws(scn: Scenario, axes: Sequence[Axis], sizes: Sequence[int]) -> list[LinearLaw]:
     """One law per cell (C order over ``axes``), each from the scenario tree with the cell's values set."""
     mesh = np.meshgrid(*[a.values for a in axes], indexing="ij")
     cells = np.stack([m.ravel() for m in mesh], axis=1)
-    only_controller = all(a.key.startswith("controller.") for a in axes)
-    laws = []
-    for vals in cells:
-        sets = [setting(a.key, float(v)) for a, v in zip(axes, vals, strict=True)]
-        raw, _ = apply_overrides(scn.raw, sets)
-        if not only_controller:
-            cell = validate(raw, path=scn.path)
-            if cell.devices != scn.devices:
-                raise UserError(f"--grid {axes[0].key}: sweeping device keys is not supported")
-        try:
-            laws.append(build_law(raw["controller"], sizes))
-        except GainError as exc:
-            raise UserError(f"{exc} (at {', '.join(sets)})") from None
-    return laws
+    return [cell_law(scn, axes, vals, sizes) for vals in cells]
+
+
+def _arrays(law: LinearLaw) -> tuple[np.ndarray, ...]:
+    r = law.realization()
+    return r.a, r.b, r.c, r.d
+
+
+def _assembled(scn: Scenario, axes: Sequence[Axis], sizes: Sequence[int]) -> CellStack | None:
+    """The stack of a two-key sweep from the laws along each axis, or ``None`` where that does not apply.
+
+    Each realization entry either stays at its value in the first cell, or varies along one axis
+    only (then every cell takes it from the probe law of its row or column): bitwise the entry the
+    cell's own law has. Checked on the probes, confirmed on cells built directly.
+    """
+    v, w = axes[0].values, axes[1].values
+    rows = [cell_law(scn, axes, (x, w[0]), sizes) for x in v]  # (v_i, w_0)
+    cols = [cell_law(scn, axes, (v[0], y), sizes) for y in w]  # (v_0, w_j)
+    probes = rows + cols
+    if any(np.any(law.realization().delays != 0) for law in probes):
+        return None  # cells with delays need their laws (the argument principle per cell)
+    if len({law.has_force_channel for law in probes}) != 1:
+        return None
+    per_row = [_arrays(law) for law in rows]
+    per_col = [_arrays(law) for law in cols]
+    ref = per_row[0]
+    if any(x.shape != y.shape for p in per_row + per_col for x, y in zip(p, ref, strict=True)):
+        return None
+    n1, n2 = v.size, w.size
+    full: list[np.ndarray] = []
+    along: list[tuple[bool, bool]] = []
+    for k in range(4):
+        xr = np.stack([p[k] for p in per_row])  # (n1, ...)
+        xc = np.stack([p[k] for p in per_col])  # (n2, ...)
+        dr, dc = np.any(xr != xr[0], axis=0), np.any(xc != xr[0], axis=0)
+        if np.any(dr & dc):
+            return None  # an entry depends on both keys
+        cell = np.where(dr, xr[:, None], np.where(dc, xc[None, :], xr[0]))  # (n1, n2, ...)
+        full.append(cell.reshape((n1 * n2,) + xr.shape[1:]))
+        along.append((bool(dr.any()), bool(dc.any())))
+    a_row, a_col = along[0]  # the law's poles (its characteristic frequencies) follow its state matrix
+    if a_row and a_col:
+        return None
+    chars_row = [law.characteristic_frequencies() for law in rows]
+    chars_col = [law.characteristic_frequencies() for law in cols]
+    chars = tuple(
+        chars_row[i] if a_row else chars_col[j] if a_col else chars_row[0]
+        for i in range(n1)
+        for j in range(n2)
+    )
+    a, b, c, d = full
+    ports = tuple(int(m) for m in probes[0].ports)
+    stack = CellStack(a, b, c, d, np.zeros((n1 * n2, c.shape[1])), probes[0].has_force_channel, ports, chars)
+    rng = np.random.default_rng(0)
+    picks = {(n1 - 1, n2 - 1)} | set(
+        zip(rng.integers(0, n1, _CONFIRM).tolist(), rng.integers(0, n2, _CONFIRM).tolist(), strict=True)
+    )
+    for i, j in sorted(picks):  # the far corner and a few cells at random, built directly
+        law, cell = cell_law(scn, axes, (v[i], w[j]), sizes), i * n2 + j
+        if not all(np.array_equal(x, y[cell]) for x, y in zip(_arrays(law), full, strict=True)):
+            return None
+        if not np.array_equal(law.characteristic_frequencies(), chars[cell]):
+            return None
+    return stack
+
+
+def sweep_stack(scn: Scenario, axes: Sequence[Axis], sizes: Sequence[int]) -> CellStack:
+    """Every cell of the sweep as one :class:`~teleop.design.maps.CellStack`.
+
+    Two controller keys that enter the law's realization in separate entries (one robot's ``Kp``
+    and ``Kv``, say) are substituted into it: only the ``n1 + n2`` laws along the axes are built
+    (:func:`_assembled`). Otherwise (one axis, other keys, delays, an entry depending on both)
+    every cell's law is built (:func:`sweep_laws`). A cell's gains are validated by the law when
+    it is built, so an assembled stack validates each axis value (with the other axis at its first
+    value) rather than every combination.
+    """
+    if len(axes) == 2 and all(a.key.startswith("controller.") for a in axes):
+        stack = _assembled(scn, axes, sizes)
+        if stack is not None:
+            return stack
+    return CellStack.of(sweep_laws(scn, axes, sizes))
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,14 +263,14 @@ def sweep(
     """The exact verdict and damping margin of ``scenario`` on every cell of the grid ``axes``.
 
     The devices are built once (:func:`teleop.pipeline.build`); every cell is one law
-    (:func:`sweep_laws`) closed around them, all analysed in one batch
+    (:func:`sweep_stack`) closed around them, all analysed in one batch
     (:func:`teleop.design.maps.stability_map`). ``progress(done, total)`` is called as cells finish.
     """
     t0 = time.perf_counter()
     scn = load(scenario, overrides)
     system = build(scn)
-    laws = sweep_laws(scn, axes, system.port_sizes)
+    stack = sweep_stack(scn, axes, system.port_sizes)
     shape = tuple(a.values.size for a in axes)
-    res = stability_map(system.device_impedance, laws, shape, progress=progress)
+    res = stability_map(system.device_impedance, stack, shape, progress=progress)
     nominal = tuple(key_value(scn.raw, a.key) for a in axes)
     return SweepResult(scn.name, tuple(axes), res, nominal, time.perf_counter() - t0)
