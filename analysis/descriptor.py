@@ -391,13 +391,20 @@ def finite_eigenvalues_batch(a: np.ndarray, e: np.ndarray, *, tol: float = 1e-9)
     na = np.maximum(np.max(np.sum(np.abs(a), axis=-2), axis=-1), 1e-300)  # 1-norms
     ne = np.maximum(np.max(np.sum(np.abs(e), axis=-2), axis=-1), 1e-300)
     an, en = a / na[:, None, None], e / ne[:, None, None]
+    if not (np.all(np.isfinite(an)) and np.all(np.isfinite(en))):
+        raise ValueError("array must not contain infs or NaNs")
+    # LAPACK's QZ (what scipy.linalg.eig calls, with the workspace it queries), one call per pencil
+    ggev = sla.get_lapack_funcs("ggev", (an[0], en[0]))
+    lwork = int(ggev(an[0], en[0], lwork=-1)[-2][0].real)
     out = []
     for i in range(a.shape[0]):
         if empty[i]:
             out.append(np.zeros(0, complex))
             continue
-        w = sla.eig(an[i], en[i], right=False, homogeneous_eigvals=True)
-        alpha, beta = w[0], w[1]
+        alphar, alphai, beta, _, _, _, info = ggev(an[i], en[i], 0, 0, lwork)
+        if info != 0:
+            raise NetworkError(f"the QZ algorithm did not converge (ggev info {info})")
+        alpha = alphar + 1j * alphai
         vague = (np.abs(alpha) < 1e-12) & (np.abs(beta) < 1e-12)
         if vague.any():
             rng = np.random.default_rng(0)

@@ -80,10 +80,6 @@ def _herm(m: np.ndarray) -> np.ndarray:
     return 0.5 * (m + np.conj(np.swapaxes(m, -1, -2)))
 
 
-def _skew(m: np.ndarray) -> np.ndarray:
-    return 0.5 * (m - np.conj(np.swapaxes(m, -1, -2)))
-
-
 def lambda_min_herm3(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Smallest eigenvalue of Hermitian ``3 x 3`` matrices in closed form (batched, ``(N, 3, 3)``).
 
@@ -171,6 +167,8 @@ def _lambda_min(h: np.ndarray) -> np.ndarray:
 
 def _block_norms(m: np.ndarray, ports: Sequence[int]) -> np.ndarray:
     """Frobenius norms of the ``p x p`` blocks, shape ``(N, p, p)``."""
+    if all(int(k) == 1 for k in ports):  # scalar blocks: the entries' moduli
+        return np.abs(m)
     b = block_index(ports)
     p = len(ports)
     a2 = np.abs(m) ** 2
@@ -255,7 +253,7 @@ class _Model:
         h = _herm(ms) if self.kind == "eps" else -np.conj(np.swapaxes(ms, -1, -2)) @ ms
         lam, v0 = _min_eigenpair(h)
         if self.kind == "eps":
-            kv0 = _skew(ms) @ v0[..., None]
+            kv0 = (ms - h) @ v0[..., None]  # the skew-Hermitian part
             p0 = 2.0 * (np.conj(v0) * kv0[..., 0]).real
         else:
             t0 = (ms @ v0[..., None])[..., 0]
@@ -282,8 +280,7 @@ class _Model:
         lam, vec = np.linalg.eigh(h)
         v0 = vec[..., 0]
         if self.kind == "eps":
-            k = _skew(ms)
-            kv = k @ vec  # K V, its first column K v0
+            kv = (ms - h) @ vec  # the skew-Hermitian part  # K V, its first column K v0
             p = np.conj(v0)[:, :, None] * kv + np.conj(kv[:, :, :1]) * vec
             gmat = np.conj(v0)[:, :, None] * h * v0[:, None, :]
             sign = 1.0

@@ -25,6 +25,7 @@ from controllers.four_channel import four_channel
 from controllers.port_impedance import close_loop
 from controllers.registry import build_law
 from teleop.design.maps import CellStack, stability_map
+from teleop.design.sweep import Axis, setting, sweep, sweep_laws, sweep_stack
 from teleop.scenario import load_scenario
 from teleop.sim import simulate
 from teleop.system import build_system
@@ -150,3 +151,48 @@ def test_unit_damper_check_matches_the_pencil_of_the_closed_loop(peb_system) -> 
     np.testing.assert_array_equal(res.terminated_stable, ref)
     assert not all(ref) and any(ref)
     assert all(v == "unstable" for v, ok in zip(res.verdict, ref, strict=True) if not ok)
+
+
+def test_command_map_matches_check_on_random_cells() -> None:
+    """The README's gain map (master 2's Kp and Kv, coarser grid), as ``teleop sweep`` computes it
+    (the swept gains substituted into one realization), against the exact verdict ``teleop check``
+    reports for 50 random cells, each scenario built and analysed on its own."""
+    axes = (
+        Axis("controller.Kp.1", np.linspace(0.5, 100.0, 10)),
+        Axis("controller.Kv.1", np.linspace(0.5, 40.0, 8)),
+    )
+    scn = load_scenario("dual-user-peb")
+    stack = sweep_stack(scn, axes, build_system(scn).port_sizes)
+    assert stack.laws is None  # assembled from the probes along the axes, not built per cell
+    res = sweep("dual-user-peb", [], axes).map
+    rng = np.random.default_rng(17)
+    cells = rng.choice(res.verdict.size, size=50, replace=False)
+    for cell in cells:
+        i, j = np.unravel_index(cell, res.verdict.shape)
+        sets = [setting(a.key, float(a.values[k])) for a, k in zip(axes, (i, j), strict=True)]
+        ref = absolute_stability(build_system(load_scenario("dual-user-peb", sets)).teleoperator)
+        assert res.verdict[i, j] == ref.verdict, sets
+        if ref.verdict != "marginal":
+            assert res.margin[i, j] == pytest.approx(ref.damping_margin, rel=1e-6, abs=1e-8), sets
+
+
+def test_assembled_stack_is_the_stack_of_the_cells_laws() -> None:
+    """Substituting the swept gains gives bitwise the realization of every cell's own law; a swept
+    delay falls back to building each cell's law."""
+    scn = load_scenario("dual-user-peb")
+    sizes = build_system(scn).port_sizes
+    axes = (
+        Axis("controller.Kp.1", np.array([0.5, 7.0, 30.0])),
+        Axis("controller.Kv.0", np.array([3.0, 12.5])),
+    )
+    fast, slow = sweep_stack(scn, axes, sizes), CellStack.of(sweep_laws(scn, axes, sizes))
+    assert fast.laws is None and slow.laws is not None
+    for x, y in zip(
+        (fast.a, fast.b, fast.c, fast.d, fast.delays),
+        (slow.a, slow.b, slow.c, slow.d, slow.delays),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(x, y)
+    assert all(np.array_equal(x, y) for x, y in zip(fast.chars, slow.chars, strict=True))
+    delayed = (Axis("controller.delay", np.array([0.0, 0.01])), Axis("controller.Kv.1", np.array([1.0, 2.0])))
+    assert sweep_stack(scn, delayed, sizes).laws is not None
