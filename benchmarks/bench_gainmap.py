@@ -1,47 +1,98 @@
-"""Benchmark: a 50 x 50 gain map of paper 001's dual-user PEB system (eq. (50)).
+"""Benchmark: the README's gain map as ``teleop sweep`` computes it, against ``control.ispassive``.
 
-Master 2's position and velocity gains vary over the grid; every cell gets the passivity margin
-(min over frequency of lambda_min He Z) and the structured damping margin (exact for three scalar
-ports), all cells and frequencies in one batched pass. The passivity part is compared with a loop
-over ``control.ispassive`` (an LMI per cell, cvxopt) on a subset of cells, extrapolated.
+``teleop sweep dual-user-peb --grid controller.Kp.1=0.5:100:N --grid controller.Kv.1=0.5:40:N``
+varies master 2's position and velocity gains of paper 001's dual-user PEB system; every cell gets
+the exact absolute-stability verdict and damping margin. Timed, interleaved, ``--rounds`` times:
 
-Run by hand: ``python benchmarks/bench_gainmap.py``.
+1. **command**: the whole process (interpreter start, imports, scenario, linearization, map),
+   run as a subprocess exactly as a user types it; wall time and CPU time (user + sys of the child);
+2. **passivity**: the frequency-sampled passivity margin ``min_w lambda_min He Z(jw)`` of every cell
+   in process, on the command's own cells (:func:`teleop.design.sweep.sweep_stack`, the swept gains
+   substituted into one realization) and the union grid of their characteristic frequencies;
+3. **ispassive**: the peer, a plain loop of ``control.ispassive`` (an LMI per cell, cvxopt) over
+   *every* cell of the same grid, on the admittance ``V = Y F`` of the same system (paper 001
+   eq. (50) with the model's masses 0.7, 0.9, 0.5 kg).
+
+Printed: medians of each, and the ratios ``ispassive / command`` and ``ispassive / passivity``
+(both with wall and CPU time), and the agreement of the passivity verdicts cell by cell.
+
+Run by hand: ``python benchmarks/bench_gainmap.py [--size 50] [--rounds 3] [--no-peer]``.
 """
 
 from __future__ import annotations
 
+import argparse
+import resource
+import statistics
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import control
 import numpy as np
 
 from analysis.criteria.passivity import hermitian_min_eig
-from analysis.frequency import frequency_grid
-from analysis.mu import damping_margin_batch
-from analysis.network import RationalMatrix
+from teleop.design.maps import union_grid
+from teleop.design.sweep import Axis, sweep_stack
+from teleop.scenario import load_scenario
+from teleop.system import build_system
 
+ROOT = Path(__file__).resolve().parents[1]
 MASSES = np.array([0.7, 0.9, 0.5])
 ALPHA = 0.5
 
 
+def command(size: int) -> list[str]:
+    """The README's command line (argv after ``teleop``)."""
+    return [
+        "sweep",
+        "dual-user-peb",
+        "--grid",
+        f"controller.Kp.1=0.5:100:{size}",
+        "--grid",
+        f"controller.Kv.1=0.5:40:{size}",
+    ]
+
+
+def axes(size: int) -> tuple[Axis, Axis]:
+    return Axis("controller.Kp.1", np.linspace(0.5, 100.0, size)), Axis(
+        "controller.Kv.1", np.linspace(0.5, 40.0, size)
+    )
+
+
+def _children_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def run_command(size: int) -> tuple[float, float, str]:
+    """Wall and CPU seconds of the whole ``teleop sweep`` process, and its first output line."""
+    code = "import sys; from teleop.cli import main; sys.exit(main(sys.argv[1:]))"
+    c0, t0 = _children_cpu(), time.perf_counter()
+    out = subprocess.run(
+        [sys.executable, "-c", code, *command(size)], cwd=ROOT, capture_output=True, text=True
+    )
+    wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
+    if out.returncode != 0:
+        raise SystemExit(f"teleop sweep failed: {out.stderr.strip()}")
+    return wall, cpu, out.stdout.splitlines()[0]
+
+
+def passivity_margins(size: int) -> np.ndarray:
+    """``min_w lambda_min He Z(jw)`` of every cell, from the command's own cells and grid."""
+    scn = load_scenario("dual-user-peb")
+    system = build_system(scn)
+    stack = sweep_stack(scn, axes(size), system.port_sizes)
+    z_dev = system.device_impedance
+    grid = union_grid(np.concatenate([z_dev.characteristic_frequencies(), *stack.chars]))
+    s = np.broadcast_to(1j * grid, (stack.size, grid.size))
+    z = stack.closed_loop(z_dev(1j * grid)[None], s)
+    return hermitian_min_eig(z).min(axis=-1)
+
+
 def _weights(a: float) -> np.ndarray:
     return np.array([[1.0, -(1 - a), -a], [-a, 1.0, -(1 - a)], [-a, -(1 - a), 1.0]])
-
-
-def gain_map_network(kp2: np.ndarray, kv2: np.ndarray) -> RationalMatrix:
-    """Eq. (50) for every (Kpm2, Kvm2) pair: coefficients with batch axes ``kp2.shape``."""
-    shape = kp2.shape
-    kp = np.broadcast_to(np.array([5.0, 0.0, 5.0]), shape + (3,)).copy()
-    kv = np.broadcast_to(np.array([10.0, 0.0, 10.0]), shape + (3,)).copy()
-    kp[..., 1], kv[..., 1] = kp2, kv2
-    w = _weights(ALPHA)
-    num = np.zeros(shape + (3, 3, 3))
-    num[..., 0] = np.diag(MASSES)
-    num[..., 1] = kv[..., :, None] * w
-    num[..., 2] = kp[..., :, None] * w
-    den = np.zeros_like(num)
-    den[..., 1] = 1.0
-    return RationalMatrix(num, den, np.zeros(shape + (3, 3)))
 
 
 def ispassive_cell(kp2: float, kv2: float) -> bool:
@@ -56,36 +107,54 @@ def ispassive_cell(kp2: float, kv2: float) -> bool:
     return bool(control.ispassive(control.ss(a, b, c, np.zeros((3, 3)))))
 
 
+def ispassive_loop(size: int) -> list[bool]:
+    kp, kv = (a.values for a in axes(size))
+    return [ispassive_cell(x, y) for x in kp for y in kv]
+
+
+def _timed(fn, *args):  # noqa: ANN001, ANN202
+    c0, t0 = time.process_time(), time.perf_counter()
+    out = fn(*args)
+    return time.perf_counter() - t0, time.process_time() - c0, out
+
+
 def main() -> None:
-    kp2, kv2 = np.meshgrid(np.linspace(0.5, 100.0, 50), np.linspace(0.5, 40.0, 50), indexing="ij")
-    rm = gain_map_network(kp2, kv2)
-    grid = frequency_grid(np.array([0.1, 1.0, 10.0]), points=120)
-    t0 = time.perf_counter()
-    z = rm(1j * grid)  # (50, 50, F, 3, 3)
-    t1 = time.perf_counter()
-    pas = hermitian_min_eig(z).min(axis=-1)
-    t2 = time.perf_counter()
-    eps, _ = damping_margin_batch(z, [1, 1, 1])
-    margin = eps.min(axis=-1)
-    t3 = time.perf_counter()
-    print(f"grid 50 x 50 cells x {grid.size} frequencies = {z.shape[0] * z.shape[1] * grid.size} matrices")
-    print(f"  evaluate Z(jw)          {1e3 * (t1 - t0):8.1f} ms")
-    print(f"  passivity (min eig He)  {1e3 * (t2 - t1):8.1f} ms")
-    print(f"  exact damping margin    {1e3 * (t3 - t2):8.1f} ms")
-    print(f"  total                   {t3 - t0:8.2f} s")
-    tol = 1e-9 * 100.0  # N s/m: the gains are O(1..100)
-    n_pas, n_abs = int((pas >= -tol).sum()), int((margin >= -tol).sum())
-    print(f"  passive cells: {n_pas} / {pas.size}; cells with margin >= 0: {n_abs}")
-    sub = [(kp2.flat[i], kv2.flat[i]) for i in range(0, kp2.size, 250)]
-    t4 = time.perf_counter()
-    lmi = [ispassive_cell(a, b) for a, b in sub]
-    t5 = time.perf_counter()
-    per = (t5 - t4) / len(sub)
-    print(f"control.ispassive: {1e3 * per:.1f} ms per cell -> {per * kp2.size:.1f} s for the 2500 cells")
-    ours = [bool(pas.flat[i] >= -tol) for i in range(0, kp2.size, 250)]
-    print(
-        f"  agreement on the {len(sub)} sampled cells: {sum(a == b for a, b in zip(lmi, ours, strict=True))}"
-    )
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", type=int, default=50, help="cells per axis (default 50)")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved repetitions (default 3)")
+    ap.add_argument("--no-peer", action="store_true", help="skip the control.ispassive loop")
+    args = ap.parse_args()
+    rows: dict[str, list[tuple[float, float]]] = {"command": [], "passivity": [], "ispassive": []}
+    passive = verdicts = None
+    for r in range(args.rounds):
+        wall, cpu, line = run_command(args.size)
+        rows["command"].append((wall, cpu))
+        wall, cpu, pas = _timed(passivity_margins, args.size)
+        rows["passivity"].append((wall, cpu))
+        passive = pas >= -1e-9 * 100.0  # N s/m: the gains are O(1..100)
+        if not args.no_peer:
+            wall, cpu, verdicts = _timed(ispassive_loop, args.size)
+            rows["ispassive"].append((wall, cpu))
+        print(
+            f"round {r + 1}: "
+            + ", ".join(f"{k} {v[-1][0]:.2f} s ({v[-1][1]:.2f} s CPU)" for k, v in rows.items() if v)
+        )
+    print(f"{line}")
+    med = {
+        k: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v))
+        for k, v in rows.items()
+        if v
+    }
+    for k, (w, c) in med.items():
+        print(f"  {k:<10} median {w:7.2f} s wall, {c:7.2f} s CPU over {len(rows[k])} rounds")
+    if "ispassive" in med:
+        for k in ("command", "passivity"):
+            print(
+                f"  ispassive / {k}: {med['ispassive'][0] / med[k][0]:7.1f}x wall, "
+                f"{med['ispassive'][1] / med[k][1]:7.1f}x CPU"
+            )
+        agree = int(np.sum(np.asarray(verdicts) == passive))
+        print(f"  passivity verdicts agree on {agree} / {passive.size} cells ({int(passive.sum())} passive)")
 
 
 if __name__ == "__main__":
