@@ -7,18 +7,18 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from teleop.design.maps import VERDICTS
 from teleop.design.sweep import SweepResult, unit_of
 
-__all__ = ["sweep_plot"]
+__all__ = ["sweep_figure", "sweep_plot"]
 
 
 def sweep_plot(result: SweepResult, path: str | Path) -> None:
-    """Draw a stability map into a PNG file: the damping margin over one or two keys, the verdicts'
-    regions and their boundaries, and the scenario's nominal point.
+    """Draw a stability map (:func:`sweep_figure`) into a PNG file, off screen.
 
     Parameters
     ----------
@@ -27,12 +27,32 @@ def sweep_plot(result: SweepResult, path: str | Path) -> None:
     path
         The PNG file to write.
     """
-    name, axes, res, nominal = result.scenario, result.axes, result.map, result.nominal
-    if not 1 <= len(axes) <= 2:
-        raise ValueError("a map of one or two axes can be drawn")
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = sweep_figure(result)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def sweep_figure(result: SweepResult) -> Any:
+    """A stability map as a figure: the damping margin over one or two keys, the verdicts' regions and
+    their boundaries, and the scenario's nominal point.
+
+    Parameters
+    ----------
+    result
+        The map (:func:`teleop.design.sweep.sweep`), one or two axes.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    name, axes, res, nominal = result.scenario, result.axes, result.map, result.nominal
+    if not 1 <= len(axes) <= 2:
+        raise ValueError("a map of one or two axes can be drawn")
     import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
 
@@ -89,5 +109,4 @@ def sweep_plot(result: SweepResult, path: str | Path) -> None:
         ax.legend()
     ax.set_title(f"{name}: exact absolute stability ({res.grid_points} frequencies per cell)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
