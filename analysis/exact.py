@@ -11,7 +11,8 @@ stable for every passive termination (positive-real ``m_k x m_k`` blocks). The t
    impedance ``Z`` (:mod:`analysis.mu`); ``eps(w) >= 0`` exactly when ``mu(S(jw)) <= 1`` for up to
    three blocks. Evaluated on ``frequency_grid(net.characteristic_frequencies())`` (or a given
    grid); every genuine local minimum (a dip beyond rounding) is refined by golden section in
-   ``log w`` with warm-started scalings. The decision uses the grid's band (for the default
+   ``log w`` with warm-started scalings (the mu peaks by nested dense sampling, all peaks at once
+   per level: :func:`analysis.frequency.zoom_minima`). The decision uses the grid's band (for the default
    grid: up to 4 decades beyond the outermost pole or zero; its two far end points, 10 decades
    out, resolve no finite damping against ``|Z|`` and only stand in for the limits).
 3. **Limits** ``s -> 0`` and ``s -> infinity``: three samples a factor 10 apart outward from
@@ -47,7 +48,7 @@ from analysis import descriptor as cl
 from analysis import immittance as imm
 from analysis import mu as mumod
 from analysis import witness as wit
-from analysis.frequency import base_range, frequency_grid, refine_minima
+from analysis.frequency import base_range, frequency_grid, refine_minima, zoom_minima
 from analysis.network import NetworkError, NPort
 from analysis.results import jsonable
 from analysis.witness import Witness
@@ -69,7 +70,8 @@ damping_margin_batch = mumod.damping_margin_batch
 mu_upper_batch = mumod.mu_upper_batch
 closed_loop_poles = cl.closed_loop_poles
 
-_REFINE_ITERS = 14
+_REFINE_ITERS = 14  # golden-section steps per margin dip
+_REFINE_LEVELS = 5  # zoom levels of 15 samples per mu peak (final bracket 3e-5 of the first)
 _ROUNDING = 1e-13  # rounding allowance of eps(w), relative to ||Z(jw)||_F
 _EXTRAP = 10.0
 
@@ -234,10 +236,11 @@ class _Sweep:
         return f
 
     def _refine(self) -> np.ndarray:
-        """Golden-section refinement of every genuine local extremum (a dip beyond rounding).
+        """Refinement of every genuine local extremum (a dip beyond rounding), batched per level.
 
         Noise-level extrema (lossless networks: ``eps(w) ~ 1e-16 ||Z||`` everywhere) are left
-        out; each kept minimum is handed to :func:`refine_minima` as its own bracketing triple.
+        out; each kept extremum is handed to :func:`~analysis.frequency.refine_minima` (margin dips)
+        or :func:`~analysis.frequency.zoom_minima` (mu peaks) as its own bracketing triple.
         """
         sign = 1.0 if self.kind == "eps" else -1.0
         v = sign * self.values
@@ -249,7 +252,10 @@ class _Sweep:
         if keep.size == 0:
             return np.zeros(0)
         tri = (keep[:, None] + np.arange(-1, 2)[None, :]).ravel()
-        wr, _ = refine_minima(self.objective(), self.grid[tri], v[tri], iters=_REFINE_ITERS)
+        if self.kind == "mu":
+            wr, _ = zoom_minima(self.objective(), self.grid[tri], v[tri], levels=_REFINE_LEVELS)
+        else:
+            wr, _ = refine_minima(self.objective(), self.grid[tri], v[tri], iters=_REFINE_ITERS)
         return wr
 
     def candidates(

@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["base_range", "frequency_grid", "refine_minima", "minimize_over_frequency"]
+__all__ = ["base_range", "frequency_grid", "refine_minima", "zoom_minima", "minimize_over_frequency"]
 
 _CLUSTER = np.concatenate([-np.logspace(-6, -0.5, 12)[::-1], [0.0], np.logspace(-6, -0.5, 12)])
 
@@ -132,6 +132,63 @@ def refine_minima(
     # never report worse than the grid point we started from
     better = fs <= v[interior]
     return np.where(better, np.exp(xs), grid[interior]), np.where(better, fs, v[interior])
+
+
+def zoom_minima(
+    f: Callable[[np.ndarray], np.ndarray],
+    grid: np.ndarray,
+    values: np.ndarray,
+    *,
+    levels: int = 4,
+    points: int = 15,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Polish every local minimum of ``values`` over ``grid`` by nested dense sampling in ``log omega``.
+
+    The batched counterpart of :func:`refine_minima` for expensive, per-call-heavy ``f``: each
+    level evaluates ``points`` equally spaced interior points of every bracket in *one* call of
+    ``f`` and keeps the two neighbours of the best one as the next bracket (shrinking it by
+    ``(points + 1) / 2``), so ``levels`` calls replace the sequential golden-section steps. Same
+    assumption (``f`` unimodal on each bracket ``[grid[k - 1], grid[k + 1]]``), same contract.
+
+    Parameters
+    ----------
+    f
+        Vectorized function of frequency: ``f(omega (k,)) -> (k,)``.
+    grid, values
+        Sorted frequencies and the function values there.
+    levels, points
+        Zoom levels and samples per bracket and level; the final bracket is
+        ``(2 / (points + 1)) ** levels`` of the first (``4`` x ``15``: ``2.4e-4``, finer than 14
+        golden-section steps, ``1.2e-3``).
+
+    Returns
+    -------
+    (omega, value)
+        Refined minimizers and their values (one per interior local minimum), never worse than
+        the grid point each started from.
+    """
+    v = np.asarray(values, dtype=float)
+    if grid.size < 3:
+        return grid.copy(), v.copy()
+    interior = np.flatnonzero((v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:])) + 1
+    if interior.size == 0:
+        return np.zeros(0), np.zeros(0)
+    a = np.log(grid[interior - 1])
+    b = np.log(grid[interior + 1])
+    best_x, best_f = np.log(grid[interior]), v[interior].copy()
+    t = np.arange(1, points + 1) / (points + 1.0)
+    rows = np.arange(interior.size)
+    for _ in range(levels):
+        xs = a[:, None] + (b - a)[:, None] * t[None, :]  # (k, points)
+        fs = np.asarray(f(np.exp(xs.ravel())), dtype=float).reshape(xs.shape)
+        j = np.argmin(np.where(np.isnan(fs), np.inf, fs), axis=1)
+        fj = fs[rows, j]
+        better = fj < best_f
+        best_x, best_f = np.where(better, xs[rows, j], best_x), np.where(better, fj, best_f)
+        lo = np.where(j > 0, xs[rows, np.maximum(j - 1, 0)], a)
+        hi = np.where(j < points - 1, xs[rows, np.minimum(j + 1, points - 1)], b)
+        a, b = lo, hi
+    return np.exp(best_x), best_f
 
 
 def minimize_over_frequency(
