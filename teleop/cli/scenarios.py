@@ -5,11 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from analysis.results import jsonable
-from teleop.cli.analyze import format_report
-from teleop.confirm import describe
-from teleop.pipeline import check, load
-from teleop.scenario import list_scenarios
+from teleop.catalog import list_scenarios
 
 __all__ = ["register"]
 
@@ -46,6 +42,11 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from analysis.results import jsonable
+    from teleop.cli.analyze import format_report
+    from teleop.confirm import describe
+    from teleop.pipeline import check, load
+
     chk = check(load(args.scenario, args.overrides))
     scn, system, report = chk.scenario, chk.system, chk.gate
     rep = chk.to_json()
