@@ -433,7 +433,9 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
     band = _band(net, w) if model else (float(w[0]), float(w[-1]))
     ew, ev, es, ea, elim = eps_sw.candidates(model, band)
     # zero within max(tol * typical size, rounding allowance); the minimum chosen pessimistically
-    typical = np.median(eps_sw.scale[np.isfinite(eps_sw.scale)]) if np.any(np.isfinite(eps_sw.scale)) else 1.0
+    # (over the log grid only: the delay grid's many points high in the band would weigh |Z| there)
+    sized = np.isfinite(eps_sw.scale) & ~_delay_points(net, w, grid)
+    typical = np.median(eps_sw.scale[sized]) if np.any(sized) else 1.0
     thr = np.maximum(tol * typical, np.where(np.isfinite(ea), ea, 0.0))
     with np.errstate(invalid="ignore"):
         rel = np.where(np.isnan(ev), 0.0, ev / thr)  # < -1: negative, <= 1: zero
@@ -629,6 +631,15 @@ def _band(net: NPort, w: np.ndarray) -> tuple[float, float]:
 
 def _as_list(x: np.ndarray | None) -> list[complex]:
     return [] if x is None else [complex(v) for v in np.ravel(x)]
+
+
+def _delay_points(net: NPort, w: np.ndarray, grid: np.ndarray | None) -> np.ndarray:
+    """Which points of the default grid ``w`` the delay grid added (none for a given grid)."""
+    if grid is not None or net.is_sampled or not net.has_delay:
+        return np.zeros(w.shape, dtype=bool)
+    chars = net.characteristic_frequencies()
+    added = delay_grid(net.rational.delay, base_range(chars))  # type: ignore[union-attr]
+    return np.isin(w, added) & ~np.isin(w, frequency_grid(chars))
 
 
 def analysis_grid(net: NPort, grid: np.ndarray | None = None) -> np.ndarray:

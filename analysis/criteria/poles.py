@@ -205,7 +205,14 @@ def evaluator(net: NPort, exact: Exact | None) -> Callable[[np.ndarray], np.ndar
         w = np.asarray(w, dtype=float)
         if last and last[0][0].shape == w.shape and np.array_equal(last[0][0], w):
             return last[0][1]
-        m = net(1j * w) if exact is None or net.rational is not None else exact.reduced(1j * w)
+        if exact is None or net.rational is None:
+            m = net(1j * w) if exact is None else exact.reduced(1j * w)
+        else:
+            with np.errstate(all="ignore"):
+                m = net(1j * w)
+            bad = ~np.all(np.isfinite(m), axis=(-1, -2))
+            if bad.any():  # exactly on a pole: the reduced form, as before
+                m[bad] = exact.reduced(1j * np.atleast_1d(w)[bad])
         last[:] = [(w.copy(), m)]
         return m
 

@@ -353,7 +353,8 @@ def stability_map(
     e0, a0 = np.take_along_axis(eps, k, axis=1), np.take_along_axis(allow, k, axis=1)
     w_min, e_min, a_min = _refine(stack, z_dev, ports, grids, k, e0, a0)
     # the typical size of Z over each cell's own band (as the exact test's grid would see it)
-    inside = (grids >= band[:, :1]) & (grids <= band[:, 1:]) & ~pad
+    # (over the shared log grid only, as the exact test: not weighted by the delay points)
+    inside = (grids >= band[:, :1]) & (grids <= band[:, 1:]) & ~pad & np.isin(grids, grid)
     typical = np.nanmedian(np.where(inside, scale, np.nan), axis=1)
     thr = np.maximum(tol * typical, a_min)
     verdict = np.where(e_min > thr, "stable", "marginal").astype(object)
