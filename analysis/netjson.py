@@ -105,10 +105,14 @@ def load_network(path: str | Path) -> NPort:
         Unreadable file, invalid JSON, or malformed description (one-line message).
     """
     p = Path(path)
+    if p.is_dir():
+        raise NetworkError(f"{p}: is a directory, not a network file")
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise NetworkError(f"cannot read {p}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise NetworkError(f"{p}: not a JSON file (not UTF-8 text at byte {exc.start})") from None
     try:
         d = json.loads(text)
     except json.JSONDecodeError as exc:

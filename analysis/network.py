@@ -36,8 +36,18 @@ class NetworkError(UserError):
     """Malformed network description (shape, block sizes, coefficients, form)."""
 
 
+def _is_real(v: object) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
 def _as_coeffs(c: object, what: str) -> np.ndarray:
-    a = np.atleast_1d(np.asarray(c, dtype=float))
+    ok = _is_real(c) or isinstance(c, np.ndarray) or (isinstance(c, (list, tuple)) and all(map(_is_real, c)))
+    if not ok:
+        raise NetworkError(f"{what}: coefficients must be a non-empty list of numbers")
+    try:
+        a = np.atleast_1d(np.asarray(c, dtype=float))
+    except (TypeError, ValueError, OverflowError):
+        raise NetworkError(f"{what}: coefficients must be a non-empty list of numbers") from None
     if a.ndim != 1 or a.size == 0:
         raise NetworkError(f"{what}: coefficients must be a non-empty list of numbers")
     if not np.all(np.isfinite(a)):

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["CriterionResult", "jsonable"]
+__all__ = ["CriterionResult", "jsonable", "NONFINITE_SUFFIX"]
 
 
 @dataclass
@@ -52,10 +52,50 @@ class CriterionResult:
         return jsonable(asdict(self))
 
 
+NONFINITE_SUFFIX = "_nonfinite"
+"""Key suffix of the entry that says which non-finite numbers a JSON object holds (:func:`jsonable`)."""
+
+
+def _nonfinite_word(x: float) -> str:
+    return "nan" if np.isnan(x) else ("inf" if x > 0 else "-inf")
+
+
+def _flat_nonfinite(x: Any, out: dict[str, list[int]], counter: list[int]) -> None:
+    """Collect the row-major flat indices of non-finite floats in a nested list (by kind)."""
+    if isinstance(x, (list, tuple)):
+        for v in x:
+            _flat_nonfinite(v, out, counter)
+        return
+    if isinstance(x, (float, np.floating)) and not np.isfinite(float(x)):
+        out.setdefault(_nonfinite_word(float(x)), []).append(counter[0])
+    if isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_)):
+        counter[0] += 1
+
+
 def jsonable(x: Any) -> Any:
-    """Recursively convert numpy types, complex numbers and infinities into JSON-able values."""
+    """Recursively convert numpy types, complex numbers and non-finite numbers into JSON-able values.
+
+    One representation of non-finite numbers everywhere: a NaN or infinity is written as ``null``,
+    and the enclosing object gains ``"<key>_nonfinite"`` saying what it was: ``"inf"``, ``"-inf"``
+    or ``"nan"`` for a number, and for an array ``{"inf": [...], "-inf": [...], "nan": [...]}``
+    with the row-major flat indices of the entries (only the kinds present). A number that is
+    ``null`` without such an entry is a value that is absent, not infinite.
+    """
     if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
+        out: dict[str, Any] = {}
+        for k, v in x.items():
+            key = str(k)
+            if isinstance(v, np.ndarray):
+                v = v.tolist()
+            out[key] = jsonable(v)
+            if isinstance(v, (float, np.floating)) and not np.isfinite(float(v)):
+                out[key + NONFINITE_SUFFIX] = _nonfinite_word(float(v))
+            elif isinstance(v, (list, tuple)):
+                where: dict[str, list[int]] = {}
+                _flat_nonfinite(v, where, [0])
+                if where:
+                    out[key + NONFINITE_SUFFIX] = where
+        return out
     if isinstance(x, (list, tuple)):
         return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
@@ -65,12 +105,8 @@ def jsonable(x: Any) -> Any:
     if isinstance(x, (np.integer,)):
         return int(x)
     if isinstance(x, (complex, np.complexfloating)):
-        return {"re": jsonable(float(np.real(x))), "im": jsonable(float(np.imag(x)))}
+        return jsonable({"re": float(np.real(x)), "im": float(np.imag(x))})
     if isinstance(x, (float, np.floating)):
         xf = float(x)
-        if np.isnan(xf):
-            return None
-        if np.isinf(xf):
-            return "inf" if xf > 0 else "-inf"
-        return xf
+        return xf if np.isfinite(xf) else None
     return x

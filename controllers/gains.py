@@ -14,6 +14,15 @@ from controllers.errors import GainError
 __all__ = ["as_matrix", "as_delay", "as_alpha", "as_cutoff", "per_robot"]
 
 
+def _has_bool(value: object) -> bool:
+    """Whether ``value`` is, or a nested sequence contains, a boolean (``true`` is not the number 1)."""
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_has_bool(v) for v in value)
+    return isinstance(value, np.ndarray) and value.dtype == bool
+
+
 def as_matrix(value: object, name: str, rows: int, cols: int | None = None) -> np.ndarray:
     """A finite ``rows x cols`` float gain matrix.
 
@@ -33,6 +42,8 @@ def as_matrix(value: object, name: str, rows: int, cols: int | None = None) -> n
     """
     cols = rows if cols is None else cols
     try:
+        if _has_bool(value):
+            raise TypeError
         a = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise GainError(f"{name} must be a number or a {rows}x{cols} matrix of numbers") from None
@@ -50,6 +61,8 @@ def as_matrix(value: object, name: str, rows: int, cols: int | None = None) -> n
 def as_delay(value: object, name: str) -> float:
     """A finite delay ``>= 0`` in seconds."""
     try:
+        if _has_bool(value):
+            raise TypeError
         t = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise GainError(f"{name} must be a number of seconds") from None
@@ -64,6 +77,8 @@ def as_delays(value: object, name: str, robots: int) -> np.ndarray:
     if np.ndim(value) == 0:
         return np.full((robots, robots), as_delay(value, name)) * (1.0 - np.eye(robots))
     try:
+        if _has_bool(value):
+            raise TypeError
         t = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise GainError(f"{name} must be a number of seconds or a {robots}x{robots} matrix") from None
@@ -79,6 +94,8 @@ def as_delays(value: object, name: str, robots: int) -> np.ndarray:
 def as_alpha(value: object, name: str = "alpha") -> float:
     """An authority weight in ``[0, 1]``."""
     try:
+        if _has_bool(value):
+            raise TypeError
         a = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise GainError(f"{name} must be a number in [0, 1]") from None
@@ -92,6 +109,8 @@ def as_cutoff(value: object, name: str = "velocity_cutoff") -> float | None:
     if value is None:
         return None
     try:
+        if _has_bool(value):
+            raise TypeError
         w = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise GainError(f"{name} must be a number of rad/s or None") from None

@@ -13,23 +13,25 @@ Everything is logged in columns (``send_columns``), one call per entity, after t
   (``Transform3D`` columns) at :data:`FRAME_RATE` Hz of simulated time, from forward kinematics of
   the recorded joint positions. Devices are placed side by side along ``x`` (``/world/<device>``
   carries the offset);
+* ``/status``: the run's status (``completed``, ``diverged`` or ``interrupted``, with its message),
+  static, and the stop as a ``TextLog`` at the stop time when the run did not complete;
 * a default blueprint: the 3D view beside the energy and position plots.
 
-The file is written to a temporary name and renamed when complete.
+The recording id is ``teleop-<scenario>-<digest>``, the digest a hash of the scenario after
+overrides (:func:`teleop.scenario.scenario_digest`), so two designs never merge in the viewer. The
+file is written through :mod:`teleop.outputs` (atomically onto a regular file or a new path,
+streamed to a device or FIFO).
 """
 
 from __future__ import annotations
-
-import os
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from teleop.outputs import Output
 from teleop.sim import SimResult
-from teleop.summary import atomic_path
 
 __all__ = ["FRAME_RATE", "blueprint", "write_recording"]
 
@@ -164,27 +166,43 @@ def _scene(rec: rr.RecordingStream, result: SimResult) -> None:
             rec.log(path, arch, static=True)
 
 
-def write_recording(path: str | os.PathLike[str], result: SimResult) -> None:
-    """Write ``result`` as a rerun recording (see the module docstring), completely or not at all."""
-    path = Path(path)
-    tmp = atomic_path(path)
-    rec = rr.RecordingStream("teleop", recording_id=f"teleop-{result.scenario}")
-    complete = False
-    try:
-        rec.save(tmp, default_blueprint=blueprint())
-        t = result.time
-        ports = list(result.port_names)
-        labels = list(result.labels)
-        _series(rec, "/energy", t, np.column_stack([result.energy, result.total_energy]), ports + ["total"])
-        _series(rec, "/position", t, result.position, labels)
-        _series(rec, "/velocity", t, result.velocity, labels)
-        _series(rec, "/force", t[:-1], result.force, labels)
-        _series(rec, "/control", t[:-1], result.control, labels)
-        _scene(rec, result)
-        rec.flush()
-        complete = True
-    finally:
-        rec.disconnect()  # closes the file (footer written)
-        if complete:
-            os.replace(tmp, path)
-        tmp.unlink(missing_ok=True)
+def _status(rec: rr.RecordingStream, result: SimResult) -> None:
+    text = result.status if result.message is None else f"{result.status}: {result.message}"
+    rec.log("/status", rr.TextDocument(text), static=True)
+    if result.status != "completed":
+        t = result.stop_time if result.stop_time is not None else result.steps * result.dt
+        rec.set_time("time", duration=np.timedelta64(int(round(t * 1e9)), "ns"))
+        level = rr.TextLogLevel.ERROR if result.status == "diverged" else rr.TextLogLevel.WARN
+        rec.log("/status/log", rr.TextLog(text, level=level))
+
+
+def write_recording(out: Output, result: SimResult, digest: str) -> None:
+    """Write ``result`` as a rerun recording (see the module docstring), completely or not at all.
+
+    Parameters
+    ----------
+    out
+        The checked destination (:func:`teleop.outputs.check_output`).
+    result
+        The run.
+    digest
+        The scenario's digest after overrides (:func:`teleop.scenario.scenario_digest`).
+    """
+    rec = rr.RecordingStream("teleop", recording_id=f"teleop-{result.scenario}-{digest}")
+    with out.staged(".rrd") as tmp:
+        try:
+            rec.save(tmp, default_blueprint=blueprint())
+            t = result.time
+            ports = list(result.port_names)
+            labels = list(result.labels)
+            _status(rec, result)
+            energy = np.column_stack([result.energy, result.total_energy])
+            _series(rec, "/energy", t, energy, ports + ["total"])
+            _series(rec, "/position", t, result.position, labels)
+            _series(rec, "/velocity", t, result.velocity, labels)
+            _series(rec, "/force", t[:-1], result.force, labels)
+            _series(rec, "/control", t[:-1], result.control, labels)
+            _scene(rec, result)
+            rec.flush()
+        finally:
+            rec.disconnect()  # closes the file (footer written)

@@ -56,6 +56,9 @@ error naming it.
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
+import math
 import tomllib
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
@@ -97,11 +100,16 @@ __all__ = [
     "parse_override",
     "apply_overrides",
     "model_ports",
+    "scenario_digest",
+    "MAX_MAGNITUDE",
 ]
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 SCENARIOS = ASSETS / "scenarios"
 EXPECT = ("stable", "marginal", "unstable", "inconclusive")
+MAX_MAGNITUDE = 1e9
+"""Largest magnitude of a scenario number (SI units; ``seed`` excepted): beyond it the analysis is no
+longer numerically meaningful (the closed loop's matrices span more than double precision resolves)."""
 
 _TOP = (
     "name",
@@ -197,8 +205,12 @@ class Scenario:
 def _resolve(name_or_path: str) -> Path:
     p = Path(name_or_path)
     if p.suffix == ".toml" or len(p.parts) > 1:
-        if not p.is_file():
+        if p.is_dir():
+            raise UserError(f"{p}: is a directory, not a scenario file")
+        if not p.exists():
             raise UserError(f"scenario file not found: {p}")
+        if not p.is_file():
+            raise UserError(f"{p}: not a regular file")
         return p
     f = SCENARIOS / f"{name_or_path}.toml"
     if not f.is_file():
@@ -213,20 +225,45 @@ def _read(path: Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: invalid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not a TOML file (not UTF-8 text at byte {exc.start})") from None
     except OSError as exc:
         raise UserError(f"{path}: {exc.strerror or exc}") from None
 
 
 def list_scenarios() -> list[tuple[str, str]]:
-    """The bundled scenarios as ``(name, description)`` pairs, sorted by name."""
+    """The bundled scenarios as ``(name, description)`` pairs, sorted by name.
+
+    Raises
+    ------
+    teleop.errors.UserError
+        When there are none (an installation without its assets).
+    """
     out = []
     for f in sorted(SCENARIOS.glob("*.toml")):
         d = _read(f).get("description", "")
         out.append((f.stem, d if isinstance(d, str) else ""))
+    if not out:
+        raise UserError(f"no bundled scenarios in {SCENARIOS}: the installation is incomplete (reinstall it)")
     return out
 
 
-def load_scenario(name_or_path: str, overrides: Sequence[str] = (), *, check_models: bool = True) -> Scenario:
+def scenario_digest(scn: Scenario) -> str:
+    """A short hash (12 hex digits) of the scenario after overrides: equal trees, equal digests.
+
+    It names a run's identity (the recording id, :mod:`teleop.record`): two designs differ in it.
+    """
+    text = json.dumps(scn.raw, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def load_scenario(
+    name_or_path: str,
+    overrides: Sequence[str] = (),
+    *,
+    check_models: bool = True,
+    sources: Sequence[str] | None = None,
+) -> Scenario:
     """Read, override and validate a scenario.
 
     Parameters
@@ -238,6 +275,9 @@ def load_scenario(name_or_path: str, overrides: Sequence[str] = (), *, check_mod
         ``"KEY=VALUE"`` strings (``--set``), applied in order before validation.
     check_models
         Read every model file for its ports and joints (see the module docstring).
+    sources
+        What the user typed for each override, for messages (default ``--set KEY=VALUE``; e.g.
+        ``--duration -5`` when a command turned its option into an override).
 
     Raises
     ------
@@ -245,14 +285,23 @@ def load_scenario(name_or_path: str, overrides: Sequence[str] = (), *, check_mod
         One line naming the file, the override or the dotted key at fault.
     """
     path = _resolve(name_or_path)
-    raw, keys = apply_overrides(_read(path), overrides)
+    labels = _labels(overrides, sources)
+    raw, keys = apply_overrides(_read(path), overrides, sources=labels)
     try:
         return validate(raw, path=path, check_models=check_models)
     except SchemaError as exc:
-        hit = next((k for k in keys if _related(k, exc.key)), None)
+        hit = next((i for i, k in enumerate(keys) if _related(k, exc.key)), None)
         if hit is None:
             raise
-        raise SchemaError(exc.key, f"{exc.message} (set by --set {hit})") from None
+        raise SchemaError(exc.key, f"{exc.message} (set by {labels[hit]})") from None
+
+
+def _labels(overrides: Sequence[str], sources: Sequence[str] | None) -> list[str]:
+    if sources is None:
+        return [f"--set {o}" for o in overrides]
+    if len(sources) != len(overrides):
+        raise ValueError("one source per override")
+    return list(sources)
 
 
 def _related(a: str, b: str) -> bool:
@@ -260,26 +309,44 @@ def _related(a: str, b: str) -> bool:
 
 
 # ---------------------------------------------------------------------- overrides
-def parse_override(text: str) -> tuple[str, Any]:
-    """``"a.b.0.c=VALUE"`` -> ``("a.b.0.c", value)``; the value is a TOML literal or a bare string."""
+_STRUCTURED = ("[", "{", '"', "'")
+
+
+def parse_override(text: str, source: str | None = None) -> tuple[str, Any]:
+    """``"a.b.0.c=VALUE"`` -> ``("a.b.0.c", value)``; the value is a TOML literal or a bare string.
+
+    A value that starts like an array, an inline table or a quoted string must parse as one
+    (``[5,`` is an error, not the string ``"[5,"``). ``source`` names the override in messages
+    (default ``--set TEXT``).
+    """
+    where = source or f"--set {text}"
     key, sep, value = text.partition("=")
     key = key.strip()
     if not sep or not key or any(not p.strip() for p in key.split(".")):
-        raise UserError(f"--set {text}: expected KEY=VALUE with a dotted KEY")
+        raise UserError(f"{where}: expected KEY=VALUE with a dotted KEY")
     value = value.strip()
     try:
         parsed: Any = tomllib.loads(f"v = {value}")["v"]
-    except tomllib.TOMLDecodeError:
+    except tomllib.TOMLDecodeError as exc:
+        if value.startswith(_STRUCTURED):
+            reason = str(exc).split(" (at ")[0]
+            raise UserError(f"{where}: cannot parse the value as TOML: {reason}") from None
         parsed = value
     return key, parsed
 
 
-def apply_overrides(raw: dict[str, Any], overrides: Sequence[str]) -> tuple[dict[str, Any], list[str]]:
-    """A copy of ``raw`` with every override applied, and the keys they set."""
+def apply_overrides(
+    raw: dict[str, Any], overrides: Sequence[str], *, sources: Sequence[str] | None = None
+) -> tuple[dict[str, Any], list[str]]:
+    """A copy of ``raw`` with every override applied, and the keys they set.
+
+    ``sources`` names each override in messages (default ``--set TEXT``).
+    """
     tree = copy.deepcopy(raw)
     keys = []
-    for text in overrides:
-        key, value = parse_override(text)
+    labels = _labels(overrides, sources)
+    for text, where in zip(overrides, labels, strict=True):
+        key, value = parse_override(text, where)
         parts = key.split(".")
         node: Any = tree
         for depth, part in enumerate(parts):
@@ -287,7 +354,7 @@ def apply_overrides(raw: dict[str, Any], overrides: Sequence[str]) -> tuple[dict
             last = depth == len(parts) - 1
             if isinstance(node, list):
                 if not part.isdigit() or int(part) >= len(node):
-                    raise SchemaError(here, f"no entry {part!r} in a list of {len(node)} (--set {text})")
+                    raise SchemaError(here, f"no entry {part!r} in a list of {len(node)} ({where})")
                 if last:
                     node[int(part)] = value
                 else:
@@ -299,7 +366,7 @@ def apply_overrides(raw: dict[str, Any], overrides: Sequence[str]) -> tuple[dict
                     node = node.setdefault(part, {})
             else:
                 parent = ".".join(parts[:depth])
-                raise SchemaError(parent, f"is a value, not a table: cannot set {here} (--set {text})")
+                raise SchemaError(parent, f"is a value, not a table: cannot set {here} ({where})")
         keys.append(key)
     return tree, keys
 
@@ -350,6 +417,7 @@ def model_ports(path: Path, key: str = "model") -> tuple[dict[str, int], set[str
 def validate(raw: dict[str, Any], *, path: Path | None = None, check_models: bool = True) -> Scenario:
     """Validate a scenario tree (the parsed TOML, overrides applied) into a :class:`Scenario`."""
     check_keys(raw, "", _TOP, _TOP_REQUIRED)
+    _check_magnitudes(raw, "")
     name = string(raw["name"], "name")
     if path is not None and name != path.stem:
         raise SchemaError("name", f"must equal the file stem {path.stem!r} (got {name!r})")
@@ -402,6 +470,23 @@ def validate(raw: dict[str, Any], *, path: Path | None = None, check_models: boo
         raw=raw,
         task=copy.deepcopy(table(raw["task"], "task")) if "task" in raw else {},
     )
+
+
+def _check_magnitudes(x: Any, key: str) -> None:
+    """Every number in the tree within :data:`MAX_MAGNITUDE` (``seed`` excepted)."""
+    if isinstance(x, dict):
+        for k, v in x.items():
+            if not (key == "" and k == "seed"):
+                _check_magnitudes(v, f"{key}.{k}" if key else str(k))
+    elif isinstance(x, list):
+        for i, v in enumerate(x):
+            _check_magnitudes(v, f"{key}.{i}")
+    elif isinstance(x, (int, float)) and not isinstance(x, bool):
+        if abs(x) > MAX_MAGNITUDE and not (isinstance(x, float) and not math.isfinite(x)):
+            shown = f"{x:g}" if isinstance(x, float) else (str(x) if abs(x) < 10**30 else "a huge integer")
+            raise SchemaError(
+                key, f"{shown} is outside the numerically meaningful range (|value| <= {MAX_MAGNITUDE:g})"
+            )
 
 
 def _devices_raw(x: Any, check_models: bool) -> list[dict[str, Any]]:

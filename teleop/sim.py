@@ -78,6 +78,7 @@ from analysis.ports import AXES, ModelError, Port
 from controllers.discrete import DiscreteLaw
 from teleop.energy import accumulate, measured_force, port_matrix, step_work
 from teleop.errors import UserError
+from teleop.limits import check_job
 from teleop.system import Device, System
 
 __all__ = [
@@ -316,6 +317,14 @@ class Simulation:
         cols = self._make_layout(law, sum(dd.a.shape[0] for dd in disc))
         self._make_selections(cols)
         self._G = self._fused_map(law, disc, d_all - self._damp, cols)
+        nq = sum(int(d.model.nq) for d in system.devices)
+        row = cols["width"] + 5 * self.n + len(system.port_sizes) + nq  # history, series, qpos
+        check_job(
+            f"{self.n_steps} steps of dt = {self.dt:g} s held in memory",
+            f"duration = {scn.duration:g} s",
+            memory=8.0 * (self.n_steps + 1) * row,
+            lower="shorten --duration",
+        )
         self._W = np.zeros((self.n_steps + 1, cols["width"]))  # the history, inputs prefilled
         self._W[: self.n_steps, cols["in"]] = scn.input_series()
         self._W[:, cols["one"]] = 1.0

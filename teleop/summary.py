@@ -2,15 +2,11 @@
 
 Tracking errors follow :func:`controllers.tracking.desired_position_map`.
 
-Files are written completely or not at all: to a temporary name in the same directory, then
-renamed (:func:`write_json`).
+Files are written through :mod:`teleop.outputs`.
 """
 
 from __future__ import annotations
 
-import json
-import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,7 +16,7 @@ from controllers.linear import LinearLaw
 from controllers.tracking import desired_position_map
 from teleop.sim import SimResult
 
-__all__ = ["summarize", "format_summary", "write_json", "atomic_path"]
+__all__ = ["summarize", "format_summary"]
 
 
 def _min_at(series: np.ndarray, t: np.ndarray) -> tuple[float, float]:
@@ -123,23 +119,3 @@ def format_summary(s: dict[str, Any]) -> str:
         f"{'total':<12}{format_value(e['final']):>12}{format_value(e['min']):>12}{format_value(e['t_min']):>10}"
     )
     return "\n".join(lines)
-
-
-def atomic_path(path: Path) -> Path:
-    """A temporary name next to ``path`` (same directory, so the final rename is atomic)."""
-    return path.with_name(f".{path.name}.{os.getpid()}.tmp{path.suffix}")
-
-
-def write_json(path: str | os.PathLike[str], obj: Any) -> None:
-    """Write ``obj`` as JSON to ``path`` completely or not at all (temporary file, then rename)."""
-    path = Path(path)
-    tmp = atomic_path(path)
-    try:
-        with tmp.open("w") as fh:
-            json.dump(obj, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)

@@ -21,6 +21,7 @@ from controllers.linear import LinearLaw
 from controllers.port_impedance import close_loop
 from controllers.registry import build_law
 from teleop.errors import UserError
+from teleop.limits import EIG_SECONDS_PER_N3, SAMPLED_COPIES, check_job, sampled_dimension
 from teleop.scenario import DeviceSpec, Scenario
 
 __all__ = ["Device", "System", "build_system"]
@@ -112,6 +113,7 @@ def build_system(scn: Scenario) -> System:
             f"ports: the models' port sizes {list(z_dev.ports)} differ from the scenario's {list(sizes)}"
         )
     law = build_law(scn.controller, sizes)
+    _check_sampled_size(scn, law, devices)
     tele = close_loop(z_dev, law)
     tele = NPort(
         form=tele.form,
@@ -128,3 +130,17 @@ def build_system(scn: Scenario) -> System:
         if d.lin.locked
     ]
     return System(scn, tuple(devices), law, z_dev, tele, tuple(names), sizes, notes)
+
+
+def _check_sampled_size(scn: Scenario, law: LinearLaw, devices: list[Device]) -> None:
+    """Refuse a law whose delay lines make the sampled loop too big to build (:mod:`teleop.limits`)."""
+    n = law.n
+    base = 2 * sum(int(d.model.nv) for d in devices) + 8 * n
+    dim = sampled_dimension([t.delay for t in law.terms], scn.dt, n, base)
+    check_job(
+        f"the sampled loop at dt = {scn.dt:g} s would have {dim} states",
+        "controller.delay",
+        memory=SAMPLED_COPIES * 8.0 * dim * dim,
+        seconds=EIG_SECONDS_PER_N3 * float(dim) ** 3,
+        lower="shorten the delay or lengthen dt",
+    )

@@ -1,12 +1,16 @@
-"""The ``teleop`` command line: one module per subcommand, registered here."""
+"""The ``teleop`` command line: one module per subcommand, registered here.
+
+:func:`main` is the one error boundary: bad input is one line and exit status 2, any other
+exception one line and exit status 1 with a hint to rerun with ``--debug`` (which shows the
+traceback), Ctrl-C 130 and SIGTERM 143 (:mod:`teleop.signals`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
-from analysis.network import NetworkError
 from teleop.errors import UserError
 
 # (module, name) pairs; each module defines ``register(subparsers) -> None`` which adds its parser and
@@ -21,25 +25,71 @@ _COMMANDS: tuple[str, ...] = (
     "teleop.cli.batch",
 )
 
+DESCRIPTION = """\
+Simulate multilateral haptic teleoperation in MuJoCo, gated by an exact n-port stability analysis.
+
+Start with 'teleop list' (the bundled scenarios), 'teleop check dual-user-peb' (is it stable, and
+why) and 'teleop run dual-user-peb' (simulate it). 'teleop COMMAND --help' explains each command.
+"""
+
+EPILOG = """\
+exit status:
+  0    done (and, for check/analyze --gate/run, the gate passes)
+  1    the gate refuses, the analysis is not stable (analyze --gate), or an unexpected error
+       (rerun with --debug for its traceback)
+  2    bad input (a file, an option or a value), or a job over its memory or time limit
+  3    the run diverged
+  130  interrupted (Ctrl-C); 143 terminated (SIGTERM): files written so far are marked partial
+
+Units are SI: forces in N (or N m), positions in m (or rad), energies in J, damping in N s/m."""
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("teleop")
+    except PackageNotFoundError:  # pragma: no cover - run from a source tree without installing
+        return "unknown"
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     import importlib
 
-    parser = argparse.ArgumentParser(prog="teleop", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(
+        prog="teleop",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"teleop {_version()}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+    parser.add_argument(
+        "--max-memory",
+        type=float,
+        metavar="GIB",
+        help="memory a job may use (GiB; default half the machine's memory, at most 8)",
+    )
+    parser.add_argument(
+        "--max-time",
+        type=float,
+        metavar="S",
+        help="seconds an uninterruptible computation may take (default 120)",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for mod in _COMMANDS:
         importlib.import_module(mod).register(sub)
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (0 ok, 1 refused/unstable gate, 2 bad input, 3 diverged)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def guarded(func: Callable[[], int], debug: bool = False) -> int:
+    """Run ``func`` inside the error boundary; returns its exit status (see the module docstring)."""
+    from teleop.signals import interrupted_status
+
     try:
-        return int(args.func(args))
-    except (UserError, NetworkError) as exc:
+        return int(func())
+    except UserError as exc:
         print(f"teleop: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
@@ -48,8 +98,41 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KeyboardInterrupt:
-        print("teleop: interrupted", file=sys.stderr)
-        return 130
+        status = interrupted_status()
+        print("teleop: terminated" if status == 143 else "teleop: interrupted", file=sys.stderr)
+        return status
+    except MemoryError:
+        print("teleop: error: out of memory (lower teleop --max-memory to refuse such jobs)", file=sys.stderr)
+        return 1
+    except Exception as exc:  # the boundary: anything unexpected is one line, exit 1
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        line = " ".join(str(exc).split()) or "(no message)"
+        print(
+            f"teleop: internal error: {type(exc).__name__}: {line[:300]}"
+            + ("" if debug else " (rerun with --debug for the traceback)"),
+            file=sys.stderr,
+        )
+        return 1
+
+
+def _dispatch(argv: list[str]) -> int:
+    from teleop.limits import set_limits
+
+    args = build_parser().parse_args(argv)
+    set_limits(args.max_memory, args.max_time)
+    return int(args.func(args))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status (listed in ``teleop --help``)."""
+    from teleop.signals import install
+
+    install()
+    args = list(sys.argv[1:] if argv is None else argv)
+    return guarded(lambda: _dispatch(args), debug="--debug" in args)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -7,7 +7,8 @@ process (``--workers 1``) or on Dask ``distributed`` workers: an embedded ``Loca
 back as they finish (progress bar on stderr); a chunk that raises is resubmitted up to ``--retries``
 times, every retry is reported, and a chunk that still fails makes the command fail (exit 4) with
 its samples listed, never dropped silently. The variants are drawn once, here, so the result does not
-depend on the chunking or on the workers.
+depend on the chunking or on the workers. Ctrl-C or SIGTERM keeps the chunks already finished: the
+report (and ``--json``) holds them, marked ``"partial": true``, and the command exits 130 or 143.
 
 Exit status: 0 every sample simulated and the gate agrees with every run; 1 the gate refuses some
 variants (they are not simulated unless ``--allow-unstable``); 2 bad input; 3 a sample the gate passes
@@ -21,7 +22,6 @@ import argparse
 import sys
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any, TextIO
 
 from analysis.results import jsonable
@@ -39,7 +39,7 @@ from teleop.progress import ProgressBar
 from teleop.scenario import load_scenario
 from teleop.summary import format_value as _g
 
-__all__ = ["register", "run", "ChunkFailure", "run_sweep"]
+__all__ = ["register", "run", "ChunkFailure", "BatchInterrupted", "run_sweep"]
 
 ChunkFn = Callable[[str, list[list[str]], bool, int], list[dict[str, Any]]]
 
@@ -60,8 +60,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="base override"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
-    p.add_argument("--json", type=Path, metavar="OUT.json", help="write every sample and the aggregate")
+    p.add_argument("--seed", type=int, default=0, help="seed of the draws, >= 0 (default 0)")
+    p.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write every sample and the aggregate as JSON to FILE (default: standard output)",
+    )
     p.add_argument("--allow-unstable", action="store_true", help="simulate the variants the gate refuses too")
     p.add_argument("--workers", type=int, default=1, metavar="W", help="Dask workers (LocalCluster when > 1)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask scheduler")
@@ -69,8 +75,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--chunk", type=int, metavar="C", help="samples per chunk (default: N / (2 W), at least 16)"
     )
     p.add_argument("--retries", type=int, default=2, help="resubmissions of a failed chunk (default 2)")
-    p.add_argument("--threads", type=int, default=1, help="MuJoCo batch threads per chunk (default 1)")
-    p.add_argument("--worst", type=int, default=5, metavar="K", help="how many worst samples to print")
+    p.add_argument("--threads", type=int, default=1, help="MuJoCo batch threads per chunk, >= 1 (default 1)")
+    p.add_argument(
+        "--worst", type=int, default=5, metavar="K", help="how many worst samples to print, >= 0 (default 5)"
+    )
     p.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,
@@ -86,6 +94,14 @@ class ChunkFailure(RuntimeError):
     def __init__(self, failed: dict[int, str], retried: list[str]) -> None:
         super().__init__("; ".join(f"chunk {c}: {e}" for c, e in failed.items()))
         self.failed, self.retried = failed, retried
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during :func:`run_sweep`: ``samples`` of the chunks that finished, in order."""
+
+    def __init__(self, samples: list[dict[str, Any]], retried: list[str]) -> None:
+        super().__init__()
+        self.samples, self.retried = samples, retried
 
 
 class _Bar(ProgressBar):
@@ -131,12 +147,15 @@ def run_sweep(
     Returns
     -------
     (samples, retried)
-        One dict per sample in sample order, and one line per retry.
+        One dict per sample in sample order (``index`` set to its position in ``overrides``), and
+        one line per retry.
 
     Raises
     ------
     ChunkFailure
         A chunk failed ``retries + 1`` times (the other chunks are still completed).
+    BatchInterrupted
+        Ctrl-C or SIGTERM: carries the samples of the chunks finished so far.
     """
     parts = [[list(o) for o in overrides[i : i + chunk]] for i in range(0, len(overrides), chunk)]
     results: dict[int, list[dict[str, Any]]] = {}
@@ -147,40 +166,45 @@ def run_sweep(
 
     def finish(c: int, recs: list[dict[str, Any]]) -> None:
         nonlocal done
+        for j, rec in enumerate(recs):
+            rec["index"] = c * chunk + j
         results[c] = recs
         done += len(recs)
         if progress is not None:
             progress(done)
 
-    if client is None:
-        for c, part in enumerate(parts):
-            while c not in results and c not in failed:
-                try:
-                    finish(c, chunk_fn(scenario, part, allow_unstable, nthread))
-                except UserError:
-                    raise
-                except Exception as exc:  # noqa: BLE001 - a chunk's failure is reported, not dropped
-                    _failed_try(c, exc, tries, retries, retried, failed)
-    else:
-        from distributed import as_completed
+    try:
+        if client is None:
+            for c, part in enumerate(parts):
+                while c not in results and c not in failed:
+                    try:
+                        finish(c, chunk_fn(scenario, part, allow_unstable, nthread))
+                    except UserError:
+                        raise
+                    except Exception as exc:  # noqa: BLE001 - a chunk's failure is reported, not dropped
+                        _failed_try(c, exc, tries, retries, retried, failed)
+        else:
+            from distributed import as_completed
 
-        def submit(c: int) -> Any:
-            fut = client.submit(chunk_fn, scenario, parts[c], allow_unstable, nthread, pure=False)
-            index[fut.key] = c
-            return fut
+            def submit(c: int) -> Any:
+                fut = client.submit(chunk_fn, scenario, parts[c], allow_unstable, nthread, pure=False)
+                index[fut.key] = c
+                return fut
 
-        index: dict[str, int] = {}
-        queue = as_completed([submit(c) for c in range(len(parts))])
-        for fut in queue:
-            c = index[fut.key]
-            if fut.status == "finished":
-                finish(c, fut.result())
-                continue
-            exc = fut.exception()
-            if isinstance(exc, UserError):
-                raise exc
-            if _failed_try(c, exc, tries, retries, retried, failed):
-                queue.add(submit(c))
+            index: dict[str, int] = {}
+            queue = as_completed([submit(c) for c in range(len(parts))])
+            for fut in queue:
+                c = index[fut.key]
+                if fut.status == "finished":
+                    finish(c, fut.result())
+                    continue
+                exc = fut.exception()
+                if isinstance(exc, UserError):
+                    raise exc
+                if _failed_try(c, exc, tries, retries, retried, failed):
+                    queue.add(submit(c))
+    except KeyboardInterrupt:
+        raise BatchInterrupted([r for c in sorted(results) for r in results[c]], retried) from None
     if failed:
         raise ChunkFailure(failed, retried)
     return [r for c in range(len(parts)) for r in results[c]], retried
@@ -213,7 +237,10 @@ def _client(args: argparse.Namespace) -> tuple[Any, Any]:
     except ImportError:  # pragma: no cover - a dependency
         raise UserError("--workers/--scheduler need Dask distributed (pip install distributed)") from None
     if args.scheduler is not None:
-        return Client(args.scheduler), None
+        try:
+            return Client(args.scheduler, timeout="5s"), None
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise UserError(f"--scheduler: no scheduler at {args.scheduler} ({type(exc).__name__})") from None
     cluster = LocalCluster(
         n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40
     )
@@ -266,25 +293,37 @@ def format_report(report: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
-    from teleop.summary import write_json
+    from teleop.limits import BATCH_BYTES_PER_SAMPLE, check_job
+    from teleop.outputs import check_output
+    from teleop.signals import interrupted_status
 
     if args.samples < 1:
         raise UserError("--samples must be at least 1")
     if args.workers < 1 or args.retries < 0 or (args.chunk is not None and args.chunk < 1):
         raise UserError("--workers and --chunk must be at least 1, --retries at least 0")
-    if args.json is not None and not args.json.resolve().parent.is_dir():
-        raise UserError(f"--json {args.json}: directory {args.json.resolve().parent} does not exist")
+    if args.seed < 0:
+        raise UserError("--seed must be >= 0")
+    if args.threads < 1:
+        raise UserError("--threads must be at least 1")
+    if args.worst < 0:
+        raise UserError("--worst must be >= 0")
+    check_job(
+        f"{args.samples} samples", "--samples", memory=float(args.samples) * BATCH_BYTES_PER_SAMPLE
+    )
+    out = check_output(args.json, "--json")
     base = load_scenario(args.scenario, args.overrides)
     vary = [parse_vary(v) for v in args.vary]
     drawn = draw_overrides(base, vary, args.samples, args.seed, defaults=not args.no_default_vary)
     overrides = [list(args.overrides) + d for d in drawn]
-    load_scenario(args.scenario, overrides[0])  # bad --vary keys fail here, before any worker starts
+    sources = [f"--set {o}" for o in args.overrides] + _vary_sources(args, drawn[0])
+    load_scenario(args.scenario, overrides[0], sources=sources)  # bad --vary keys fail here, before work
     workers = max(args.workers, 1)
     chunk = args.chunk or max(16, -(-args.samples // (2 * workers)))
     enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
     bar = _Bar(sys.stderr, enabled, args.samples)
     start = time.perf_counter()
     client, cluster = _client(args)
+    interrupted = False
     try:
         samples, retried = run_sweep(
             args.scenario,
@@ -302,6 +341,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"teleop: {line}", file=sys.stderr)
         print(f"teleop: chunks failed after {args.retries} retries: {exc}", file=sys.stderr)
         return 4
+    except BatchInterrupted as exc:
+        samples, retried, interrupted = exc.samples, exc.retried, True
     finally:
         bar.close()
         if client is not None:
@@ -311,13 +352,14 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - start
     for line in retried:
         print(f"teleop: {line}", file=sys.stderr)
-    for i, rec in enumerate(samples):
-        rec["index"] = i
+    for rec in samples:
         rec["command"] = rerun_command(args.scenario, rec["overrides"], rec["decision"] == "refuse")
     dis = disagreements(samples)
-    worst = [samples[i] for i in worst_samples(samples, args.worst)]
+    worst = [samples[i] for i in worst_samples(samples, args.worst)] if samples else []
     report = {
         "scenario": base.name,
+        "partial": interrupted,
+        "samples_requested": args.samples,
         "seed": args.seed,
         "vary": {k: str(d) for k, d in vary},
         "default_vary": not args.no_default_vary,
@@ -325,15 +367,25 @@ def run(args: argparse.Namespace) -> int:
         "workers": workers if args.scheduler is None else args.scheduler,
         "retried": retried,
         "wall_time": wall,
-        "aggregate": aggregate(samples),
+        "aggregate": aggregate(samples) if samples else None,
         "disagreements": dis,
         "worst": worst,
         "samples": samples,
     }
     report = jsonable(report)
-    if args.json is not None:
-        write_json(args.json, report)
-    print(format_report(report))
+    if out is not None:
+        out.write_json(report)
+    if interrupted:
+        print(
+            f"teleop: interrupted: {len(samples)} of {args.samples} samples finished"
+            + (f" (kept in {out})" if out is not None else ""),
+            file=sys.stderr,
+        )
+        if samples and (out is None or out.target is not None):
+            print(format_report(report))
+        return interrupted_status()
+    if out is None or out.target is not None:  # JSON on stdout replaces the table
+        print(format_report(report))
     a = report["aggregate"]
     if dis:
         print(f"teleop: DISAGREEMENT between the gate and the runs: samples {dis}", file=sys.stderr)
@@ -346,3 +398,15 @@ def run(args: argparse.Namespace) -> int:
         )
         return 1
     return 3 if a["diverged"] else 0
+
+
+def _vary_sources(args: argparse.Namespace, drawn: list[str]) -> list[str]:
+    """One label per drawn override: the ``--vary`` that produced it, or the default variation."""
+    given = {v.partition("=")[0].strip(): v for v in args.vary}
+    out = []
+    for d in drawn:
+        key = d.partition("=")[0]
+        port = key.removesuffix(".termination")
+        hit = next((v for k, v in given.items() if k == key or k.startswith(port + ".")), None)
+        out.append(f"--vary {hit}" if hit is not None else f"the default variation of {key}")
+    return out

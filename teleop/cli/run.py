@@ -1,15 +1,15 @@
 """``teleop run SCENARIO``: gate a scenario, simulate it in MuJoCo, write the recording and the summary.
 
 Exit status: 0 the run completed, 1 the gate refuses (unless ``--allow-unstable``), 2 bad input,
-3 the run diverged, 130 interrupted (Ctrl-C). Both output files are written whenever the run
-started, completely or not at all, and marked partial when it did not complete.
+3 the run diverged, 130 interrupted (Ctrl-C), 143 terminated (SIGTERM). Both output files are checked
+before the work starts, written whenever the run started (through :mod:`teleop.outputs`), and marked
+partial when it did not complete.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any, TextIO
 
 from teleop.errors import UserError
@@ -30,8 +30,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value"
     )
     p.add_argument("--duration", type=float, metavar="S", help="simulated time (s), overrides the scenario's")
-    p.add_argument("--record", type=Path, metavar="OUT.rrd", help="write a rerun recording")
-    p.add_argument("--summary", type=Path, metavar="OUT.json", help="write the summary as JSON")
+    p.add_argument(
+        "--record", metavar="OUT.rrd", help="write a rerun recording (a file, device or FIFO; - for stdout)"
+    )
+    p.add_argument(
+        "--summary",
+        "--json",
+        dest="summary",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write the summary as JSON to FILE (default: standard output instead of the table)",
+    )
     p.add_argument("--allow-unstable", action="store_true", help="run even when the gate refuses")
     p.add_argument(
         "--progress",
@@ -69,23 +79,26 @@ class Progress(ProgressBar):
         )
 
 
-def _check_output(path: Path | None, what: str) -> None:
-    if path is not None and not path.resolve().parent.is_dir():
-        raise UserError(f"--{what} {path}: directory {path.resolve().parent} does not exist")
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
+    from teleop.outputs import check_output
     from teleop.record import write_recording
+    from teleop.scenario import scenario_digest
+    from teleop.signals import interrupted_status
     from teleop.sim import Simulation
-    from teleop.summary import format_summary, summarize, write_json
+    from teleop.summary import summarize
 
-    _check_output(args.record, "record")
-    _check_output(args.summary, "summary")
+    record = check_output(args.record, "--record")
+    summary_out = check_output(args.summary, "--summary")
+    if record is not None and summary_out is not None and record.stream and summary_out.stream:
+        if record.target == summary_out.target:
+            raise UserError("--record and --summary: both stream to the same place")
     overrides = list(args.overrides)
+    sources = [f"--set {o}" for o in overrides]
     if args.duration is not None:
         overrides.append(f"duration={args.duration!r}")
-    scn = load_scenario(args.scenario, overrides)
+        sources.append(f"--duration {args.duration:g}")
+    scn = load_scenario(args.scenario, overrides, sources=sources)
     system = build_system(scn)
     report = evaluate(system)
     if report.decision == "refuse" and not args.allow_unstable:
@@ -123,10 +136,24 @@ def run(args: argparse.Namespace) -> int:
             "verdict": contact.verdict,
             "reason": contact.reason,
         }
-    if args.record is not None:
-        write_recording(args.record, result)
-    if args.summary is not None:
-        write_json(args.summary, summary)
+    if record is not None:
+        write_recording(record, result, scenario_digest(scn))
+    if summary_out is not None:
+        summary_out.write_json(summary)
+    if all(o is None or o.target is not None for o in (record, summary_out)):  # '-' replaces the table
+        _print_table(summary, task)
+    if result.status == "diverged":
+        print(f"teleop: {result.message}", file=sys.stderr)
+        return 3
+    if result.status == "interrupted":
+        print(f"teleop: {result.message}", file=sys.stderr)
+        return interrupted_status()
+    return 0
+
+
+def _print_table(summary: dict[str, Any], task: Any) -> None:
+    from teleop.summary import format_summary
+
     print(format_summary(summary))
     if task is not None:
         from teleop.peg import format_metrics
@@ -134,10 +161,3 @@ def run(args: argparse.Namespace) -> int:
         gc = summary["gate_contact"]
         print(f"gate      in contact: {gc['decision']} ({gc['reason']})")
         print(format_metrics(summary["task"]))
-    if result.status == "diverged":
-        print(f"teleop: {result.message}", file=sys.stderr)
-        return 3
-    if result.status == "interrupted":
-        print(f"teleop: {result.message}", file=sys.stderr)
-        return 130
-    return 0

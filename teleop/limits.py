@@ -1,0 +1,134 @@
+"""Resource limits: every job's memory and time estimated from its inputs before anything is allocated.
+
+One estimator for every job the tool runs; a job over a limit is refused as bad input (one line,
+exit status 2) naming the estimate, the limit, the key or option that caused it, and how to raise
+the limit (``teleop --max-memory GIB`` and ``teleop --max-time S``, before the subcommand).
+
+The jobs and their estimates (the constants are measured on this project's bundled scenarios and
+are deliberately on the high side):
+
+* **sampled loop** (the gate's step matrix, :func:`teleop.gate.sampled_step_matrix`): a dense
+  square matrix over ``[device coordinates, law states, delay lines, termination states]``; the
+  delay lines hold ``round(T / dt)`` samples of every port DOF for each delay ``T``, so a long delay
+  blows the state dimension up. Memory :data:`SAMPLED_COPIES` dense copies, time
+  :data:`EIG_SECONDS_PER_N3` ``N^3`` (its eigenvalues are one uninterruptible LAPACK call);
+* **run** (:class:`teleop.sim.Simulation`): every step's history row and the recorded series are
+  held in memory, ``8 (N + 1) width`` bytes for ``N = duration / dt`` steps;
+* **batch**: every sample's overrides, summary and lockstep arrays;
+* **sweep**: the map's values ``Z(jw)`` of every cell at every frequency.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from teleop.errors import UserError
+
+__all__ = [
+    "Limits",
+    "LIMITS",
+    "set_limits",
+    "check_job",
+    "format_bytes",
+    "sampled_dimension",
+    "SAMPLED_COPIES",
+    "EIG_SECONDS_PER_N3",
+    "BATCH_BYTES_PER_SAMPLE",
+    "SWEEP_BYTES_PER_VALUE",
+]
+
+SAMPLED_COPIES = 6
+"""Dense ``N x N`` float64 copies alive while the sampled loop is built and its eigenvalues found."""
+EIG_SECONDS_PER_N3 = 2.5e-9
+"""Seconds per ``N^3`` for the sampled loop (measured: 64 s at ``N = 3009`` on 2 shared cores)."""
+BATCH_BYTES_PER_SAMPLE = 4096
+"""Bytes per batch sample besides its run (overrides text, the sample's summary, the report)."""
+SWEEP_BYTES_PER_VALUE = 16 * 8
+"""Bytes per complex entry of a sweep's ``(cells, F, n, n)`` values, temporaries included."""
+
+
+def _default_memory() -> float:
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        total = 16 * 2**30
+    return float(min(8 * 2**30, total / 2))
+
+
+@dataclass
+class Limits:
+    """The limits in force (set from the command line by :func:`set_limits`).
+
+    Attributes
+    ----------
+    memory
+        Bytes a job may allocate (default: half the machine's memory, at most 8 GiB).
+    time
+        Seconds an uninterruptible computation may take (default 120 s).
+    """
+
+    memory: float
+    time: float
+
+
+LIMITS = Limits(memory=_default_memory(), time=120.0)
+"""The process-wide limits."""
+
+
+def set_limits(memory_gib: float | None = None, time_s: float | None = None) -> None:
+    """Set the limits (``teleop --max-memory GIB --max-time S``); ``None`` keeps the current one."""
+    if memory_gib is not None:
+        if not memory_gib > 0 or memory_gib != memory_gib or memory_gib == float("inf"):
+            raise UserError("--max-memory must be a finite number of GiB > 0")
+        LIMITS.memory = float(memory_gib) * 2**30
+    if time_s is not None:
+        if not time_s > 0 or time_s != time_s or time_s == float("inf"):
+            raise UserError("--max-time must be a finite number of seconds > 0")
+        LIMITS.time = float(time_s)
+
+
+def format_bytes(b: float) -> str:
+    """``1.5 GiB``-style size."""
+    for unit, size in (("PiB", 2**50), ("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if b >= size:
+            return f"{b / size:.3g} {unit}"
+    return f"{b:.0f} B"
+
+
+def check_job(what: str, cause: str, *, memory: float = 0.0, seconds: float = 0.0, lower: str = "") -> None:
+    """Refuse a job whose estimate exceeds a limit.
+
+    Parameters
+    ----------
+    what
+        The job and its size, e.g. ``"the sampled loop has 300009 states"``.
+    cause
+        The key or option that made it that big (the message starts with it).
+    memory, seconds
+        The estimate (bytes, seconds).
+    lower
+        How to make the job smaller, e.g. ``"shorten --duration"``.
+
+    Raises
+    ------
+    teleop.errors.UserError
+        ``<cause>: <what>: needs ~X, over the limit of Y (raise it with teleop --max-memory GIB)``.
+    """
+    also = f", or {lower}" if lower else ""
+    if memory > LIMITS.memory:
+        raise UserError(
+            f"{cause}: {what}: needs ~{format_bytes(memory)}, over the memory limit of "
+            f"{format_bytes(LIMITS.memory)} (raise it with teleop --max-memory GIB{also})"
+        )
+    if seconds > LIMITS.time:
+        raise UserError(
+            f"{cause}: {what}: needs ~{seconds:.3g} s, over the time limit of {LIMITS.time:g} s "
+            f"(raise it with teleop --max-time S{also})"
+        )
+
+
+def sampled_dimension(delays: list[float], dt: float, n: int, base: int) -> int:
+    """State dimension of the sampled loop: ``base`` plus ``round(T / dt) n`` per distinct delay ``T``."""
+    lags = {int(round(t / dt)) for t in delays if t > 0}
+    return base + sum(lag * n for lag in lags)
