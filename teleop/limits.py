@@ -36,6 +36,7 @@ __all__ = [
     "EIG_SECONDS_PER_N3",
     "BATCH_BYTES_PER_SAMPLE",
     "SWEEP_BYTES_PER_VALUE",
+    "SWEEP_FREQUENCIES",
 ]
 
 SAMPLED_COPIES = 6
@@ -44,8 +45,11 @@ EIG_SECONDS_PER_N3 = 2.5e-9
 """Seconds per ``N^3`` for the sampled loop (measured: 64 s at ``N = 3009`` on 2 shared cores)."""
 BATCH_BYTES_PER_SAMPLE = 4096
 """Bytes per batch sample besides its run (overrides text, the sample's summary, the report)."""
-SWEEP_BYTES_PER_VALUE = 16 * 8
-"""Bytes per complex entry of a sweep's ``(cells, F, n, n)`` values, temporaries included."""
+SWEEP_BYTES_PER_VALUE = 16 * 10
+"""Bytes per complex entry of a sweep's ``(cells, F, n, n)`` values, temporaries included (measured:
+1.16 GB resident for 2500 cells of 3 x 3 at 345 frequencies)."""
+SWEEP_FREQUENCIES = 400
+"""Frequencies per cell a sweep's shared grid has (about 330-350 on the bundled scenarios)."""
 
 
 def _default_memory() -> float:

@@ -10,7 +10,6 @@ a key outside ``[controller]`` is validated per cell and must leave the devices 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -26,6 +25,8 @@ from controllers.linear import LinearLaw
 from controllers.registry import build_law
 from teleop.design.maps import VERDICTS, MapResult, stability_map
 from teleop.errors import UserError
+from teleop.limits import SWEEP_BYTES_PER_VALUE, SWEEP_FREQUENCIES, check_job
+from teleop.outputs import IMAGE_SUFFIXES, Output, check_output
 from teleop.progress import ProgressBar
 from teleop.scenario import Scenario, apply_overrides, load_scenario, validate
 from teleop.system import build_system
@@ -52,6 +53,10 @@ def parse_grid(text: str) -> Axis:
         raise UserError(f"--grid {text}: expected KEY=LO:HI:N") from None
     if not sep or not key.strip() or len(parts) != 3 or n < 2 or not (np.isfinite(lo) and np.isfinite(hi)):
         raise UserError(f"--grid {text}: expected KEY=LO:HI:N with N >= 2")
+    check_job(
+        f"{n} grid points", "--grid", memory=float(n) * SWEEP_FREQUENCIES * SWEEP_BYTES_PER_VALUE,
+        lower="use fewer grid points",
+    )
     return Axis(key.strip(), np.linspace(lo, hi, n))
 
 
@@ -117,8 +122,20 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if not 1 <= len(args.grid) <= 2:
         raise UserError("--grid: give one or two axes")
     axes = [parse_grid(g) for g in args.grid]
+    if len(axes) == 2 and axes[0].key == axes[1].key:
+        raise UserError(f"--grid {axes[1].key}: the same key twice (give two different keys)")
+    json_out = check_output(args.json, "--json")
+    png_out = check_output(args.png, "--png", suffixes=IMAGE_SUFFIXES)
+    cells = int(np.prod([a.values.size for a in axes]))
     scn = load_scenario(args.scenario, args.set)
     system = build_system(scn)
+    n = int(sum(system.port_sizes))
+    check_job(
+        f"{cells} cells of {n} x {n} values at ~{SWEEP_FREQUENCIES} frequencies",
+        "--grid",
+        memory=float(cells) * SWEEP_FREQUENCIES * n * n * SWEEP_BYTES_PER_VALUE,
+        lower="use fewer grid points",
+    )
     laws = sweep_laws(scn, axes, system.port_sizes)
     shape = tuple(a.values.size for a in axes)
     res = stability_map(system.device_impedance, laws, shape, progress=_progress("sweep"))
@@ -127,10 +144,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     counts = {v: int(np.sum(res.verdict == v)) for v in VERDICTS}
     best = np.unravel_index(int(np.argmax(res.margin)), shape)
     where = ", ".join(f"{a.key} = {a.values[i]:.6g}" for a, i in zip(axes, best, strict=True))
-    print(f"{scn.name}: {res.verdict.size} cells, {res.grid_points} frequencies, {elapsed:.1f} s")
-    print("  " + ", ".join(f"{v}: {counts[v]}" for v in VERDICTS))
-    print(f"  largest damping margin {float(res.margin[best]):.4g} N s/m at {where}")
-    if args.json:
+    table = sys.stderr if _on_stdout(json_out, png_out) else sys.stdout
+    print(f"{scn.name}: {res.verdict.size} cells, {res.grid_points} frequencies, {elapsed:.1f} s", file=table)
+    print("  " + ", ".join(f"{v}: {counts[v]}" for v in VERDICTS), file=table)
+    print(f"  largest damping margin {float(res.margin[best]):.4g} N s/m at {where}", file=table)
+    if json_out is not None:
         out = {
             "scenario": scn.name,
             "axes": [{"key": a.key, "unit": unit_of(a.key), "values": a.values} for a in axes],
@@ -138,15 +156,26 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             "elapsed_s": elapsed,
             **res.to_json(),
         }
-        Path(args.json).write_text(json.dumps(jsonable(out), indent=1))
-    if args.png:
-        _draw(Path(args.png), scn.name, axes, res, nominal)
-        print(f"  map written to {args.png}")
+        json_out.write_json(jsonable(out))
+    if png_out is not None:
+        with png_out.staged() as tmp:
+            _draw(tmp, png_out.target.suffix if png_out.target else ".png", scn.name, axes, res, nominal)
+        print(f"  map written to {png_out}", file=sys.stderr if png_out.target is None else sys.stdout)
     return 0
 
 
+def _on_stdout(*outs: Output | None) -> bool:
+    """Whether one of the outputs is standard output (``-``): then the table goes to stderr."""
+    return any(o is not None and o.target is None for o in outs)
+
+
 def _draw(
-    path: Path, name: str, axes: Sequence[Axis], res: MapResult, nominal: Sequence[float | None]
+    path: Path,
+    suffix: str,
+    name: str,
+    axes: Sequence[Axis],
+    res: MapResult,
+    nominal: Sequence[float | None],
 ) -> None:
     import matplotlib
 
@@ -192,7 +221,7 @@ def _draw(
             )
             ax.legend(loc="upper right")
         bar = fig.colorbar(im, ax=ax, label="damping margin (N s/m)")
-        bar.set_ticks(np.unique(np.concatenate([np.linspace(low, 0.0, 5), np.linspace(0.0, high, 3)])))
+        bar.set_ticks(_round_ticks(low, high))
     else:
         colors = {"stable": "tab:green", "marginal": "tab:olive", "unstable": "tab:red"}
         ax.plot(x, margin, "k-", lw=1.5, label="damping margin")
@@ -207,8 +236,20 @@ def _draw(
         ax.legend()
     ax.set_title(f"{name}: exact absolute stability ({res.grid_points} frequencies per cell)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format=suffix.lstrip(".").lower() or "png")
     plt.close(fig)
+
+
+def _round_ticks(low: float, high: float) -> np.ndarray:
+    """Colour-bar ticks at round values (1, 2, 2.5, 5 times a power of ten) on each side of zero."""
+    from matplotlib.ticker import MaxNLocator
+
+    ticks = [0.0]
+    for end, count in ((low, 4), (high, 3)):
+        if end != 0:
+            side = MaxNLocator(nbins=count, steps=[1, 2, 2.5, 5, 10]).tick_values(min(end, 0), max(end, 0))
+            ticks += [t for t in side if min(end, 0) <= t <= max(end, 0)]
+    return np.unique(np.round(ticks, 12))
 
 
 # ---------------------------------------------------------------------- design
@@ -281,7 +322,13 @@ def bisect(
 def _cmd_design(args: argparse.Namespace) -> int:
     key = args.maximize or args.minimize
     margin = _parse_constraint(args.subject_to)
+    json_out = check_output(args.json, "--json")
     scn = load_scenario(args.scenario, args.set)
+    if key_value(scn.raw, key) is None:  # an unknown key fails here, as any --set of it would
+        goal = "--maximize" if args.maximize else "--minimize"
+        sources = [f"--set {o}" for o in args.set] + [f"{goal} {key}"]
+        trial = load_scenario(args.scenario, [*args.set, _sets(key, 1.0)], sources=sources)
+        build_law(trial.controller, [p.dof for p in trial.ports.values()])
     if args.range is not None:
         try:
             lo, hi = (float(v) for v in args.range.split(":"))
@@ -297,52 +344,67 @@ def _cmd_design(args: argparse.Namespace) -> int:
         raise UserError(f"--range {lo:g}:{hi:g}: needs LO < HI")
     out = bisect(args.scenario, args.set, key, lo, hi, margin, maximize=args.maximize is not None)
     r: ExactResult = out["result"]
+    table = sys.stderr if _on_stdout(json_out) else sys.stdout
     goal = "largest" if args.maximize else "smallest"
     cond = f"stable with damping margin >= {margin:g} N s/m"
     if not out["found"]:
         print(
             f"{scn.name}: no {goal} {key} in [{lo:g}, {hi:g}] is {cond}: "
-            f"at {out['value']:.6g} the verdict is {r.verdict} (margin {r.damping_margin:.4g} N s/m)"
+            f"at {out['value']:.6g} the verdict is {r.verdict} (margin {r.damping_margin:.4g} N s/m)",
+            file=table,
         )
         code = 1
     else:
         v = out["value"]
         edge = "" if out["infeasible"] is not None else f" (the whole range is; {goal} in range)"
-        print(f"{scn.name}: {goal} {key} = {v:.6g} {unit_of(key)} keeps it {cond}{edge}")
+        print(f"{scn.name}: {goal} {key} = {v:.6g} {unit_of(key)} keeps it {cond}{edge}", file=table)
         print(
             f"  verdict {r.verdict}, damping margin {r.damping_margin:.4g} N s/m "
-            f"at {r.omega_margin:.4g} rad/s, mu peak {r.mu_peak:.6g} ({out['evaluations']} exact tests)"
+            f"at {r.omega_margin:.4g} rad/s, mu peak {r.mu_peak:.6g} ({out['evaluations']} exact tests)",
+            file=table,
         )
-        print("  --set " + " --set ".join([*args.set, _sets(key, v)]))
+        print("  --set " + " --set ".join([*args.set, _sets(key, v)]), file=table)
         code = 0
-    if args.json:
+    if json_out is not None:
         doc = {k: v for k, v in out.items() if k != "result"} | {
             "key": key,
             "margin_required": margin,
             "range": [lo, hi],
             "exact": r.to_json(),
         }
-        Path(args.json).write_text(json.dumps(jsonable(doc), indent=1))
+        json_out.write_json(jsonable(doc))
     return code
 
 
 def register(sub: Any) -> None:
     """Add the ``sweep`` and ``design`` subcommands."""
     p = sub.add_parser("sweep", help="stability map over one or two scenario keys")
-    p.add_argument("scenario")
+    p.add_argument("scenario", help="bundled scenario name or path to a scenario TOML file")
     p.add_argument(
-        "--grid", action="append", default=[], metavar="KEY=LO:HI:N", help="an axis (once or twice)"
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=LO:HI:N",
+        help="an axis: N values of KEY from LO to HI (once or twice, two different keys)",
     )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override before sweeping")
-    p.add_argument("--png", help="draw the map into this PNG file")
-    p.add_argument("--json", help="write the map's numbers into this JSON file")
+    p.add_argument(
+        "--png", metavar="FILE", help="draw the map into FILE (.png, .pdf, .svg, ...; - for PNG on stdout)"
+    )
+    p.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write the map's numbers as JSON to FILE (default: standard output)",
+    )
     p.set_defaults(func=_cmd_sweep)
 
     d = sub.add_parser("design", help="largest/smallest value of a key keeping the design stable (bisection)")
-    d.add_argument("scenario")
+    d.add_argument("scenario", help="bundled scenario name or path to a scenario TOML file")
     g = d.add_mutually_exclusive_group(required=True)
-    g.add_argument("--maximize", metavar="KEY")
-    g.add_argument("--minimize", metavar="KEY")
+    g.add_argument("--maximize", metavar="KEY", help="find the largest value of this dotted scenario key")
+    g.add_argument("--minimize", metavar="KEY", help="find the smallest value of this dotted scenario key")
     d.add_argument("--subject-to", metavar="margin>=X", help="required damping margin (default: > 0)")
     d.add_argument(
         "--range", metavar="LO:HI", help="search interval (default nominal .. 10 x nominal, or 0 .. nominal)"
@@ -350,5 +412,11 @@ def register(sub: Any) -> None:
     d.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override before designing"
     )
-    d.add_argument("--json", help="write the result into this JSON file")
+    d.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write the result as JSON to FILE (default: standard output)",
+    )
     d.set_defaults(func=_cmd_design)
