@@ -23,8 +23,7 @@ realized in controller form from ``P^T`` (row-reduced, row degrees 4, 5, 5) and 
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -37,6 +36,8 @@ from scipy.integrate import cumulative_trapezoid
 from analysis.network import NPort
 from analysis.results import jsonable
 from analysis.verdicts import analyze
+from teleop.outputs import check_directory, check_output, dumps_json
+from teleop.signals import stop_requested
 
 __all__ = [
     "TABLE000",
@@ -289,6 +290,8 @@ def _run(name: str, duration: float) -> tuple[dict[str, Any], Any]:
     system = build_system(load_scenario(name, [f"duration={duration!r}"]))
     report = evaluate_gate(system)
     res = Simulation(system).run()
+    if res.status == "interrupted" or stop_requested():  # never report a truncated run as a result
+        raise KeyboardInterrupt
     ports = {
         n: {"energy_min": float(res.energy[:, i].min()), "energy_final": float(res.energy[-1, i])}
         for i, n in enumerate(res.port_names)
@@ -308,6 +311,14 @@ def _run(name: str, duration: float) -> tuple[dict[str, Any], Any]:
     return num, res
 
 
+def _save(fig: Any, path: Path) -> None:
+    """Write a figure as PNG, completely or not at all (:mod:`teleop.outputs`)."""
+    out = check_output(path, "--out")
+    assert out is not None
+    with out.staged() as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+
+
 def _fmt(x: float) -> str:
     return f"{x:.4g}"
 
@@ -324,8 +335,10 @@ def _energy_axes(ax: Any, title: str) -> None:
 def _paper000(duration: float, out: Path, plt: Any) -> tuple[list[Claim], dict[str, Any]]:
     t = np.arange(0.0, duration + 5e-4, 1e-3)
     nums: dict[str, Any] = {}
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, tab, scn in zip(axes, "AB", ("triple-user-ve", "triple-user-ve-b"), strict=True):
+    # per table two axes: the printed matrix (its energy is an order of magnitude larger) above, the
+    # corrected LTI curve drawn over the MuJoCo run below (thin dotted on thick translucent: both show)
+    fig, grid = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
+    for col, tab, scn in zip(grid.T, "AB", ("triple-user-ve", "triple-user-ve-b"), strict=True):
         sim, res = _run(scn, duration)
         lti = {}
         for printed in (False, True):
@@ -337,17 +350,19 @@ def _paper000(duration: float, out: Path, plt: Any) -> tuple[list[Claim], dict[s
                 "port1_energy_final": float(e[-1]),
                 "closed_loop_max_real_pole": float(np.linalg.eigvals(a_mat).real.max()),
             }
-            ax.plot(
-                t,
-                e,
-                "--" if printed else ":",
-                label=f"eq. (26) {'as printed' if printed else 'corrected'} (exact LTI)",
-            )
-        ax.plot(res.time, res.energy[:, 0], label=f"physical model, MuJoCo ({scn})", alpha=0.7)
-        _energy_axes(ax, f"paper 000 Fig. 4 analogue, Table 1 ({tab}): port-1 energy")
+            if printed:
+                col[0].plot(t, e, "--", color="tab:orange", label="eq. (26) as printed (exact LTI)")
+            else:
+                col[1].plot(t, e, ":", color="k", lw=1.6, zorder=3, label="eq. (26) corrected (exact LTI)")
+        col[1].plot(
+            res.time, res.energy[:, 0], color="tab:green", lw=4, alpha=0.45, label=f"MuJoCo ({scn})"
+        )
+        _energy_axes(col[0], f"paper 000 Fig. 4 analogue, Table 1 ({tab}): as printed")
+        _energy_axes(col[1], f"Table 1 ({tab}), corrected matrix and MuJoCo: port-1 energy")
+        col[0].set_xlabel("")
         nums[tab] = {"scenario": sim, "eq26": lti}
     fig.tight_layout()
-    fig.savefig(out / "paper000_fig4_energy.png", dpi=110)
+    _save(fig, out / "paper000_fig4_energy.png")
     plt.close(fig)
     a, b = nums["A"], nums["B"]
     ga, gb = a["scenario"]["gate"], b["scenario"]["gate"]
@@ -418,7 +433,7 @@ def _paper001(duration: float, out: Path, plt: Any) -> tuple[list[Claim], dict[s
         ax.plot(res.time, res.total_energy, label=f"total energy, MuJoCo ({scn})")
         _energy_axes(ax, f"paper 001 Fig. {fig_no} analogue, Table 1 ({tab})")
     fig.tight_layout()
-    fig.savefig(out / "paper001_fig7_fig8_energy.png", dpi=110)
+    _save(fig, out / "paper001_fig7_fig8_energy.png")
     plt.close(fig)
     num, res = _run("dual-user-experiment", duration)
     avg = 0.5 * (res.position[:, 0] + res.position[:, 1])
@@ -441,7 +456,7 @@ def _paper001(duration: float, out: Path, plt: Any) -> tuple[list[Claim], dict[s
     axes[1].grid(alpha=0.3)
     axes[1].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "paper001_fig10_fig11_experiment.png", dpi=110)
+    _save(fig, out / "paper001_fig10_fig11_experiment.png")
     plt.close(fig)
     ga, gb, ge = nums["A"]["gate"], nums["B"]["gate"], num["gate"]
     claims = [
@@ -538,11 +553,14 @@ def _paper002(duration: float, out: Path, plt: Any) -> tuple[list[Claim], dict[s
         num["run"]["masters_energy_min"] = float(es.min())
         num["run"]["masters_energy_final"] = float(es[-1])
         nums[key] = num
-        ax.plot(res.time, es, label=f"{scn} ({res.status})")
-    ax.set_yscale("symlog", linthresh=1.0)
-    _energy_axes(ax, "paper 002 Fig. 4 analogue: masters' input energy E_s(t)")
+        (line,) = ax.plot(res.time, es, label=f"{scn} ({res.status})")
+        if res.status == "diverged":  # where the run stopped: the divergence, marked
+            ax.plot(res.time[-1], es[-1], "x", color=line.get_color(), ms=9, mew=2)
+    # every curve stays within about 1 J until it diverges: a linear axis with round ticks reads best
+    ax.yaxis.set_major_locator(plt.MaxNLocator(nbins=8, steps=[1, 2, 2.5, 5, 10]))
+    _energy_axes(ax, "paper 002 Fig. 4 analogue: masters' input energy E_s(t) (x: diverged)")
     fig.tight_layout()
-    fig.savefig(out / "paper002_fig4_energy.png", dpi=110)
+    _save(fig, out / "paper002_fig4_energy.png")
     plt.close(fig)
     g30, g300, gf = nums["k30"]["gate"], nums["k300"]["gate"], nums["fixed"]["gate"]
 
@@ -673,7 +691,9 @@ def _report_md(claims: Sequence[Claim], duration: float, figures: Sequence[str])
     return "\n".join(lines) + "\n"
 
 
-def reproduce(out: str | Path, *, quick: bool = False) -> dict[str, Any]:
+def reproduce(
+    out: str | Path, *, quick: bool = False, progress: Callable[[int, int, str], None] | None = None
+) -> dict[str, Any]:
     """Measure every claim of the three papers; write ``report.md``, the figures and ``results.json``.
 
     Parameters
@@ -683,6 +703,14 @@ def reproduce(out: str | Path, *, quick: bool = False) -> dict[str, Any]:
     quick
         Shorter simulations of papers 000 and 001 (:data:`QUICK_DURATION` instead of
         :data:`FULL_DURATION` seconds); paper 002's always run :data:`FULL_DURATION`.
+    progress
+        Called ``progress(stages_done, stages, what)`` as each stage starts.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        Ctrl-C or SIGTERM during any run: nothing of the report is written (a truncated run is
+        never reported as a result); the figures already drawn stay.
 
     Returns
     -------
@@ -695,16 +723,23 @@ def reproduce(out: str | Path, *, quick: bool = False) -> dict[str, Any]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from teleop.summary import write_json
-
-    out = Path(out)
+    out = check_directory(out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     duration = QUICK_DURATION if quick else FULL_DURATION
+    stages = ("paper 000", "paper 001", "paper 002", "peg-in-hole task")
+    tell = progress or (lambda done, total, what: None)
+    tell(0, len(stages), stages[0])
     c0, n0 = _paper000(duration, out, plt)
+    tell(1, len(stages), stages[1])
     c1, n1 = _paper001(duration, out, plt)
+    tell(2, len(stages), stages[2])
     # paper 002's designs diverge after 2-6 s: always the full run, or k_pmyz = 30 would look bounded
     c2, n2 = _paper002(FULL_DURATION, out, plt)
+    tell(3, len(stages), stages[3])
     cp, npeg = _peg(quick)
+    if stop_requested():
+        raise KeyboardInterrupt
+    tell(4, len(stages), "done")
     claims = c0 + c1 + c2 + cp
     results = jsonable(
         {
@@ -718,17 +753,11 @@ def reproduce(out: str | Path, *, quick: bool = False) -> dict[str, Any]:
         }
     )
     figures = sorted(p.name for p in out.glob("paper*.png"))
-    (out / "report.md").write_text(_report_md(claims, duration, figures))
-    write_json(out / "results.json", _finite(results))
+    for name, text in (
+        ("report.md", _report_md(claims, duration, figures)),
+        ("results.json", dumps_json(results)),
+    ):
+        target = check_output(out / name, "--out")
+        assert target is not None
+        target.write_text(text)
     return results
-
-
-def _finite(obj: Any) -> Any:
-    """JSON without NaN/inf: non-finite floats as strings (``"-inf"``)."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj

@@ -11,7 +11,14 @@ from __future__ import annotations
 import signal
 from types import FrameType
 
-__all__ = ["Terminated", "install", "interrupted_status", "EXIT_INTERRUPTED", "EXIT_TERMINATED"]
+__all__ = [
+    "Terminated",
+    "install",
+    "interrupted_status",
+    "stop_requested",
+    "EXIT_INTERRUPTED",
+    "EXIT_TERMINATED",
+]
 
 EXIT_INTERRUPTED = 130
 """Exit status after Ctrl-C (128 + SIGINT)."""
@@ -30,13 +37,26 @@ def _on_term(signum: int, frame: FrameType | None) -> None:
     raise Terminated
 
 
+def _on_int(signum: int, frame: FrameType | None) -> None:
+    _received.append(signum)
+    raise KeyboardInterrupt
+
+
 def install() -> None:
-    """Make SIGTERM raise :class:`Terminated` (main thread only; a no-op elsewhere)."""
+    """Make SIGTERM raise :class:`Terminated` and record SIGINT (main thread only; else a no-op)."""
     _received.clear()
     try:
         signal.signal(signal.SIGTERM, _on_term)
+        signal.signal(signal.SIGINT, _on_int)
     except ValueError:  # not the main thread (e.g. called from a test runner's worker)
         pass
+
+
+def stop_requested() -> bool:
+    """Whether Ctrl-C or SIGTERM arrived since :func:`install`, even if a loop caught it and stopped
+    early (a long job made of several runs checks this between them: a truncated run must not pass
+    for a complete one)."""
+    return bool(_received)
 
 
 def interrupted_status() -> int:

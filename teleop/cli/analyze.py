@@ -1,4 +1,9 @@
-"""``teleop analyze NETWORK.json [--json]``: every stability and passivity verdict of one network."""
+"""``teleop analyze NETWORK.json [--json [FILE]] [--gate]``: every stability and passivity verdict of one
+network.
+
+Exit status: 0 the analysis completed (with ``--gate``: and the network is absolutely stable or
+marginal), 1 with ``--gate`` when it is unstable or inconclusive, 2 bad input.
+"""
 
 from __future__ import annotations
 
@@ -8,15 +13,30 @@ from typing import Any
 
 from analysis.netjson import load_network
 from analysis.verdicts import analyze
+from teleop.outputs import check_output
 
-__all__ = ["register", "run", "format_report"]
+__all__ = ["register", "run", "format_report", "GATE_PASSES"]
+
+GATE_PASSES = ("stable", "marginal")
+"""Absolute-stability verdicts with which ``analyze --gate`` exits 0 (as ``teleop check`` passes them)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``analyze`` subcommand."""
     p = sub.add_parser("analyze", help="absolute stability and passivity of an n-port network (JSON)")
     p.add_argument("network", help="network description (JSON, see analysis/netjson.py)")
-    p.add_argument("--json", action="store_true", help="print the machine-readable verdicts")
+    p.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write the verdicts as JSON to FILE (default: standard output, instead of the table)",
+    )
+    p.add_argument(
+        "--gate",
+        action="store_true",
+        help="exit 1 unless the network is absolutely stable or marginal (the contract of 'teleop check')",
+    )
     p.set_defaults(func=run)
 
 
@@ -63,11 +83,15 @@ def format_report(name: str, form: str, ports: list[int], rep: dict[str, Any]) -
 
 
 def run(args: argparse.Namespace) -> int:
-    """Analyze the network file; exit 0 whatever the verdict."""
+    """Analyze the network file: exit 0 whatever the verdict, or with ``--gate`` 0 when the absolute
+    stability verdict is ``stable`` or ``marginal`` and 1 otherwise (``unstable``, ``inconclusive``)."""
+    out = check_output(args.json, "--json")
     net = load_network(args.network)
     rep = analyze(net).to_json()
-    if args.json:
-        print(json.dumps(rep, indent=2))
-    else:
+    if out is not None:
+        out.write_json(rep)
+    if out is None or out.target is not None:
         print(format_report(args.network, net.form, list(net.ports), rep))
+    if args.gate:
+        return 0 if rep["absolute_stability"]["verdict"] in GATE_PASSES else 1
     return 0

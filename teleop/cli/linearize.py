@@ -11,9 +11,8 @@ front ends (scenarios) can reuse it.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -22,6 +21,7 @@ from analysis.linearize import ROUTES, Linearization, QposSpec, linearize
 from analysis.ports import ModelError
 from analysis.results import jsonable
 from teleop.errors import UserError
+from teleop.outputs import Output, check_output
 
 __all__ = ["register", "run", "parse_qpos", "parse_omega", "linearize_model", "report", "format_report"]
 
@@ -55,7 +55,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="operating point: a keyframe, NAME=VALUE pairs (joints) or all nq values; default qpos0",
     )
     p.add_argument("--route", choices=ROUTES, default="structural", help="how M, B, K are obtained")
-    p.add_argument("--json", action="store_true", help="print machine-readable output")
+    p.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write the port impedance as JSON to FILE (default: standard output, instead of the table)",
+    )
     p.set_defaults(func=run)
 
 
@@ -82,11 +88,21 @@ def parse_qpos(tokens: Sequence[str] | None) -> QposSpec:
     return np.array([_number(t, "--qpos") for t in tokens])
 
 
+MAX_OMEGA = 1e12
+"""Largest frequency (rad/s) asked for: beyond it ``Z(j omega)`` of a mass overflows no longer but
+loses every digit of the other terms."""
+
+
 def parse_omega(tokens: Sequence[str]) -> np.ndarray:
     """``--omega`` tokens -> positive finite frequencies (rad/s); ``UserError`` otherwise."""
     w = np.array([_number(t, "--omega") for t in tokens])
     if np.any(w <= 0):
         raise UserError(f"--omega: frequencies must be positive, got {w[w <= 0][0]:g}")
+    if np.any(w > MAX_OMEGA):
+        raise UserError(
+            f"--omega: {w[w > MAX_OMEGA][0]:g} rad/s is outside the numerically meaningful range "
+            f"(at most {MAX_OMEGA:g} rad/s)"
+        )
     return w
 
 
@@ -229,12 +245,13 @@ def _format_scenario(rep: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``teleop linearize``; returns 0."""
+    out = check_output(args.json, "--json")
     omega = parse_omega(args.omega)
     if _is_scenario(args.model):
         if args.port:
             raise UserError("--port applies to model files; a scenario's ports are its own")
         rep = scenario_report(args.model, args.overrides, omega)
-        print(json.dumps(rep) if args.json else _format_scenario(rep))
+        _emit(out, rep, _format_scenario)
         return 0
     if not args.port:
         raise UserError("--port is required for a model file")
@@ -243,5 +260,13 @@ def run(args: argparse.Namespace) -> int:
     qpos = parse_qpos(args.qpos)
     lin = linearize_model(args.model, args.port, lock=args.lock, qpos=qpos, route=args.route)
     rep = report(lin, omega)
-    print(json.dumps(rep) if args.json else format_report(args.model, rep))
+    _emit(out, rep, lambda r: format_report(args.model, r))
     return 0
+
+
+def _emit(out: Output | None, rep: dict[str, Any], table: Callable[[dict[str, Any]], str]) -> None:
+    """The JSON to ``--json`` and the table to stdout unless the JSON went there."""
+    if out is not None:
+        out.write_json(rep)
+    if out is None or out.target is not None:
+        print(table(rep))

@@ -1,9 +1,14 @@
-"""``teleop reproduce [--out DIR] [--quick]``: the three papers' claims, measured, in a report."""
+"""``teleop reproduce [--out DIR] [--quick]``: the three papers' claims, measured, in a report.
+
+Exit status: 0 the report is written; 2 bad input (``--out`` an existing file, an unwritable
+directory); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM): then no report is written, since a
+truncated run is never reported as a result.
+"""
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+import sys
 
 __all__ = ["register"]
 
@@ -11,18 +16,38 @@ __all__ = ["register"]
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``reproduce`` subcommand."""
     p = sub.add_parser("reproduce", help="reproduce the three papers: report.md, figures, results.json")
-    p.add_argument("--out", type=Path, default=Path("reproduce"), metavar="DIR", help="output directory")
+    p.add_argument(
+        "--out", default="reproduce", metavar="DIR", help="output directory (created; default ./reproduce)"
+    )
     p.add_argument(
         "--quick", action="store_true", help="shorter simulations of papers 000, 001 (5 s instead of 20 s)"
+    )
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress on stderr (default: when stderr is a terminal)",
     )
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    from teleop.outputs import check_directory
+    from teleop.progress import ProgressBar
     from teleop.reproduce import reproduce
 
-    res = reproduce(args.out, quick=args.quick)
+    out = check_directory(args.out, "--out")
+    enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
+    bar = ProgressBar(sys.stderr, enabled, label="reproduce")
+
+    def show(done: int, total: int, what: str) -> None:
+        bar.draw(done, total, f"{what:<18} {bar.wall:6.1f} s")
+
+    try:
+        res = reproduce(out, quick=args.quick, progress=show)
+    finally:
+        bar.close()
     for c in res["claims"]:
         print(f"{c['paper']:<4} {c['item']:<36} {c['agree']}")
-    print(f"wrote {args.out / 'report.md'}, {args.out / 'results.json'} and the figures")
+    print(f"wrote {out / 'report.md'}, {out / 'results.json'} and the figures")
     return 0

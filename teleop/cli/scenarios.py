@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 from teleop.cli.analyze import format_report
 from teleop.gate import evaluate_gate
+from teleop.outputs import check_output
 from teleop.scenario import list_scenarios, load_scenario
 from teleop.system import build_system
 
@@ -15,10 +15,12 @@ __all__ = ["register"]
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``list`` and ``check`` subcommands."""
-    p = sub.add_parser("list", help="the bundled scenarios, one line each")
+    p = sub.add_parser(
+        "list", help="the bundled scenarios, one line each (exit 2 when there are none: a broken install)"
+    )
     p.set_defaults(func=_list)
     c = sub.add_parser("check", help="every criterion and the gate decision for a scenario")
-    c.add_argument("scenario", help="bundled scenario name or path to a .toml file")
+    c.add_argument("scenario", help="bundled scenario name or path to a scenario TOML file")
     c.add_argument(
         "--set",
         dest="overrides",
@@ -27,7 +29,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="KEY=VALUE",
         help="override any scenario field (dotted key, TOML value); repeatable",
     )
-    c.add_argument("--json", action="store_true", help="machine-readable output")
+    c.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write the verdicts and gate as JSON to FILE (default: standard output, not the table)",
+    )
     c.set_defaults(func=_check)
 
 
@@ -40,13 +48,14 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    out = check_output(args.json, "--json")
     scn = load_scenario(args.scenario, args.overrides)
     system = build_system(scn)
     report = evaluate_gate(system)
     rep = report.to_json()
-    if args.json:
-        print(json.dumps(rep, indent=2))
-    else:
+    if out is not None:
+        out.write_json(rep)
+    if out is None or out.target is not None:
         net = system.teleoperator
         print(format_report(f"scenario {scn.name}", net.form, list(net.ports), rep))
         print(f"sampled loop       {report.sampled.detail}")
