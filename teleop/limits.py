@@ -29,6 +29,7 @@ __all__ = [
     "Limits",
     "LIMITS",
     "set_limits",
+    "DEFAULT_TIME",
     "check_job",
     "format_bytes",
     "sampled_dimension",
@@ -76,20 +77,20 @@ class Limits:
     time: float
 
 
-LIMITS = Limits(memory=_default_memory(), time=120.0)
+DEFAULT_TIME = 120.0
+"""Default limit (s) on an uninterruptible computation."""
+
+LIMITS = Limits(memory=_default_memory(), time=DEFAULT_TIME)
 """The process-wide limits."""
 
 
 def set_limits(memory_gib: float | None = None, time_s: float | None = None) -> None:
-    """Set the limits (``teleop --max-memory GIB --max-time S``); ``None`` keeps the current one."""
-    if memory_gib is not None:
-        if not memory_gib > 0 or memory_gib != memory_gib or memory_gib == float("inf"):
-            raise UserError("--max-memory must be a finite number of GiB > 0")
-        LIMITS.memory = float(memory_gib) * 2**30
-    if time_s is not None:
-        if not time_s > 0 or time_s != time_s or time_s == float("inf"):
-            raise UserError("--max-time must be a finite number of seconds > 0")
-        LIMITS.time = float(time_s)
+    """Set the limits (``teleop --max-memory GIB --max-time S``); ``None`` restores the default."""
+    for value, flag in ((memory_gib, "--max-memory"), (time_s, "--max-time")):
+        if value is not None and not (0 < value < float("inf")):
+            raise UserError(f"{flag} must be a finite number > 0")
+    LIMITS.memory = _default_memory() if memory_gib is None else float(memory_gib) * 2**30
+    LIMITS.time = DEFAULT_TIME if time_s is None else float(time_s)
 
 
 def format_bytes(b: float) -> str:

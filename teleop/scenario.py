@@ -104,7 +104,15 @@ __all__ = [
     "MAX_MAGNITUDE",
 ]
 
-ASSETS = Path(__file__).resolve().parents[1] / "assets"
+def _assets() -> Path:
+    """The bundled assets: ``teleop/assets`` once installed (package data), else ``assets/`` at the top
+    of the checkout (where the repository keeps them)."""
+    here = Path(__file__).resolve().parent
+    installed = here / "assets"
+    return installed if installed.is_dir() else here.parent / "assets"
+
+
+ASSETS = _assets()
 SCENARIOS = ASSETS / "scenarios"
 EXPECT = ("stable", "marginal", "unstable", "inconclusive")
 MAX_MAGNITUDE = 1e9

@@ -21,6 +21,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("controllers",),
     (
         "teleop.errors",
+        "teleop.limits",
+        "teleop.outputs",
+        "teleop.signals",
         "teleop.schema",
         "teleop.inputs",
         "teleop.terminations",

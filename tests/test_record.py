@@ -11,7 +11,9 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from teleop.record import FRAME_RATE, write_recording
+from teleop.outputs import check_output
+from teleop.record import FRAME_RATE
+from teleop.record import write_recording as _write
 from teleop.scenario import load_scenario
 from teleop.sim import SimResult, Simulation
 from teleop.summary import summarize
@@ -21,6 +23,13 @@ from teleop.system import System, build_system
 def run(name: str, *overrides: str) -> tuple[System, SimResult]:
     sys_ = build_system(load_scenario(name, list(overrides)))
     return sys_, Simulation(sys_).run()
+
+
+def write_recording(path: Path, result: SimResult) -> None:
+    """Write through the output layer, as ``teleop run --record`` does."""
+    out = check_output(path, "--record")
+    assert out is not None
+    _write(out, result, "0123456789ab")
 
 
 def columns(path: Path, entity: str) -> dict[str, object]:
@@ -150,3 +159,22 @@ def test_a_failed_write_leaves_no_file(tmp_path: Path, monkeypatch: pytest.Monke
         write_recording(out, r)
     assert out.read_bytes() == b"previous"
     assert [p.name for p in tmp_path.iterdir()] == ["x.rrd"]
+
+
+def test_the_recording_id_carries_the_scenario_digest_and_the_status(tmp_path: Path) -> None:
+    from teleop.scenario import scenario_digest
+
+    a = load_scenario("dual-user-peb", ["duration=0.2"])
+    b = load_scenario("dual-user-peb", ["duration=0.2", "controller.Kv=[2,2,2]"])
+    assert scenario_digest(a) == scenario_digest(load_scenario("dual-user-peb", ["duration=0.2"]))
+    assert scenario_digest(a) != scenario_digest(b)  # two designs: two recordings in the viewer
+    _, r = run("two-handed-3dof")
+    assert r.diverged
+    out = check_output(tmp_path / "d.rrd", "--record")
+    assert out is not None
+    _write(out, r, scenario_digest(b))
+    rec = RrdReader(tmp_path / "d.rrd").recordings()
+    assert any(f"teleop-two-handed-3dof-{scenario_digest(b)}" in str(x) for x in rec), rec
+    status = columns(tmp_path / "d.rrd", "/status")
+    text = str(status)
+    assert "diverged" in text and r.message in text
