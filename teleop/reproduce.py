@@ -402,7 +402,7 @@ def _paper000(duration: float, out: Path, plt: Any) -> tuple[list[Claim], dict[s
             f"{_fmt(a['eq26']['physical']['port1_energy_min'])} J (physical), "
             f"{_fmt(a['eq26']['printed']['port1_energy_min'])} J (printed)",
             "agree",
-            "E(t) >= 0 in one run is necessary for passivity, not a certificate (DESIGN.md)",
+            "E(t) >= 0 in one run is necessary for passivity, not a certificate (docs/conventions.md)",
             "paper000.A",
         ),
         Claim(
@@ -487,7 +487,7 @@ def _paper001(duration: float, out: Path, plt: Any) -> tuple[list[Claim], dict[s
             "total energy delivered is positive at all times (A)",
             f"MuJoCo: min total E = {_fmt(nums['A']['run']['total_energy_min'])} J",
             "agree",
-            "a passivity observer is a necessary sign, not a certificate (DESIGN.md)",
+            "a passivity observer is a necessary sign, not a certificate (docs/conventions.md)",
             "paper001.A",
         ),
         Claim(
@@ -674,8 +674,8 @@ def _report_md(claims: Sequence[Claim], duration: float, figures: Sequence[str])
         "",
         f"Simulations: {duration:g} s (paper 002: {FULL_DURATION:g} s) at 1 kHz (MuJoCo) "
         "and exact LTI (paper 000's eq. (26)). Verdicts: the "
-        "exact test of the gate on the scenario as simulated. Corrections: `ERRATA.md` in the shared papers "
-        "folder. The numbers behind every row are in `results.json` under the row's key.",
+        "exact test of the gate on the scenario as simulated. Corrections (ERRATA 000-002): `docs/theory.md` "
+        "in the repository. The numbers behind every row are in `results.json` under the row's key.",
         "",
         "| paper | item | the paper says | this project measures | agree? | why | key |",
         "|---|---|---|---|---|---|---|",

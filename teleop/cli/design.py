@@ -105,8 +105,8 @@ def sweep_laws(scn: Scenario, axes: Sequence[Axis], sizes: Sequence[int]) -> lis
     return laws
 
 
-def _progress(label: str) -> Any:
-    bar = ProgressBar(sys.stderr, label=label)
+def _progress(label: str, enabled: bool) -> Any:
+    bar = ProgressBar(sys.stderr, enabled, label=label)
 
     def show(done: int, total: int) -> None:
         bar.draw(done, total, f"{100 * done / max(total, 1):5.1f}% {bar.wall:6.1f} s")
@@ -138,7 +138,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     laws = sweep_laws(scn, axes, system.port_sizes)
     shape = tuple(a.values.size for a in axes)
-    res = stability_map(system.device_impedance, laws, shape, progress=_progress("sweep"))
+    res = stability_map(system.device_impedance, laws, shape, progress=_progress("sweep", _progress_on(args)))
     nominal = [key_value(scn.raw, a.key) for a in axes]
     elapsed = time.perf_counter() - t0
     counts = {v: int(np.sum(res.verdict == v)) for v in VERDICTS}
@@ -164,6 +164,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress_on(args: argparse.Namespace) -> bool:
+    return sys.stderr.isatty() if args.progress is None else bool(args.progress)
+
+
 def _on_stdout(*outs: Output | None) -> bool:
     """Whether one of the outputs is standard output (``-``): then the table goes to stderr."""
     return any(o is not None and o.target is None for o in outs)
@@ -181,6 +185,7 @@ def _draw(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
     from matplotlib.colors import TwoSlopeNorm
 
     code = np.vectorize({v: i for i, v in enumerate(VERDICTS)}.get)(res.verdict).astype(float)
@@ -222,6 +227,7 @@ def _draw(
             ax.legend(loc="upper right")
         bar = fig.colorbar(im, ax=ax, label="damping margin (N s/m)")
         bar.set_ticks(_round_ticks(low, high))
+        bar.ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
     else:
         colors = {"stable": "tab:green", "marginal": "tab:olive", "unstable": "tab:red"}
         ax.plot(x, margin, "k-", lw=1.5, label="damping margin")
@@ -397,6 +403,12 @@ def register(sub: Any) -> None:
         const="-",
         metavar="FILE",
         help="write the map's numbers as JSON to FILE (default: standard output)",
+    )
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress bar on stderr (default: when stderr is a terminal)",
     )
     p.set_defaults(func=_cmd_sweep)
 
