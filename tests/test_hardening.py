@@ -189,7 +189,7 @@ def test_an_unexpected_error_is_one_line_with_a_debug_hint(
     assert main(["list"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [
-        "teleop: internal error: RuntimeError: something unexpected (rerun with --debug for the traceback)"
+        "teleop: internal error: RuntimeError: something\\nunexpected (rerun with --debug for the traceback)"
     ]
     assert main(["--debug", "list"]) == 1
     err = capsys.readouterr().err

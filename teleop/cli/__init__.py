@@ -83,14 +83,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(text: str) -> str:
+    """``text`` on one line: line breaks shown escaped, as ``\\n``."""
+    return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
 def guarded(func: Callable[[], int], debug: bool = False) -> int:
     """Run ``func`` inside the error boundary; returns its exit status (see the module docstring)."""
     from teleop.signals import interrupted_status
 
     try:
         return int(func())
-    except UserError as exc:
-        print(f"teleop: error: {exc}", file=sys.stderr)
+    except UserError as exc:  # one line, whatever the message quotes (a key with a newline in it)
+        print(f"teleop: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
         import os
@@ -109,7 +114,7 @@ def guarded(func: Callable[[], int], debug: bool = False) -> int:
             import traceback
 
             traceback.print_exc()
-        line = " ".join(str(exc).split()) or "(no message)"
+        line = _one_line(str(exc)) or "(no message)"
         print(
             f"teleop: internal error: {type(exc).__name__}: {line[:300]}"
             + ("" if debug else " (rerun with --debug for the traceback)"),
