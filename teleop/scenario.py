@@ -95,6 +95,7 @@ __all__ = [
     "Bounds",
     "Scenario",
     "load_scenario",
+    "with_overrides",
     "list_scenarios",
     "validate",
     "parse_override",
@@ -293,8 +294,31 @@ def load_scenario(
         One line naming the file, the override or the dotted key at fault.
     """
     path = _resolve(name_or_path)
+    return _overridden(_read(path), overrides, path, check_models, sources)
+
+
+def with_overrides(
+    scn: Scenario, overrides: Sequence[str], *, sources: Sequence[str] | None = None
+) -> Scenario:
+    """``scn`` with ``--set`` overrides applied to its tree and validated again (as :func:`load_scenario`).
+
+    Raises
+    ------
+    teleop.errors.UserError
+        One line naming the override or the dotted key at fault.
+    """
+    return _overridden(scn.raw, overrides, scn.path, True, sources) if overrides else scn
+
+
+def _overridden(
+    raw: dict[str, Any],
+    overrides: Sequence[str],
+    path: Path | None,
+    check_models: bool,
+    sources: Sequence[str] | None = None,
+) -> Scenario:
     labels = _labels(overrides, sources)
-    raw, keys = apply_overrides(_read(path), overrides, sources=labels)
+    raw, keys = apply_overrides(raw, overrides, sources=labels)
     try:
         return validate(raw, path=path, check_models=check_models)
     except SchemaError as exc:

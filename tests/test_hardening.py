@@ -137,9 +137,9 @@ def test_outputs_are_checked_before_the_work(
     files: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setattr("teleop.cli.batch.run_sweep", never)
-    monkeypatch.setattr("teleop.cli.design.stability_map", never)
+    monkeypatch.setattr("teleop.cli.design.sweep", never)
     monkeypatch.setattr("teleop.cli.design.bisect", never)
-    monkeypatch.setattr("teleop.cli.run.build_system", never)
+    monkeypatch.setattr("teleop.pipeline.check", never)
     monkeypatch.setattr("teleop.reproduce._paper000", never)
     for argv in (
         ["batch", "dual-user-peb", "--samples", "128", "--json", "/proc/x.json"],
@@ -263,7 +263,8 @@ def test_an_interrupted_batch_keeps_its_finished_chunks(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import teleop.cli.batch as cb
-    from teleop.batch import run_chunk
+    from teleop.pipeline import run_variants
+    from teleop.study import run_sweep
 
     calls = []
 
@@ -271,9 +272,9 @@ def test_an_interrupted_batch_keeps_its_finished_chunks(
         calls.append(1)
         if len(calls) == 2:
             raise KeyboardInterrupt
-        return run_chunk(*args)  # type: ignore[arg-type]
+        return run_variants(*args)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(cb, "run_sweep", functools.partial(cb.run_sweep, chunk_fn=second_chunk_interrupted))
+    monkeypatch.setattr(cb, "run_sweep", functools.partial(run_sweep, chunk_fn=second_chunk_interrupted))
     js = tmp_path / "b.json"
     argv = ["batch", "dual-user-peb", "--samples", "4", "--chunk", "2", "--set", "duration=0.2"]
     assert main([*argv, "--json", str(js), "--no-progress"]) == 130

@@ -14,10 +14,8 @@ from typing import Any, TextIO
 
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
-from teleop.scenario import load_scenario
-from teleop.system import System, build_system
 
-__all__ = ["register", "run", "Progress", "evaluate"]
+__all__ = ["register", "run", "Progress"]
 
 _PROGRESS_AFTER = 2.0  # s of wall time before the bar appears
 
@@ -52,13 +50,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def evaluate(system: System) -> Any:
-    """The gate's report for ``system`` (:func:`teleop.gate.evaluate_gate`)."""
-    from teleop.gate import evaluate_gate
-
-    return evaluate_gate(system)
-
-
 class Progress(ProgressBar):
     """The run's progress bar, shown once a run has taken a few seconds of wall time."""
 
@@ -82,66 +73,40 @@ class Progress(ProgressBar):
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     from teleop.outputs import check_output
+    from teleop.pipeline import check, load, simulate
     from teleop.record import write_recording
     from teleop.scenario import scenario_digest
     from teleop.signals import interrupted_status
-    from teleop.sim import Simulation
-    from teleop.summary import summarize
 
     record = check_output(args.record, "--record")
     summary_out = check_output(args.summary, "--summary")
-    if record is not None and summary_out is not None and record.stream and summary_out.stream:
-        if record.target == summary_out.target:
-            raise UserError("--record and --summary: both stream to the same place")
-    overrides = list(args.overrides)
-    sources = [f"--set {o}" for o in overrides]
-    if args.duration is not None:
-        overrides.append(f"duration={args.duration!r}")
-        sources.append(f"--duration {args.duration:g}")
-    scn = load_scenario(args.scenario, overrides, sources=sources)
-    system = build_system(scn)
-    report = evaluate(system)
+    if record is not None and summary_out is not None and record.target == summary_out.target:
+        raise UserError("--record and --summary: both write to the same place")
+    chk = check(load(args.scenario, args.overrides, duration=args.duration))
+    name, report = chk.scenario.name, chk.gate
     if report.decision == "refuse" and not args.allow_unstable:
-        print(
-            f"teleop: the gate refuses {scn.name}: {report.reason} (--allow-unstable runs it anyway)",
-            file=sys.stderr,
-        )
+        print(f"teleop: {chk.refusal} (--allow-unstable runs it anyway)", file=sys.stderr)
         return 1
     if report.decision == "pass-marginal":
-        print(f"teleop: warning: {scn.name} is {report.reason}", file=sys.stderr)
+        print(f"teleop: warning: {name} is {report.reason}", file=sys.stderr)
     for warning in report.warnings:
         print(f"teleop: warning: {warning}", file=sys.stderr)
-    task = contact = None
-    if scn.task:  # a scripted task (teleop.peg): its operator, and the gate in contact
-        from teleop.peg import PegTask, contact_gate
-
-        contact = contact_gate(scn)
-        if contact.decision == "refuse" and not args.allow_unstable:
-            print(f"teleop: the gate refuses {scn.name} in contact: {contact.reason}", file=sys.stderr)
-            return 1
-    sim = Simulation(system)
-    if scn.task:
-        task = PegTask.attach(system, sim)
+    if not chk.passes and not args.allow_unstable:  # refused in contact (a scripted task)
+        print(f"teleop: {chk.refusal}", file=sys.stderr)
+        return 1
     enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
-    bar = Progress(sys.stderr, scn.dt, enabled)
+    bar = Progress(sys.stderr, chk.scenario.dt, enabled)
     try:
-        result = sim.run(progress=bar, operator=task.operator if task is not None else None)
+        done = simulate(chk, allow_unstable=args.allow_unstable, progress=bar)
     finally:
         bar.close()
-    summary = summarize(result, system.law, report)
-    if task is not None and contact is not None:
-        summary["task"] = task.metrics(result)
-        summary["gate_contact"] = {
-            "decision": contact.decision,
-            "verdict": contact.verdict,
-            "reason": contact.reason,
-        }
+    result, summary = done.result, done.summary()
     if record is not None:
-        write_recording(record, result, scenario_digest(scn))
+        write_recording(record, result, scenario_digest(chk.scenario))
     if summary_out is not None:
         summary_out.write_json(summary)
     if all(o is None or o.target is not None for o in (record, summary_out)):  # '-' replaces the table
-        _print_table(summary, task)
+        _print_table(summary, done.task is not None)
     if result.status == "diverged":
         print(f"teleop: {result.message}", file=sys.stderr)
         return 3
@@ -151,11 +116,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_table(summary: dict[str, Any], task: Any) -> None:
+def _print_table(summary: dict[str, Any], task: bool) -> None:
     from teleop.summary import format_summary
 
     print(format_summary(summary))
-    if task is not None:
+    if task:
         from teleop.peg import format_metrics
 
         gc = summary["gate_contact"]

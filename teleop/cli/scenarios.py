@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 
 from teleop.cli.analyze import format_report
-from teleop.gate import evaluate_gate
 from teleop.outputs import check_output
-from teleop.scenario import list_scenarios, load_scenario
-from teleop.system import build_system
+from teleop.pipeline import check, load
+from teleop.scenario import list_scenarios
 
 __all__ = ["register"]
 
@@ -49,9 +48,8 @@ def _list(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     out = check_output(args.json, "--json")
-    scn = load_scenario(args.scenario, args.overrides)
-    system = build_system(scn)
-    report = evaluate_gate(system)
+    chk = check(load(args.scenario, args.overrides))
+    scn, system, report = chk.scenario, chk.system, chk.gate
     rep = report.to_json()
     if out is not None:
         out.write_json(rep)
