@@ -2,7 +2,8 @@
 
 Every claim of a paper (a table verdict, a figure's energy profile) becomes a :class:`Claim`: what
 the paper says, what this project measures (the gate's exact verdicts on the scenario as simulated,
-the MuJoCo run, or an exact LTI simulation), whether they agree, and why not (citing ``ERRATA.md``).
+the MuJoCo run, or an exact LTI simulation), whether they agree, and why not (citing the errata of
+``docs/theory.md``).
 :func:`reproduce` writes ``report.md``, the PNG figures and ``results.json`` (the numbers behind
 every row).
 
@@ -81,7 +82,8 @@ class Claim:
     agree
         ``"agree"``, ``"disagree"``, ``"partly"`` or ``"not yet measured"``.
     why
-        The reason (citing ``ERRATA.md``) when they differ; what the measurement rests on otherwise.
+        The reason (citing the errata of ``docs/theory.md``) when they differ; what the measurement rests
+        on otherwise.
     key
         The entry of ``results.json`` that holds the numbers.
     """
@@ -670,8 +672,9 @@ def _report_md(claims: Sequence[Claim], duration: float, figures: Sequence[str])
         "",
         f"Simulations: {duration:g} s (paper 002: {FULL_DURATION:g} s) at 1 kHz (MuJoCo) "
         "and exact LTI (paper 000's eq. (26)). Verdicts: the "
-        "exact test of the gate on the scenario as simulated. Corrections (ERRATA 000-002): `docs/theory.md` "
-        "in the repository. The numbers behind every row are in `results.json` under the row's key.",
+        "exact test of the gate on the scenario as simulated. Corrections (ERRATA 000, 001, 002): the theory "
+        "page of the documentation, `docs/theory.md`. The numbers behind every row are in `results.json` "
+        "under the row's key.",
         "",
         "| paper | item | the paper says | this project measures | agree? | why | key |",
         "|---|---|---|---|---|---|---|",

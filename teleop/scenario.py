@@ -59,6 +59,7 @@ import copy
 import hashlib
 import json
 import math
+import os
 import tomllib
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
@@ -195,6 +196,13 @@ class Scenario:
     task: dict[str, Any] = field(default_factory=dict)
     """The scenario's ``[task]`` table (a scripted task, e.g. :mod:`teleop.peg`; validated there)."""
 
+    def __repr__(self) -> str:
+        ports = ", ".join(f"{k} ({p.dof} DOF)" for k, p in self.ports.items())
+        return (
+            f"<Scenario {self.name}: {len(self.devices)} devices, ports {ports}; "
+            f"{self.duration:g} s at dt = {self.dt:g} s>"
+        )
+
     @property
     def n_steps(self) -> int:
         """Number of simulation steps, ``round(duration / dt)``."""
@@ -211,7 +219,7 @@ class Scenario:
 
 
 # ---------------------------------------------------------------------- loading
-def _resolve(name_or_path: str) -> Path:
+def _resolve(name_or_path: str | os.PathLike[str]) -> Path:
     p = Path(name_or_path)
     if p.suffix == ".toml" or len(p.parts) > 1:
         if p.is_dir():
@@ -221,7 +229,7 @@ def _resolve(name_or_path: str) -> Path:
         if not p.is_file():
             raise UserError(f"{p}: not a regular file")
         return p
-    f = SCENARIOS / f"{name_or_path}.toml"
+    f = SCENARIOS / f"{p}.toml"
     if not f.is_file():
         known = ", ".join(n for n, _ in list_scenarios())
         raise UserError(f"unknown scenario {name_or_path!r} (bundled: {known})")
@@ -267,8 +275,8 @@ def scenario_digest(scn: Scenario) -> str:
 
 
 def load_scenario(
-    name_or_path: str,
-    overrides: Sequence[str] = (),
+    name_or_path: str | os.PathLike[str],
+    overrides: Sequence[Override] = (),
     *,
     check_models: bool = True,
     sources: Sequence[str] | None = None,
@@ -281,7 +289,8 @@ def load_scenario(
         A bundled scenario name (``"dual-user-peb"`` -> ``assets/scenarios/dual-user-peb.toml``) or a
         path to a TOML file.
     overrides
-        ``"KEY=VALUE"`` strings (``--set``), applied in order before validation.
+        ``"KEY=VALUE"`` strings (``--set``) or ``(KEY, value)`` pairs, applied in order before
+        validation.
     check_models
         Read every model file for its ports and joints (see the module docstring).
     sources
@@ -312,7 +321,7 @@ def with_overrides(
 
 def _overridden(
     raw: dict[str, Any],
-    overrides: Sequence[str],
+    overrides: Sequence[Override],
     path: Path | None,
     check_models: bool,
     sources: Sequence[str] | None = None,
@@ -328,9 +337,14 @@ def _overridden(
         raise SchemaError(exc.key, f"{exc.message} (set by {labels[hit]})") from None
 
 
-def _labels(overrides: Sequence[str], sources: Sequence[str] | None) -> list[str]:
+def _text(item: Override) -> str:
+    """An override as ``KEY=VALUE`` text."""
+    return item if isinstance(item, str) else f"{item[0]}={item[1]!r}"
+
+
+def _labels(overrides: Sequence[Override], sources: Sequence[str] | None) -> list[str]:
     if sources is None:
-        return [f"--set {o}" for o in overrides]
+        return [f"--set {_text(o)}" for o in overrides]
     if len(sources) != len(overrides):
         raise ValueError("one source per override")
     return list(sources)
@@ -367,18 +381,27 @@ def parse_override(text: str, source: str | None = None) -> tuple[str, Any]:
     return key, parsed
 
 
+Override = str | tuple[str, Any]
+"""``"KEY=VALUE"`` (``--set``: a TOML literal) or a ``(KEY, value)`` pair (Python value, same rules)."""
+
+
 def apply_overrides(
-    raw: dict[str, Any], overrides: Sequence[str], *, sources: Sequence[str] | None = None
+    raw: dict[str, Any], overrides: Sequence[Override], *, sources: Sequence[str] | None = None
 ) -> tuple[dict[str, Any], list[str]]:
     """A copy of ``raw`` with every override applied, and the keys they set.
 
-    ``sources`` names each override in messages (default ``--set TEXT``).
+    ``sources`` names each override in messages (default ``--set KEY=VALUE``).
     """
     tree = copy.deepcopy(raw)
     keys = []
     labels = _labels(overrides, sources)
-    for text, where in zip(overrides, labels, strict=True):
-        key, value = parse_override(text, where)
+    for item, where in zip(overrides, labels, strict=True):
+        if isinstance(item, str):
+            key, value = parse_override(item, where)
+        else:
+            key, value = item
+            if not isinstance(key, str) or not key or any(not p.strip() for p in key.split(".")):
+                raise UserError(f"override {_text(item)}: expected a dotted KEY")
         parts = key.split(".")
         node: Any = tree
         for depth, part in enumerate(parts):

@@ -50,7 +50,7 @@ def _check(args: argparse.Namespace) -> int:
     out = check_output(args.json, "--json")
     chk = check(load(args.scenario, args.overrides))
     scn, system, report = chk.scenario, chk.system, chk.gate
-    rep = report.to_json()
+    rep = chk.to_json()
     if out is not None:
         out.write_json(rep)
     if out is None or out.target is not None:
