@@ -108,7 +108,9 @@ def format_summary(s: dict[str, Any]) -> str:
         g = s["gate"]
         lines.append(f"gate      {g['decision']} ({g['verdict']})")
     head = ("E final", "E min", "t(E min)", "|F| peak", "|U| peak", "err max")
+    units = ("J", "J", "s", "N or N m", "N or N m", "m or rad")
     lines.append(f"{'port':<12}" + "".join(f"{h:>{10 if h == 't(E min)' else 12}}" for h in head))
+    lines.append(f"{'':<12}" + "".join(f"{u:>{10 if i == 2 else 12}}" for i, u in enumerate(units)))
     for name, p in s["ports"].items():
         lines.append(
             f"{name:<12}{format_value(p['energy_final']):>12}{format_value(p['energy_min']):>12}{format_value(p['t_energy_min']):>10}"

@@ -108,9 +108,9 @@ def format_report(report: dict[str, Any]) -> str:
         f"variants; {a['sampled_bounded_but_diverged']} of them diverged",
     ]
     for key, label in (
-        ("energy_min", "E min"),
-        ("energy_final", "E final"),
-        ("max_position_error", "err max"),
+        ("energy_min", "E min J"),
+        ("energy_final", "E fin J"),
+        ("max_position_error", "err m|rad"),
     ):
         st = a[key]
         if st:
@@ -132,7 +132,7 @@ def format_report(report: dict[str, Any]) -> str:
     if report["worst"]:
         lines.append("worst samples (re-run one alone with the line shown):")
         for w in report["worst"]:
-            head = f"  #{w['index']:<5} {w['status']:<10} E min {_g(w['energy_min'])}"
+            head = f"  #{w['index']:<5} {w['status']:<10} E min {_g(w['energy_min'])} J"
             lines.append(f"{head}  {w['message']}" if w["message"] else head)
             lines.append(f"         {w['command']}")
     return "\n".join(lines)
