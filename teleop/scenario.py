@@ -118,8 +118,9 @@ ASSETS = _assets()
 SCENARIOS = ASSETS / "scenarios"
 EXPECT = ("stable", "marginal", "unstable", "inconclusive")
 MAX_MAGNITUDE = 1e9
-"""Largest magnitude of a scenario number (SI units; ``seed`` excepted): beyond it the analysis is no
-longer numerically meaningful (the closed loop's matrices span more than double precision resolves)."""
+"""Largest magnitude of a scenario number (SI units; ``seed`` and the divergence ``[bounds]``
+excepted): beyond it the analysis is no longer numerically meaningful (the closed loop's matrices span
+more than double precision resolves)."""
 
 _TOP = (
     "name",
@@ -528,10 +529,10 @@ def validate(raw: dict[str, Any], *, path: Path | None = None, check_models: boo
 
 
 def _check_magnitudes(x: Any, key: str) -> None:
-    """Every number in the tree within :data:`MAX_MAGNITUDE` (``seed`` excepted)."""
+    """Every number in the tree within :data:`MAX_MAGNITUDE` (``seed`` and ``bounds`` excepted)."""
     if isinstance(x, dict):
         for k, v in x.items():
-            if not (key == "" and k == "seed"):
+            if not (key == "" and k in ("seed", "bounds")):
                 _check_magnitudes(v, f"{key}.{k}" if key else str(k))
     elif isinstance(x, list):
         for i, v in enumerate(x):

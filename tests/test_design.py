@@ -110,7 +110,8 @@ def test_sweep_command_writes_map_and_numbers(tmp_path, capsys) -> None:
         "--grid",
         "controller.Kp.1=2:40:4",
     ]
-    assert main([*argv, "--grid", "controller.Kv.1=4:20:3", "--png", str(png), "--json", str(js)]) == 0
+    grid = ["--grid", "controller.Kv.1=4:20:3", "--png", str(png), "--json", str(js)]
+    assert main([*argv, *grid, "--progress"]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     doc = json.loads(js.read_text())
     assert [a["key"] for a in doc["axes"]] == ["controller.Kp.1", "controller.Kv.1"]

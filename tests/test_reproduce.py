@@ -100,7 +100,8 @@ def test_json_matches_gate(results: dict, scenario: str, path: tuple[str, ...]) 
     if np.isfinite(ex.damping_margin):
         assert g["damping_margin"] == pytest.approx(ex.damping_margin, abs=1e-9)
     else:
-        assert g["damping_margin"] == str(ex.damping_margin)
+        assert g["damping_margin"] is None  # non-finite: null, and which one beside it
+        assert g["damping_margin_nonfinite"] == str(ex.damping_margin)
     assert g["mu_peak"] == pytest.approx(ex.mu_peak, rel=1e-12)
     assert (g["witness"] is None) == (ex.witness is None)
 

@@ -385,7 +385,7 @@ def test_bundled_scenario_override_of_a_matrix_entry() -> None:
     [
         (
             "ports.h1.input.omegaa=3",
-            r"^ports\.h1\.input\.omegaa: unknown key .*\(set by --set ports\.h1\.input\.omegaa\)$",
+            r"^ports\.h1\.input\.omegaa: unknown key .*\(set by --set ports\.h1\.input\.omegaa=3\)$",
         ),
         ("colour=1", r"^colour: unknown key .*--set colour"),
         ("devices.0.colour=1", r"^devices\.0\.colour: unknown key"),
@@ -393,7 +393,7 @@ def test_bundled_scenario_override_of_a_matrix_entry() -> None:
         ("devices.3.lock=[]", r"^devices\.3: no entry '3' in a list of 1"),
         ("devices.x.lock=[]", r"^devices\.x: no entry 'x'"),
         ("duration.x=1", r"^duration: is a value, not a table"),
-        ("dt=-1", r"^dt: must be > 0 \(set by --set dt\)"),
+        ("dt=-1", r"^dt: must be > 0 \(set by --set dt=-1\)"),
         ("ports.h1.termination.den=[]", r"^ports\.h1\.termination\.den: must be a non-empty list of numbers"),
         ("noequals", r"^--set noequals: expected KEY=VALUE"),
         ("a..b=1", r"^--set a\.\.b=1: expected KEY=VALUE"),
