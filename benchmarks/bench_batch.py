@@ -8,7 +8,7 @@ seed 0 (:func:`teleop.study.draw_overrides`), timed in CPU seconds of this proce
 * ``open``: a ``mujoco.batch.Batch`` of the same model with the samples' armature and damping
   (expanded per simulation, as the batch loop does), one ``qfrc_applied`` write and one
   ``step()`` per tick: the physical limit of per-tick stepping;
-* ``batch``: :meth:`teleop.batch.BatchSimulation.run` (the batched law, terminations, energies,
+* ``batch``: :meth:`teleop.sim.batch.BatchSimulation.run` (the batched law, terminations, energies,
   checks), the build excluded;
 * ``alone``: :meth:`teleop.sim.Simulation.run` of each sample in turn (the ``teleop run`` loop; at
   most 16 samples, its rate does not depend on ``N``).
@@ -25,9 +25,9 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from teleop.batch import BatchSimulation
 from teleop.scenario import load_scenario
 from teleop.sim import Simulation
+from teleop.sim.batch import BatchSimulation
 from teleop.study import draw_overrides
 from teleop.system import build_system
 
@@ -36,7 +36,7 @@ SCENARIO = "dual-user-peb"
 
 def open_loop(sims: list[Simulation], steps: int, nthread: int, clock) -> float:
     """Seconds for ``steps`` ticks of a batch of the samples' models, constant forces."""
-    models = [s._devs[0].model for s in sims]
+    models = [s.plan.devices[0].model for s in sims]
     b = mujoco.batch.Batch(models[0], len(models), nthread)
     for f in ("dof_armature", "dof_damping"):
         b.expand(f)[:] = np.stack([getattr(m, f) for m in models])

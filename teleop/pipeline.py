@@ -15,7 +15,7 @@ everywhere: ``teleop run`` and ``teleop check`` (the command line), ``teleop rep
 Many variants of one scenario (``--set`` lists) go through the same stages in bulk:
 :func:`gate_variants` (the exact test once per distinct controller setting, the sampled loop per
 variant, the one decision rule :func:`teleop.gate.decide`) and :func:`run_variants` (the variants the
-gate passes simulated in lockstep by :class:`teleop.batch.BatchSimulation`).
+gate passes simulated in lockstep by :class:`teleop.sim.batch.BatchSimulation`).
 """
 
 from __future__ import annotations
@@ -28,12 +28,12 @@ from typing import Any
 
 from analysis.exact import ExactResult, Witness, absolute_stability
 from analysis.verdicts import Analysis
-from teleop.batch import BatchSimulation
 from teleop.errors import TeleopError
 from teleop.gate import GateReport, SampledCheck, decide, evaluate_gate, sampled_check
 from teleop.peg import PegTask, contact_gate, run_task
 from teleop.scenario import Scenario, load_scenario, with_overrides
-from teleop.sim import SimResult, Simulation
+from teleop.sim import SimResult, Simulation, StepPlan, compile_plan
+from teleop.sim.batch import BatchSimulation
 from teleop.system import System, build_system
 
 __all__ = [
@@ -307,8 +307,11 @@ def _controller_key(overrides: Sequence[str]) -> tuple[str, ...]:
     return tuple(o for o in overrides if not o.startswith("ports."))
 
 
-def gate_variants(systems: Sequence[System], overrides: Sequence[Sequence[str]]) -> list[dict[str, Any]]:
-    """The gate's verdict and decision for every variant (``systems[i]`` built with ``overrides[i]``).
+def gate_variants(
+    systems: Sequence[System], overrides: Sequence[Sequence[str]], plans: Sequence[StepPlan] | None = None
+) -> list[dict[str, Any]]:
+    """The gate's verdict and decision for every variant (``systems[i]`` built with ``overrides[i]``;
+    ``plans[i]`` its compiled step plan, when the caller has it).
 
     The exact test quantifies over every passive termination, so it depends on the devices and the
     law only: it runs once per distinct controller setting (the overrides outside ``ports.``), on the
@@ -318,11 +321,11 @@ def gate_variants(systems: Sequence[System], overrides: Sequence[Sequence[str]])
     """
     cache: dict[tuple[str, ...], ExactResult] = {}
     out = []
-    for system, ov in zip(systems, overrides, strict=True):
+    for i, (system, ov) in enumerate(zip(systems, overrides, strict=True)):
         key = _controller_key(ov)
         if key not in cache:
             cache[key] = absolute_stability(system.teleoperator)
-        exact, samp = cache[key], sampled_check(system)
+        exact, samp = cache[key], sampled_check(system, None if plans is None else plans[i])
         decision, reason = decide(exact, samp)
         out.append(
             {
@@ -343,15 +346,16 @@ def run_variants(
 
     Variants the gate refuses are simulated only with ``allow_unstable`` (else their ``status`` is
     ``"refused"``). Returns one JSON-able dict per variant: ``overrides``, the gate's fields
-    (:func:`gate_variants`) and the run's (:meth:`teleop.batch.BatchSimulation.run`). A module-level
+    (:func:`gate_variants`) and the run's (:meth:`teleop.sim.batch.BatchSimulation.run`). A module-level
     function of plain arguments, so that Dask can ship it to a worker (:mod:`teleop.study`).
     """
     systems = [build(scenario, list(o)) for o in overrides]
-    gates = gate_variants(systems, overrides)
+    plans = [compile_plan(s) for s in systems]  # compiled once: gated and simulated
+    gates = gate_variants(systems, overrides, plans)
     out = [{"overrides": list(o), **g} for o, g in zip(overrides, gates, strict=True)]
     ran = [i for i, g in enumerate(gates) if allow_unstable or g["decision"] != "refuse"]
     if ran:
-        results = BatchSimulation([systems[i] for i in ran], nthread).run()
+        results = BatchSimulation([plans[i] for i in ran], nthread).run()
         for i, r in zip(ran, results, strict=True):
             out[i].update(r)
     for rec in out:

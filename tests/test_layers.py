@@ -35,7 +35,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("teleop.system",),
     ("teleop.sim",),
     ("teleop.gate",),
-    ("teleop.summary", "teleop.record", "teleop.batch", "teleop.peg", "teleop.plots"),
+    ("teleop.summary", "teleop.record", "teleop.peg", "teleop.plots"),
     ("teleop.pipeline",),
     ("teleop.design", "teleop.study", "teleop.reproduce"),
     ("teleop.api",),

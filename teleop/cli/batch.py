@@ -1,7 +1,7 @@
 """``teleop batch SCENARIO --samples N``: one design against many sampled operators, simulated together.
 
 The variants, the chunks and the Dask orchestration are :mod:`teleop.study`, the batched loop
-:mod:`teleop.batch`. A sweep is split into chunks of
+:mod:`teleop.sim.batch`. A sweep is split into chunks of
 ``--chunk`` samples; each chunk is gated and simulated by :func:`teleop.pipeline.run_variants`, in this
 process (``--workers 1``) or on Dask ``distributed`` workers: an embedded ``LocalCluster`` of
 ``--workers`` single-threaded workers, or a running cluster at ``--scheduler ADDRESS``. Chunks stream
