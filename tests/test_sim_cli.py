@@ -160,7 +160,8 @@ def test_summary_numbers_from_the_arrays() -> None:
     assert s["gate"] is None and s["simulated_time"] == pytest.approx(5.0)
     table = format_summary(s)
     assert table.splitlines()[0].startswith("scenario  dual-user-peb: completed, 5000 of 5000 steps")
-    assert len(table.splitlines()) == 2 + 3 + 1
+    assert len(table.splitlines()) == 3 + 3 + 1  # status, header, units; three ports; total
+    assert " ".join(table.splitlines()[2].split()) == "J J s N or N m N or N m m or rad"
 
 
 @pytest.mark.parametrize("k0", [1.0, 0.0])
