@@ -70,6 +70,7 @@ from typing import Any
 import numpy as np
 
 from analysis.ports import ModelError, parse_port
+from teleop.catalog import ASSETS, SCENARIOS, list_scenarios, read_toml
 from teleop.errors import UserError
 from teleop.inputs import Input, input_from_spec
 from teleop.inputs import implied_dof as input_dof
@@ -106,16 +107,6 @@ __all__ = [
     "MAX_MAGNITUDE",
 ]
 
-def _assets() -> Path:
-    """The bundled assets: ``teleop/assets`` once installed (package data), else ``assets/`` at the top
-    of the checkout (where the repository keeps them)."""
-    here = Path(__file__).resolve().parent
-    installed = here / "assets"
-    return installed if installed.is_dir() else here.parent / "assets"
-
-
-ASSETS = _assets()
-SCENARIOS = ASSETS / "scenarios"
 EXPECT = ("stable", "marginal", "unstable", "inconclusive")
 MAX_MAGNITUDE = 1e9
 """Largest magnitude of a scenario number (SI units; ``seed`` and the divergence ``[bounds]``
@@ -237,35 +228,6 @@ def _resolve(name_or_path: str | os.PathLike[str]) -> Path:
     return f
 
 
-def _read(path: Path) -> dict[str, Any]:
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{path}: invalid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise UserError(f"{path}: not a TOML file (not UTF-8 text at byte {exc.start})") from None
-    except OSError as exc:
-        raise UserError(f"{path}: {exc.strerror or exc}") from None
-
-
-def list_scenarios() -> list[tuple[str, str]]:
-    """The bundled scenarios as ``(name, description)`` pairs, sorted by name.
-
-    Raises
-    ------
-    teleop.errors.UserError
-        When there are none (an installation without its assets).
-    """
-    out = []
-    for f in sorted(SCENARIOS.glob("*.toml")):
-        d = _read(f).get("description", "")
-        out.append((f.stem, d if isinstance(d, str) else ""))
-    if not out:
-        raise UserError(f"no bundled scenarios in {SCENARIOS}: the installation is incomplete (reinstall it)")
-    return out
-
-
 def scenario_digest(scn: Scenario) -> str:
     """A short hash (12 hex digits) of the scenario after overrides: equal trees, equal digests.
 
@@ -304,7 +266,7 @@ def load_scenario(
         One line naming the file, the override or the dotted key at fault.
     """
     path = _resolve(name_or_path)
-    return _overridden(_read(path), overrides, path, check_models, sources)
+    return _overridden(read_toml(path), overrides, path, check_models, sources)
 
 
 def with_overrides(

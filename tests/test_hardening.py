@@ -222,7 +222,7 @@ def test_every_positional_and_option_has_help() -> None:
 def test_list_with_no_bundled_scenarios_is_an_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr("teleop.scenario.SCENARIOS", tmp_path)
+    monkeypatch.setattr("teleop.catalog.SCENARIOS", tmp_path)
     assert "no bundled scenarios" in one_line_error(capsys, ["list"])
 
 

@@ -24,6 +24,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "teleop.limits",
         "teleop.outputs",
         "teleop.signals",
+        "teleop.catalog",
         "teleop.schema",
         "teleop.inputs",
         "teleop.terminations",

@@ -13,17 +13,21 @@ from collections.abc import Callable, Sequence
 
 from teleop.errors import UserError
 
-# (module, name) pairs; each module defines ``register(subparsers) -> None`` which adds its parser and
-# sets ``func`` (a callable ``args -> int`` exit status) on it.
-_COMMANDS: tuple[str, ...] = (
-    "teleop.cli.analyze",
-    "teleop.cli.linearize",
-    "teleop.cli.scenarios",
-    "teleop.cli.run",
-    "teleop.cli.design",
-    "teleop.cli.reproduce",
-    "teleop.cli.batch",
-)
+# The module of every subcommand; each module defines ``register(subparsers) -> None`` which adds
+# its parsers and sets ``func`` (a callable ``args -> int`` exit status) on each. Only the module of
+# the command being run is imported (``teleop list`` stays free of numpy, scipy and mujoco); help
+# and usage errors register them all.
+COMMANDS: dict[str, str] = {
+    "analyze": "teleop.cli.analyze",
+    "linearize": "teleop.cli.linearize",
+    "list": "teleop.cli.scenarios",
+    "check": "teleop.cli.scenarios",
+    "run": "teleop.cli.run",
+    "sweep": "teleop.cli.design",
+    "design": "teleop.cli.design",
+    "reproduce": "teleop.cli.reproduce",
+    "batch": "teleop.cli.batch",
+}
 
 DESCRIPTION = """\
 Simulate multilateral haptic teleoperation in MuJoCo, gated by an exact n-port stability analysis.
@@ -53,8 +57,8 @@ def _version() -> str:
         return "unknown"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand registered."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser: with ``command``, only that subcommand's module; else every subcommand."""
     import importlib
 
     parser = argparse.ArgumentParser(
@@ -78,7 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds an uninterruptible computation may take (default 120)",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for mod in _COMMANDS:
+    mods = [COMMANDS[command]] if command in COMMANDS else list(dict.fromkeys(COMMANDS.values()))
+    for mod in mods:
         importlib.import_module(mod).register(sub)
     return parser
 
@@ -123,10 +128,26 @@ def guarded(func: Callable[[], int], debug: bool = False) -> int:
         return 1
 
 
+_VALUED = ("--max-memory", "--max-time")
+"""Top-level options that take a value (skipped when looking for the subcommand)."""
+
+
+def _command(argv: Sequence[str]) -> str | None:
+    """The subcommand named in ``argv`` (its first word that is neither an option nor an option's
+    value), if any."""
+    words = iter(argv)
+    for a in words:
+        if a in _VALUED:
+            next(words, None)
+        elif not a.startswith("-"):
+            return a
+    return None
+
+
 def _dispatch(argv: list[str]) -> int:
     from teleop.limits import set_limits
 
-    args = build_parser().parse_args(argv)
+    args = build_parser(_command(argv)).parse_args(argv)
     set_limits(args.max_memory, args.max_time)
     return int(args.func(args))
 

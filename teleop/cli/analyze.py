@@ -11,8 +11,6 @@ import argparse
 import json
 from typing import Any
 
-from analysis.netjson import load_network
-from analysis.verdicts import analyze
 from teleop.outputs import check_output
 
 __all__ = ["register", "run", "format_report", "GATE_PASSES"]
@@ -85,6 +83,9 @@ def format_report(name: str, form: str, ports: list[int], rep: dict[str, Any]) -
 def run(args: argparse.Namespace) -> int:
     """Analyze the network file: exit 0 whatever the verdict, or with ``--gate`` 0 when the absolute
     stability verdict is ``stable`` or ``marginal`` and 1 otherwise (``unstable``, ``inconclusive``)."""
+    from analysis.netjson import load_network
+    from analysis.verdicts import analyze
+
     out = check_output(args.json, "--json")
     net = load_network(args.network)
     rep = analyze(net).to_json()

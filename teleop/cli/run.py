@@ -74,7 +74,6 @@ def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     from teleop.outputs import check_output
     from teleop.pipeline import check, load, simulate
-    from teleop.record import write_recording
     from teleop.scenario import scenario_digest
     from teleop.signals import interrupted_status
 
@@ -101,7 +100,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     result, summary = done.result, done.summary()
-    if record is not None:
+    if record is not None:  # rerun is imported only to record
+        from teleop.record import write_recording
+
         write_recording(record, result, scenario_digest(chk.scenario))
     if summary_out is not None:
         summary_out.write_json(summary)

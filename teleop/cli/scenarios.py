@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from teleop.cli.analyze import format_report
+from teleop.catalog import list_scenarios
 from teleop.outputs import check_output
-from teleop.pipeline import check, load
-from teleop.scenario import list_scenarios
 
 __all__ = ["register"]
 
@@ -47,6 +45,9 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from teleop.cli.analyze import format_report
+    from teleop.pipeline import check, load
+
     out = check_output(args.json, "--json")
     chk = check(load(args.scenario, args.overrides))
     scn, system, report = chk.scenario, chk.system, chk.gate
