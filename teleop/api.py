@@ -20,6 +20,7 @@ from analysis.errors import UserError
 from analysis.network import NPort
 from analysis.results import jsonable
 from teleop import pipeline
+from teleop.outputs import check_output
 from teleop.pipeline import Check
 from teleop.scenario import Scenario, list_scenarios
 from teleop.sim import SimResult
@@ -235,8 +236,7 @@ def simulate(
         isinstance(duration, bool) or not isinstance(duration, (int, float)) or not duration > 0
     ):
         raise UserError(f"duration must be a positive number of seconds, got {duration!r}")
-    if record is not None and not Path(record).resolve().parent.is_dir():
-        raise UserError(f"record {record}: directory {Path(record).resolve().parent} does not exist")
+    out = check_output(record, "record")  # checked before the work (teleop.outputs)
     chk = pipeline.check(pipeline.load(scenario, duration=None if duration is None else float(duration)))
     system = chk.system
     ports = dict(zip(system.port_names, system.port_sizes, strict=True))
@@ -251,8 +251,10 @@ def simulate(
     summary = run.summary()
     if record is not None:
         from teleop.record import write_recording
+        from teleop.scenario import scenario_digest
 
-        write_recording(record, run.result)
+        assert out is not None
+        write_recording(out, run.result, scenario_digest(chk.scenario))
     return RunResult(run.result, summary, chk, ports)
 
 
