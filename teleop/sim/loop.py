@@ -121,22 +121,6 @@ class Simulation:
         raise KeyError(name)
 
     # ------------------------------------------------------------------ the per-step path
-    def _hook(self, operator: Operator) -> Callable[[int, np.ndarray], None]:
-        """The operator's step as a row update: ``F*_k`` from ``x_k, V_k`` into the input columns."""
-        plan, dt, add = self.plan, self.dt, np.add
-        xcol, vcol, xoff, cin = plan.xcol, plan.vcol, plan.xoff, plan.columns.input
-        ox, ov, of = self._op
-
-        def hook(k: int, row: np.ndarray) -> None:
-            row.take(xcol, out=ox)
-            add(ox, xoff, out=ox)
-            row.take(vcol, out=ov)
-            of[:] = row[cin]
-            operator.step(k * dt, ox, ov, of)
-            row[cin] = of
-
-        return hook
-
     def advance(self, start: int, stop: int, operator: Operator | None = None) -> int:
         """Run steps ``start .. stop - 1`` (the per-step path; allocates nothing).
 
@@ -146,10 +130,12 @@ class Simulation:
 
         Returns the number of steps completed (``stop`` unless interrupted by Ctrl-C).
         """
-        W, R, gdot = self.history, self.plan.columns.R, self.plan.G.dot  # bound: skips numpy's dispatch
+        plan = self.plan
+        W, R, gdot = self.history, plan.columns.R, plan.G.dot  # bound: skips numpy's dispatch
         delays, plain, with_sites = self._delays, self._plain, self._with_sites
-        hook = None if operator is None else self._hook(operator)
-        before = bool(delays) or hook is not None
+        xcol, vcol, xoff, cin, dt, add = plan.xcol, plan.vcol, plan.xoff, plan.columns.input, self.dt, np.add
+        ox, ov, of = self._op
+        before = bool(delays) or operator is not None
         step = mujoco.mj_step
         k, row = start, W[start]
         try:
@@ -158,8 +144,13 @@ class Simulation:
                     for lag, line, ring in delays:
                         if k >= lag - 1:
                             row[line] = W[k - lag + 1, ring]
-                    if hook is not None:
-                        hook(k, row)
+                    if operator is not None:  # F*_k from x_k, V_k
+                        row.take(xcol, out=ox)
+                        add(ox, xoff, out=ox)
+                        row.take(vcol, out=ov)
+                        of[:] = row[cin]
+                        operator.step(k * dt, ox, ov, of)
+                        row[cin] = of
                 gdot(row, out=nxt[:R])
                 for m, d, qfrc, qpos, qvel, cf, cq, cv in plain:
                     qfrc[:] = nxt[cf]
