@@ -107,4 +107,4 @@ def test_the_state_of_an_unstable_sampled_loop_grows_at_its_spectral_radius(name
     norm = np.linalg.norm(deviation(plan, lin, K, 1e-8, seed=3), axis=1)
     k = np.arange(K - 1000, K + 1)
     rate = np.polyfit(k, np.log(norm[k]), 1)[0]
-    assert np.exp(rate) == pytest.approx(rho, abs=2e-5)
+    assert np.exp(rate) == pytest.approx(rho, abs=2e-6)
