@@ -5,9 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from teleop.cli.analyze import format_report
-from teleop.pipeline import check, load
-from teleop.scenario import list_scenarios
+from teleop.catalog import list_scenarios
 
 __all__ = ["register"]
 
@@ -39,6 +37,9 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from teleop.cli.analyze import format_report
+    from teleop.pipeline import check, load
+
     chk = check(load(args.scenario, args.overrides))
     scn, system, report = chk.scenario, chk.system, chk.gate
     rep = chk.to_json()
