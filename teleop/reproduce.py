@@ -34,6 +34,7 @@ from numpy.polynomial import polynomial as npp
 from scipy import signal
 from scipy.integrate import cumulative_trapezoid
 
+from analysis import polymatrix
 from analysis.network import NPort
 from analysis.results import jsonable
 from analysis.verdicts import analyze
@@ -95,14 +96,6 @@ class Claim:
 
 
 # ---------------------------------------------------------------------------- paper 000, exact LTI
-def _pmatmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Product of polynomial matrices given as ascending coefficients ``(K, n, n)``."""
-    out = np.zeros((a.shape[0] + b.shape[0] - 1,) + (a.shape[1], b.shape[2]))
-    for i in range(a.shape[0]):
-        out[i : i + b.shape[0]] += np.einsum("ij,kjl->kil", a[i], b)
-    return out
-
-
 def mesh_polynomials(
     table: str, printed: bool, masters: float = MASTER_MASS_000
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -128,28 +121,9 @@ def mesh_polynomials(
     else:
         a = np.stack([kb / km[None, :], np.zeros((3, 3)), m0 / km[None, :]])
     q = np.stack([np.eye(3), np.zeros((3, 3)), np.diag(masters / km)])
-    bp = _pmatmul(np.stack([kb, np.zeros((3, 3)), m0]), q)
+    bp = polymatrix.matmul(np.stack([kb, np.zeros((3, 3)), m0]), q)
     bp[0] -= np.diag(km)
     return a, bp
-
-
-def _det_adj(a: np.ndarray) -> tuple[np.ndarray, list[list[np.ndarray]]]:
-    """Determinant and adjugate of a 3x3 polynomial matrix (ascending ``(K, 3, 3)``)."""
-    e = [[a[:, i, j] for j in range(3)] for i in range(3)]
-
-    def minor(r: int, c: int) -> np.ndarray:
-        rows = [i for i in range(3) if i != r]
-        cols = [j for j in range(3) if j != c]
-        return npp.polysub(
-            npp.polymul(e[rows[0]][cols[0]], e[rows[1]][cols[1]]),
-            npp.polymul(e[rows[0]][cols[1]], e[rows[1]][cols[0]]),
-        )
-
-    det = np.zeros(1)
-    for j in range(3):
-        det = npp.polyadd(det, (-1) ** j * npp.polymul(e[0][j], minor(0, j)))
-    adj = [[(-1) ** (i + j) * minor(j, i) for j in range(3)] for i in range(3)]
-    return det, adj
 
 
 def mesh_network(table: str, printed: bool, masters: float = MASTER_MASS_000) -> NPort:
@@ -158,7 +132,7 @@ def mesh_network(table: str, printed: bool, masters: float = MASTER_MASS_000) ->
     ``printed=False`` gives the physical model (24)-(25); ``printed=True`` the matrix as printed.
     """
     a, bp = mesh_polynomials(table, printed, masters)
-    det, adj = _det_adj(a)
+    det, adj = polymatrix.det_adj(a)
     den = npp.polymul(det, [0.0, 1.0])
     rows = []
     for i in range(3):
@@ -172,38 +146,6 @@ def mesh_network(table: str, printed: bool, masters: float = MASTER_MASS_000) ->
     return NPort.from_rational(rows, names=("h1", "h2", "h3"))
 
 
-def _controller_form(
-    pt: np.ndarray, c: np.ndarray, b: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """State-space ``(A, B, C)`` of ``y = c(s) pt(s)^-1 b u`` for a column-reduced ``pt``.
-
-    ``pt``: ascending ``(K, n, n)``; ``c``: ascending ``(K, n)`` with ``deg c_j`` below the column
-    degree ``d_j``; states ``xi_j, ..., xi_j^(d_j - 1)`` per column.
-    """
-    n = pt.shape[1]
-    nz = np.abs(pt) > 0
-    degs = [int(np.max(np.nonzero(nz[:, :, j].any(axis=1))[0])) for j in range(n)]
-    offs = np.concatenate([[0], np.cumsum(degs)]).astype(int)
-    size = int(offs[-1])
-    lower = np.zeros((n, size))
-    for j in range(n):
-        for k in range(degs[j]):
-            lower[:, offs[j] + k] = pt[k, :, j]
-    lead = np.stack([pt[degs[j], :, j] for j in range(n)], axis=1)
-    top = np.linalg.solve(lead, np.column_stack([-lower, b]))
-    a_mat = np.zeros((size, size))
-    b_vec = np.zeros((size, 1))
-    c_vec = np.zeros((1, size))
-    for j in range(n):
-        for k in range(degs[j] - 1):
-            a_mat[offs[j] + k, offs[j] + k + 1] = 1.0
-        a_mat[offs[j + 1] - 1] = top[j, :size]
-        b_vec[offs[j + 1] - 1, 0] = top[j, size]
-        kk = min(c.shape[0], degs[j])
-        c_vec[0, offs[j] : offs[j] + kk] = c[:kk, j]
-    return a_mat, b_vec, c_vec
-
-
 def mesh_port1_realization(table: str, printed: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """State space ``(A, B, C)`` of ``V_1 / F_1`` of eq. (26) with ports 2 and 3 on ``1/(s+1)``."""
     a, bp = mesh_polynomials(table, printed)
@@ -212,14 +154,14 @@ def mesh_port1_realization(table: str, printed: bool) -> tuple[np.ndarray, np.nd
     dx[1] = np.diag([0.0, 1.0, 1.0])
     df = np.zeros((2, 3, 3))
     df[1] = np.diag([0.0, -1.0, -1.0])
-    p1, p2 = _pmatmul(bp, dx), _pmatmul(a, df)
+    p1, p2 = polymatrix.matmul(bp, dx), polymatrix.matmul(a, df)
     p = p1.copy()
     p[: p2.shape[0]] -= p2
     # v1 / u = s e1^T P^-1 A e1 = (s A e1)^T P^-T e1 (a scalar equals its transpose)
     c = np.zeros((a.shape[0] + 1, 3))
     c[1:] = a[:, :, 0]
     e1 = np.array([1.0, 0.0, 0.0])
-    return _controller_form(np.transpose(p, (0, 2, 1)), c, e1)
+    return polymatrix.controller_form(np.transpose(p, (0, 2, 1)), c, e1)
 
 
 def mesh_port1_energy(

@@ -1,0 +1,169 @@
+"""Polynomial matrices: products, determinants and adjugates, common-factor cancellation, and the
+controller-form realization of ``c(s) P(s)^-1 b``.
+
+A polynomial matrix is an array of ascending coefficients ``(K, n, m)``: ``P(s) = sum_k P[k] s^k``
+(the layout of :mod:`numpy.polynomial.polynomial`), and so are the scalar entries of determinants and
+adjugates. :func:`trim` and :func:`cancel` take one ratio's coefficients highest power first (the
+layout of :class:`analysis.network.RationalMatrix` and :func:`numpy.roots`).
+Determinants and adjugates are exact polynomial arithmetic (Laplace expansion along the first row,
+sub-determinants shared), so structural zeros of the entries stay exact.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.polynomial import polynomial as npp
+
+__all__ = ["matmul", "scale", "det_adj", "trim", "cancel", "controller_form"]
+
+
+def matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Product of polynomial matrices ``a (Ka, n, k)`` and ``b (Kb, k, m)`` -> ``(Ka + Kb - 1, n, m)``."""
+    out = np.zeros((a.shape[0] + b.shape[0] - 1,) + (a.shape[1], b.shape[2]))
+    for i in range(a.shape[0]):
+        out[i : i + b.shape[0]] += np.einsum("ij,kjl->kil", a[i], b)
+    return out
+
+
+def scale(p: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """The polynomial matrix ``a (K, n, m)`` times the scalar polynomial ``p`` (ascending)."""
+    out = np.zeros((a.shape[0] + p.size - 1,) + a.shape[1:])
+    for i, c in enumerate(p):
+        out[i : i + a.shape[0]] += c * a
+    return out
+
+
+def _det(
+    e: Sequence[Sequence[np.ndarray]], rows: tuple[int, ...], cols: tuple[int, ...], memo: dict
+) -> np.ndarray:
+    """Determinant of the entries ``e[rows][cols]`` (ascending scalar polynomials)."""
+    key = (rows, cols)
+    if key in memo:
+        return memo[key]
+    if len(rows) == 1:
+        out = e[rows[0]][cols[0]]
+    elif len(rows) == 2:
+        (r0, r1), (c0, c1) = rows, cols
+        out = npp.polysub(npp.polymul(e[r0][c0], e[r1][c1]), npp.polymul(e[r0][c1], e[r1][c0]))
+    else:
+        out = np.zeros(1)
+        for j, c in enumerate(cols):
+            minor = _det(e, rows[1:], cols[:j] + cols[j + 1 :], memo)
+            out = npp.polyadd(out, (-1) ** j * npp.polymul(e[rows[0]][c], minor))
+    memo[key] = out
+    return out
+
+
+def _entries(a: np.ndarray) -> list[list[np.ndarray]]:
+    return [[a[:, i, j] for j in range(a.shape[2])] for i in range(a.shape[1])]
+
+
+def det_adj(a: np.ndarray) -> tuple[np.ndarray, list[list[np.ndarray]]]:
+    """Determinant and adjugate of a square polynomial matrix ``(K, n, n)``.
+
+    Returns
+    -------
+    (det, adj)
+        ``det`` ascending coefficients; ``adj[i][j]`` those of the ``(i, j)`` entry of the adjugate,
+        ``(-1)^(i+j)`` times the minor without row ``j`` and column ``i`` (``P adj(P) = det(P) I``).
+    """
+    n = a.shape[1]
+    e = _entries(a)
+    memo: dict = {}
+    full = tuple(range(n))
+    if n == 1:
+        return e[0][0], [[np.ones(1)]]
+
+    def minor(r: int, c: int) -> np.ndarray:
+        return _det(e, full[:r] + full[r + 1 :], full[:c] + full[c + 1 :], memo)
+
+    det = np.zeros(1)
+    for j in range(n):
+        det = npp.polyadd(det, (-1) ** j * npp.polymul(e[0][j], minor(0, j)))
+    adj = [[(-1) ** (i + j) * minor(j, i) for j in range(n)] for i in range(n)]
+    return det, adj
+
+
+def cancel(num: np.ndarray, den: np.ndarray, rtol: float = 1e-8) -> tuple[np.ndarray, np.ndarray]:
+    """``num / den`` (coefficients highest power first) without their common factors.
+
+    Powers of ``s`` are cancelled exactly. Then, while some root ``p`` of ``den`` is a root of
+    ``num`` too (``|num(p)| <= rtol * |num|(|p|)``, the roots of ``den`` merged into clusters first,
+    so that a multiple root is found at its centre), both are divided by ``s - p`` (by
+    ``s^2 - 2 Re(p) s + |p|^2`` for a complex pair). A zero numerator gives ``0 / 1``.
+    """
+    num, den = trim(num), trim(den)
+    if not np.any(num != 0):
+        return np.zeros(1), np.ones(1)
+    while num.size > 1 and den.size > 1 and num[-1] == 0 and den[-1] == 0:
+        num, den = num[:-1], den[:-1]
+    while num.size > 1 and den.size > 1:
+        p = _common_root(num, den, rtol)
+        if p is None:
+            break
+        factor = np.array([1.0, -p.real]) if p.imag == 0 else np.array([1.0, -2.0 * p.real, abs(p) ** 2])
+        if factor.size > min(num.size, den.size):
+            break
+        num, den = trim(np.polydiv(num, factor)[0]), trim(np.polydiv(den, factor)[0])
+    return num, den
+
+
+def _common_root(num: np.ndarray, den: np.ndarray, rtol: float) -> complex | None:
+    """A root of ``den`` (a cluster's centre) at which ``num`` vanishes to ``rtol``, or ``None``."""
+    roots = list(np.roots(den))
+    while roots:
+        r = roots[0]
+        near = [z for z in roots if abs(z - r) <= 1e-4 * max(1.0, abs(r))]
+        roots = [z for z in roots if abs(z - r) > 1e-4 * max(1.0, abs(r))]
+        c = complex(np.mean(near))
+        if abs(c.imag) <= 1e-9 * max(1.0, abs(c)):
+            c = complex(c.real, 0.0)
+        elif c.imag < 0:
+            continue
+        if abs(np.polyval(num, c)) <= rtol * np.polyval(np.abs(num), abs(c)):
+            return c
+    return None
+
+
+def trim(c: np.ndarray) -> np.ndarray:
+    """Drop leading zeros of coefficients highest power first (and leading coefficients below 1e-100 of
+    the largest: no physical meaning); a zero polynomial is ``[0]``."""
+    c = np.asarray(c, dtype=float)
+    big = np.abs(c).max(initial=0.0)
+    if big == 0:
+        return np.zeros(1)
+    return c[np.argmax(np.abs(c) > 1e-100 * big) :]
+
+
+def controller_form(
+    pt: np.ndarray, c: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """State-space ``(A, B, C)`` of ``y = c(s) pt(s)^-1 b u`` for a column-reduced ``pt``.
+
+    ``pt``: ascending ``(K, n, n)``; ``c``: ascending ``(K, n)`` with ``deg c_j`` below the column
+    degree ``d_j``; ``b``: ``(n,)``; states ``xi_j, ..., xi_j^(d_j - 1)`` per column.
+    """
+    n = pt.shape[1]
+    nz = np.abs(pt) > 0
+    degs = [int(np.max(np.nonzero(nz[:, :, j].any(axis=1))[0])) for j in range(n)]
+    offs = np.concatenate([[0], np.cumsum(degs)]).astype(int)
+    size = int(offs[-1])
+    lower = np.zeros((n, size))
+    for j in range(n):
+        for k in range(degs[j]):
+            lower[:, offs[j] + k] = pt[k, :, j]
+    lead = np.stack([pt[degs[j], :, j] for j in range(n)], axis=1)
+    top = np.linalg.solve(lead, np.column_stack([-lower, b]))
+    a_mat = np.zeros((size, size))
+    b_vec = np.zeros((size, 1))
+    c_vec = np.zeros((1, size))
+    for j in range(n):
+        for k in range(degs[j] - 1):
+            a_mat[offs[j] + k, offs[j] + k + 1] = 1.0
+        a_mat[offs[j + 1] - 1] = top[j, :size]
+        b_vec[offs[j + 1] - 1, 0] = top[j, size]
+        kk = min(c.shape[0], degs[j])
+        c_vec[0, offs[j] : offs[j] + kk] = c[:kk, j]
+    return a_mat, b_vec, c_vec
