@@ -20,11 +20,11 @@ written in a scenario (``ports.<name>.termination``):
 Each coefficient of ``rlk``, ``msd`` and ``spring_wall`` is a number (times the identity), a list of
 ``m`` numbers (diagonal) or an ``m x m`` matrix.
 
-Passivity (positive realness) is checked exactly where it can be and on a pole-aware grid where it
-cannot: no right-half-plane pole; every pole on the imaginary axis (``s = 0`` included) simple with a
-Hermitian positive semidefinite residue matrix; at most a simple pole at infinity, whose residue (the
-``L`` of an ``L s`` term) is symmetric positive semidefinite; and ``He T(jw) >= 0`` by eigenvalues on
-:func:`analysis.frequency.frequency_grid` of the poles and zeros, every local minimum refined.
+Passivity (positive realness) is the project's one n-port passivity test
+(:func:`analysis.criteria.passivity.nport_passivity`) of ``T`` as a one-port: no right-half-plane
+pole; every pole on the imaginary axis (``s = 0`` and ``s = infinity`` included, the latter the ``L``
+of an ``L s`` term) simple with a Hermitian positive semidefinite residue matrix; and
+``He T(jw) >= 0`` by eigenvalues over frequency, the limits at 0 and infinity exact.
 
 Discrete realization (:meth:`Termination.discrete`)
 ---------------------------------------------------
@@ -69,8 +69,9 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from analysis.frequency import frequency_grid, refine_minima
+from analysis.criteria.passivity import nport_passivity
 from analysis.network import NPort, RationalMatrix
+from analysis.polymatrix import cancel, trim
 from teleop.schema import (
     SchemaError,
     check_keys,
@@ -91,42 +92,6 @@ TERMINATION_TYPES: dict[str, tuple[str, ...]] = {
     "msd": ("type", "m", "b", "k"),
     "spring_wall": ("type", "k", "b"),
 }
-
-_AXIS_TOL = 1e-7  # |Re p| below this (relative) puts a pole on the imaginary axis
-_CLUSTER_TOL = 1e-6  # poles closer than this (relative) are the same pole
-_HE_TOL = 1e-9  # He T(jw) eigenvalue tolerance, relative to max(1, |T(jw)|)
-
-
-def _trim(c: np.ndarray) -> np.ndarray:
-    """Drop leading zeros (and leading coefficients below 1e-100 of the largest: no physical meaning)."""
-    c = np.asarray(c, dtype=float)
-    big = np.abs(c).max(initial=0.0)
-    if big == 0:
-        return np.zeros(1)
-    return c[np.argmax(np.abs(c) > 1e-100 * big) :]
-
-
-def _cancel(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Remove common roots of ``num`` and ``den`` (powers of ``s`` exactly, others to 1e-8 relative)."""
-    num, den = _trim(num), _trim(den)
-    if not np.any(num != 0):
-        return np.zeros(1), np.ones(1)
-    while num.size > 1 and den.size > 1 and num[-1] == 0 and den[-1] == 0:
-        num, den = num[:-1], den[:-1]
-    zn, zd = list(np.roots(num)), list(np.roots(den))
-    kept: list[complex] = []
-    cancelled = False
-    for p in zd:
-        hit = next((i for i, z in enumerate(zn) if abs(z - p) <= 1e-8 * max(1.0, abs(p))), None)
-        if hit is None:
-            kept.append(p)
-        else:
-            zn.pop(hit)
-            cancelled = True
-    if cancelled:
-        num = num[0] * np.real(np.poly(zn)) if zn else num[:1].copy()
-        den = den[0] * np.real(np.poly(kept)) if kept else den[:1].copy()
-    return num, den
 
 
 def _pad(entries: list[list[tuple[np.ndarray, np.ndarray]]]) -> RationalMatrix:
@@ -172,7 +137,7 @@ class Termination:
         cls, kind: str, entries: Sequence[Sequence[tuple[Sequence[float], Sequence[float]]]]
     ) -> Termination:
         """From an ``m x m`` nested list of ``(num, den)`` coefficient pairs (highest power first)."""
-        rows = [[_cancel(np.asarray(n, float), np.asarray(d, float)) for n, d in row] for row in entries]
+        rows = [[cancel(np.asarray(n, float), np.asarray(d, float)) for n, d in row] for row in entries]
         if not rows or any(len(r) != len(rows) for r in rows):
             raise ValueError("termination entries must form a non-empty square matrix")
         return cls(kind, _pad(rows))
@@ -201,7 +166,7 @@ class Termination:
     def _entries(self) -> list[list[tuple[np.ndarray, np.ndarray]]]:
         m = self.dof
         return [
-            [(_trim(self.rational.num[i, j]), _trim(self.rational.den[i, j])) for j in range(m)]
+            [(trim(self.rational.num[i, j]), trim(self.rational.den[i, j])) for j in range(m)]
             for i in range(m)
         ]
 
@@ -242,13 +207,13 @@ class Termination:
                     L[i, j], D[i, j] = q
                 else:
                     D[i, j] = q[-1]
-                r = _trim(r)
+                r = trim(r)
                 if den[-1] == 0 and np.any(r != 0):
                     if den.size > 1 and den[-2] == 0:
                         raise ValueError(f"entry [{i}][{j}] has a multiple pole at s = 0")
                     d1 = den[:-1]
                     K0[i, j] = r[-1] / d1[-1]
-                    r = _trim(np.polysub(r, K0[i, j] * d1)[:-1])
+                    r = trim(np.polysub(r, K0[i, j] * d1)[:-1])
                     den = d1
                 out_row.append((r, den))
             rest.append(out_row)
@@ -260,87 +225,19 @@ class Termination:
 
     # ------------------------------------------------------------------ passivity
     def passivity_violation(self) -> str | None:
-        """Why ``T`` is not positive real, or ``None`` when it is (see the module docstring)."""
+        """Why ``T`` is not positive real, or ``None`` when it is.
+
+        The n-port passivity test of :meth:`nport` (:func:`analysis.criteria.passivity.nport_passivity`,
+        see the module docstring), its reason in one line.
+        """
         if self.is_zero:
             return None
-        axis: list[tuple[int, int, complex]] = []  # (i, j, pole) with Im >= 0
-        for i, row in enumerate(self._entries):
-            for j, (num, den) in enumerate(row):
-                if not np.any(num != 0):
-                    continue
-                if num.size - den.size > 1:
-                    return f"entry [{i}][{j}] grows like s^{num.size - den.size} at infinity"
-                zeros_at_0 = den.size - np.trim_zeros(den, "b").size
-                if zeros_at_0 > 1:
-                    return f"entry [{i}][{j}] has a pole of order {zeros_at_0} at s = 0"
-                for p in np.roots(den):
-                    scale = max(1.0, abs(p))
-                    if p.real > _AXIS_TOL * scale:
-                        return f"entry [{i}][{j}] has a pole at s = {_fmt(p)} in the right half-plane"
-                    if abs(p.real) <= _AXIS_TOL * scale and p.imag >= -_AXIS_TOL * scale:
-                        axis.append((i, j, complex(p)))
-        msg = self._residue_violation(axis)
-        if msg:
-            return msg
-        L = self._split.L
-        if not np.allclose(L, L.T, rtol=1e-9, atol=1e-12):
-            return "the mass-like term L (pole at infinity) is not symmetric"
-        lam = np.linalg.eigvalsh((L + L.T) / 2)
-        if lam.size and lam[0] < -1e-12 * max(1.0, np.abs(lam).max()):
-            return f"the mass-like term L has eigenvalue {lam[0]:.6g} < 0"
-        return self._hermitian_violation()
-
-    def _residue_violation(self, axis: list[tuple[int, int, complex]]) -> str | None:
-        clusters: list[complex] = []
-        for _, _, p in axis:
-            w = complex(0.0, max(p.imag, 0.0))
-            if not any(abs(w - c) <= _CLUSTER_TOL * max(1.0, abs(c)) for c in clusters):
-                clusters.append(w)
-        m = self.dof
-        for c in clusters:
-            res = np.zeros((m, m), dtype=complex)
-            for i in range(m):
-                for j in range(m):
-                    near = [
-                        p
-                        for (a, b, p) in axis
-                        if (a, b) == (i, j) and abs(p - c) <= _CLUSTER_TOL * max(1.0, abs(c))
-                    ]
-                    if len(near) > 1:
-                        return f"entry [{i}][{j}] has a multiple pole at s = {_fmt(c)}"
-                    if near:
-                        num, den = self._entries[i][j]
-                        p = near[0]
-                        res[i, j] = np.polyval(num, p) / np.polyval(np.polyder(den), p)
-            scale = max(np.abs(res).max(), 1e-300)
-            if np.abs(res - res.conj().T).max() > 1e-8 * scale:
-                return f"the residue at the pole s = {_fmt(c)} is not Hermitian"
-            lam = np.linalg.eigvalsh((res + res.conj().T) / 2)
-            if lam[0] < -1e-9 * scale:
-                return f"the residue at the pole s = {_fmt(c)} has eigenvalue {lam[0]:.6g} < 0"
-        return None
-
-    def _hermitian_violation(self) -> str | None:
-        rm = self.rational
-        chars = np.concatenate([rm.poles(), rm.zeros()])
-        chars = np.unique(np.concatenate([np.abs(chars), np.abs(chars.imag)]))
-        grid = frequency_grid(chars)
-
-        def worst(w: np.ndarray) -> np.ndarray:
-            t = self.freqresp(w)
-            lam = np.linalg.eigvalsh((t + np.conj(np.swapaxes(t, -1, -2))) / 2)[:, 0]
-            return lam / np.maximum(1.0, np.linalg.norm(t, axis=(-2, -1)))
-
-        vals = worst(grid)
-        w_ref, v_ref = refine_minima(worst, grid, vals)
-        allw = np.concatenate([grid, w_ref])
-        allv = np.concatenate([vals, v_ref])
-        k = int(np.argmin(allv))
-        if allv[k] < -_HE_TOL:
-            t = self.freqresp(allw[k : k + 1])[0]
-            lam = np.linalg.eigvalsh((t + t.conj().T) / 2)[0]
-            return f"He T(jw) has eigenvalue {lam:.6g} < 0 at w = {allw[k]:.6g} rad/s"
-        return None
+        res = nport_passivity(self.nport())
+        if res.verdict == "passive":
+            return None
+        if res.failed == "C":
+            return f"He T(jw) has eigenvalue {res.margin:.6g} < 0 at w = {res.omega:.6g} rad/s"
+        return res.detail.rstrip(".")
 
     # ------------------------------------------------------------------ simulation
     def discrete(self, dt: float) -> DiscreteTermination:
@@ -379,13 +276,6 @@ class Termination:
             ad, bd, cd = np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0))
             d = sp.D + sp.K0 * dt / 2
         return DiscreteTermination(dt=float(dt), a=ad, b=bd, c=cd, d=d, k0=sp.K0.copy())
-
-
-def _fmt(p: complex) -> str:
-    p = complex(p)
-    if not p.imag:
-        return f"{p.real:.6g}"
-    return f"{p.imag:.6g}j" if not p.real else f"{p.real:.6g}{p.imag:+.6g}j"
 
 
 class DiscreteTermination:

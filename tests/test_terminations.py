@@ -101,15 +101,15 @@ def test_improper_part_is_the_mass_like_term() -> None:
         ({"type": "tf", "num": [1.0], "den": [1.0, -1.0]}, 1, "right half-plane"),
         ({"type": "tf", "num": [1.0], "den": [1.0, -1.0, 2.0]}, 1, "right half-plane"),
         ({"type": "tf", "num": [1.0, -1.0], "den": [1.0, 1.0]}, 1, "He T(jw)"),  # (s - 1)/(s + 1): T(0) = -1
-        ({"type": "tf", "num": [1.0, 0.0, 0.0], "den": [1.0]}, 1, "infinity"),  # s^2
-        ({"type": "tf", "num": [1.0], "den": [1.0, 0.0, 0.0]}, 1, "order 2 at s = 0"),  # 1/s^2
+        ({"type": "tf", "num": [1.0, 0.0, 0.0], "den": [1.0]}, 1, "order 2 at s=inf"),  # s^2
+        ({"type": "tf", "num": [1.0], "den": [1.0, 0.0, 0.0]}, 1, "order 2 at s=0"),  # 1/s^2
         ({"type": "tf", "num": [1.0], "den": [1.0, 0.0, 1.0]}, 1, "residue"),  # residue -j/2 at s = j
         ({"type": "tf", "num": [-1.0, 0.0], "den": [1.0, 0.0, 1.0]}, 1, "residue"),  # -s/(s^2 + 1)
-        ({"type": "tf", "num": [1.0], "den": [1.0, 0.0, 2.0, 0.0, 1.0]}, 1, "multiple pole"),  # 1/(s^2+1)^2
+        ({"type": "tf", "num": [1.0], "den": [1.0, 0.0, 2.0, 0.0, 1.0]}, 1, "order 2 at s=j1"),  # 1/(s^2+1)^2
         ({"type": "msd", "k": -1.0}, 1, "residue"),
-        ({"type": "msd", "m": -0.1}, 1, "mass-like"),
+        ({"type": "msd", "m": -0.1}, 1, "residue matrix at s=inf is not positive"),
         ({"type": "msd", "b": -0.1}, 1, "He T(jw)"),
-        ({"type": "rlk", "L": [[1.0, 0.5], [0.0, 1.0]]}, 2, "not symmetric"),
+        ({"type": "rlk", "L": [[1.0, 0.5], [0.0, 1.0]]}, 2, "at s=inf is not Hermitian"),
         ({"type": "rlk", "R": [[1.0, 2.0], [2.0, 1.0]]}, 2, "He T(jw)"),  # eigenvalues 3, -1
         ({"type": "rlk", "K": [[1.0, 2.0], [2.0, 1.0]]}, 2, "residue"),
         ({"type": "spring_wall", "k": 100.0, "b": -1.0}, 1, "He T(jw)"),
