@@ -22,8 +22,10 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from numpy.polynomial import polynomial as npp
 
 from analysis import immittance as imm
+from analysis import polymatrix
 from analysis.errors import UserError
 
 Form = Literal["impedance", "admittance", "hybrid", "scattering"]
@@ -479,6 +481,11 @@ class NPort:
     def to(self, form: str, effort_ports: Sequence[int] = (), reference: float = 1.0) -> NPort:
         """The same network in another immittance form (evaluated by conversion).
 
+        A rational network stays rational (its poles known) when it has no delays and no batch axes:
+        the entries are converted exactly (see :func:`_convert_rational`), checked against the
+        converted values, and then evaluated themselves (no rounding of the conversion where, e.g.,
+        ``I - S`` is nearly singular). Otherwise the view evaluates the source and converts.
+
         Parameters
         ----------
         form
@@ -522,12 +529,20 @@ class NPort:
         def ev(s: np.ndarray) -> np.ndarray:
             return from_z(to_z(src(s)))
 
+        rational = _convert_rational(self, form, tgt_effort, reference)
+        if rational is not None:  # the exact conversion must agree with the evaluated one
+            probe = (0.37 + 1.0j) * np.logspace(-2.0, 3.0, 6)
+            want, got = ev(probe), rational(probe)
+            scale = np.maximum(np.linalg.norm(want, axis=(-2, -1)), 1e-300)
+            if not np.all(np.linalg.norm(got - want, axis=(-2, -1)) <= 1e-7 * scale):
+                rational = None
         return NPort(
             form=form,
             ports=self.ports,
-            evaluator=ev,
+            evaluator=ev if rational is None else rational,
             effort_ports=tuple(effort_ports) if form == "hybrid" else (),
             reference=reference,
+            rational=rational,
             omega=self.omega,
             names=self.names,
             batch_shape=self.batch_shape,
@@ -577,3 +592,151 @@ def block_diagonal(nets: Sequence[NPort], names: Sequence[str] | None = None) ->
 
     hints = np.unique(np.concatenate([n.characteristic_frequencies() for n in nets]))
     return NPort(form=form, ports=ports, evaluator=ev, names=nm, hints=hints)
+
+
+# ---------------------------------------------------------------------- rational conversions
+_Fraction = tuple[np.ndarray, np.ndarray]  # one entry: ascending numerator and denominator
+
+
+def _snap_origin(c: np.ndarray) -> np.ndarray:
+    """Ascending coefficients with a root below 1e-9 rad/s moved onto ``s = 0`` (``|c_0| <= 1e-9 |c_1|``):
+    the rounding of an exact integrator, which would otherwise stop its exact cancellation."""
+    if c.size > 1 and c[0] != 0 and abs(c[0]) <= 1e-9 * abs(c[1]):
+        c = c.copy()
+        c[0] = 0.0
+    return c
+
+
+def _reduced(num: np.ndarray, den: np.ndarray) -> _Fraction:
+    """``num / den`` (ascending) without common factors (:func:`analysis.polymatrix.cancel`), scaled
+    to a largest denominator coefficient of 1."""
+    n, d = polymatrix.cancel(_snap_origin(num)[::-1], _snap_origin(den)[::-1])
+    big = np.abs(d).max()  # scaled to a largest denominator coefficient of 1 (no under- or overflow)
+    return n[::-1] / big, d[::-1] / big
+
+
+def _as_matrix(polys: list[list[np.ndarray]]) -> np.ndarray:
+    k = max(p.size for row in polys for p in row)
+    out = np.zeros((k, len(polys), len(polys[0])))
+    for i, row in enumerate(polys):
+        for j, p in enumerate(row):
+            out[: p.size, i, j] = p
+    return out
+
+
+def _common(entries: list[list[_Fraction]]) -> tuple[np.ndarray, np.ndarray]:
+    """``M = P / d``: ``d`` the least common multiple of the entry denominators (common roots found by
+    :func:`analysis.polymatrix.cancel`), ``P`` the polynomial matrix ``M d``."""
+    d = np.ones(1)
+    for row in entries:
+        for num, den in row:
+            if np.any(num != 0):
+                _, rest = _reduced(d, den)  # den / gcd(d, den)
+                d = npp.polymul(d, rest)
+    polys = [[npp.polymul(num, npp.polydiv(d, den)[0]) for num, den in row] for row in entries]
+    return _as_matrix(polys), d
+
+
+def _adjugate(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    det, adj = polymatrix.det_adj(a)
+    return det, _as_matrix(adj)
+
+
+def _pivot(entries: list[list[_Fraction]], dofs: np.ndarray) -> list[list[_Fraction]] | None:
+    """The principal pivot transform of :func:`analysis.immittance.pivot` on ``dofs``, in exact
+    polynomial arithmetic: with ``M = P / d`` and ``A = P[dofs, dofs]``, the pivot block is
+    ``d adj(A) / det A``, the off-diagonal blocks ``-adj(A) P_pq / det A`` and ``P_qp adj(A) / det A``,
+    the rest ``(det(A) P_qq - P_qp adj(A) P_pq) / (d det A)``; ``None`` when ``det A`` vanishes."""
+    if not dofs.size:
+        return entries
+    pm, d = _common(entries)
+    n = pm.shape[1]
+    q = np.setdiff1d(np.arange(n), dofs)
+    det, adj = _adjugate(pm[:, dofs][:, :, dofs])
+    if not np.any(det != 0):
+        return None
+    out: list[list[_Fraction]] = [[(np.zeros(1), np.ones(1))] * n for _ in range(n)]
+    pp = polymatrix.scale(d, adj)
+    for a, i in enumerate(dofs):
+        for b, j in enumerate(dofs):
+            out[i][j] = _reduced(pp[:, a, b], det)
+    if q.size:
+        p_qp, p_pq = pm[:, q][:, :, dofs], pm[:, dofs][:, :, q]
+        qp = polymatrix.matmul(p_qp, adj)
+        pq = -polymatrix.matmul(adj, p_pq)
+        qq = _difference(polymatrix.scale(det, pm[:, q][:, :, q]), polymatrix.matmul(qp, p_pq))
+        den_qq = npp.polymul(d, det)
+        for a, i in enumerate(q):
+            for b, j in enumerate(dofs):
+                out[i][j] = _reduced(qp[:, a, b], det)
+                out[j][i] = _reduced(pq[:, b, a], det)
+            for b, j in enumerate(q):
+                out[i][j] = _reduced(qq[:, a, b], den_qq)
+    return out
+
+
+def _difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros((max(a.shape[0], b.shape[0]),) + a.shape[1:])
+    out[: a.shape[0]] += a
+    out[: b.shape[0]] -= b
+    return out
+
+
+def _cayley(
+    entries: list[list[_Fraction]], reference: float, to_scattering: bool
+) -> list[list[_Fraction]] | None:
+    """``S = (Z - R)(Z + R)^-1 = (P - R d) adj(P + R d) / det(P + R d)`` of ``Z = P / d``
+    (``to_scattering``), or ``Z = R (I + S)(I - S)^-1 = R (d + P) adj(d - P) / det(d - P)`` of
+    ``S = P / d``; ``None`` when the determinant vanishes."""
+    pm, d = _common(entries)
+    n = pm.shape[1]
+    k = max(pm.shape[0], d.size)
+    eye = np.zeros((k, n, n))
+    eye[: d.size] = d[:, None, None] * np.eye(n)
+    p = np.zeros((k, n, n))
+    p[: pm.shape[0]] = pm
+    left, right = (
+        (p - reference * eye, p + reference * eye) if to_scattering else (reference * (eye + p), eye - p)
+    )
+    det, adj = _adjugate(right)
+    if not np.any(det != 0):
+        return None
+    num = polymatrix.matmul(left, adj)
+    return [[_reduced(num[:, i, j], det) for j in range(n)] for i in range(n)]
+
+
+def _convert_rational(
+    src: NPort, form: str, tgt_effort: np.ndarray, reference: float
+) -> RationalMatrix | None:
+    """The rational matrix of ``src`` in ``form``, or ``None`` when ``src`` has none (or delays, or a
+    batch of parameter sets) or the conversion does not exist.
+
+    Through the impedance, in exact polynomial arithmetic over a common denominator (adjugates,
+    :mod:`analysis.polymatrix`): hybrid and admittance views are principal pivot transforms on their
+    effort DOFs (on all of them, :func:`_pivot`), scattering a Cayley transform (:func:`_cayley`);
+    every entry's common factors are cancelled after each step.
+    """
+    rm = src.rational
+    if rm is None or rm.has_delay or rm.batch_shape:
+        return None
+    n = rm.n
+    every = np.arange(n)
+    m: list[list[_Fraction]] | None = [
+        [_reduced(polymatrix.trim(rm.num[i, j])[::-1], polymatrix.trim(rm.den[i, j])[::-1]) for j in every]
+        for i in every
+    ]
+    if src.form == "admittance":
+        m = _pivot(m, every)
+    elif src.form == "hybrid":
+        m = _pivot(m, src.effort_dofs())
+    elif src.form == "scattering":
+        m = _cayley(m, src.reference, to_scattering=False)
+    if m is not None and form == "admittance":
+        m = _pivot(m, every)
+    elif m is not None and form == "hybrid":
+        m = _pivot(m, tgt_effort)
+    elif m is not None and form == "scattering":
+        m = _cayley(m, reference, to_scattering=True)
+    if m is None:
+        return None
+    return RationalMatrix.from_entries([[(num[::-1], den[::-1]) for num, den in row] for row in m])

@@ -319,9 +319,10 @@ def test_every_form_gives_the_same_verdict_and_margin() -> None:
     for form, net in _two_port_forms().items():
         res = absolute_stability(net)
         assert res.verdict == "stable", form
-        # Z recovered from S = (Z - I)(Z + I)^-1 loses ~u |Z|^2 where |Z| is large (I - S -> 0)
-        assert res.damping_margin == pytest.approx(expected, abs=1e-6 if form == "scattering" else 1e-9), form
-        assert res.terminated_stable_assumed == (form == "scattering")  # .to() keeps no model
+        # Z recovered from S = (Z - I)(Z + I)^-1 loses ~u |Z|^2 where |Z| is large (I - S -> 0); with its
+        # poles known the scattering view is swept up to ~4e5 rad/s, where that costs ~2e-6 N s/m
+        assert res.damping_margin == pytest.approx(expected, abs=1e-5 if form == "scattering" else 1e-9), form
+        assert not res.terminated_stable_assumed  # every form keeps its rational model (.to() too)
 
 
 def test_every_form_finds_a_witness_that_destabilizes_the_impedance() -> None:

@@ -84,6 +84,36 @@ def test_nport_views_agree_with_the_pure_functions() -> None:
     assert set(np.round(net.poles(), 12)) == {0, -1}
 
 
+def _same_roots(found: np.ndarray, expected: np.ndarray) -> None:
+    assert found.size == expected.size
+    for r in expected:
+        assert np.min(np.abs(found - r)) <= 1e-9 * max(1.0, abs(r))
+
+
+def test_converted_views_stay_rational_with_the_poles_derived_by_hand() -> None:
+    # the network above: det Z = N(s) / (s (s + 1)), N = 3 (0.7 s^2 + 10 s + 5)(s + 1) + 5 s + 2.5, so
+    # Y = adj Z / det Z has exactly the roots of N as poles; H (effort on DOF 1) exchanges z22 = 3 only
+    # (poles 0 and -1 stay); S (R = 2) has the roots of det(Z + 2 I) s (s + 1) as poles
+    net = NPort.from_rational(
+        [[{"num": [0.7, 10, 5], "den": [1, 0]}, {"num": [-5, -2.5], "den": [1, 0]}], [([1], [1, 1]), 3.0]]
+    )
+    w = np.array([0.3, 1.0, 7.0])
+    views = {
+        "admittance": (net.to("admittance"), np.roots([2.1, 32.1, 50.0, 17.5])),
+        "hybrid": (net.to("hybrid", [1]), np.array([0.0, -1.0])),
+        "scattering": (net.to("scattering", reference=2.0), np.roots([3.5, 63.5, 90.0, 27.5])),
+    }
+    for form, (view, poles) in views.items():
+        assert view.rational is not None, form
+        _same_roots(view.poles(), poles)
+        np.testing.assert_allclose(view.rational(1j * w), view.freqresp(w), rtol=1e-10)
+    back = net.to("hybrid", [0]).to("scattering").to("admittance").to("impedance")
+    _same_roots(back.poles(), np.array([0.0, -1.0]))
+    np.testing.assert_allclose(back.rational(1j * w), net.freqresp(w), rtol=1e-9)
+    delayed = NPort.from_rational([[{"num": [2.0], "den": [1.0, 1.0], "delay": 0.05}]])
+    assert delayed.to("admittance").poles() is None  # exp(-s T) has no rational inverse
+
+
 def test_delay_entries_multiply_by_exp_minus_s_t() -> None:
     net = NPort.from_rational([[{"num": [2.0], "den": [1.0, 1.0], "delay": 0.05}]])
     w = np.array([1.0, 20.0])
