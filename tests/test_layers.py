@@ -32,9 +32,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("teleop.system",),
     ("teleop.sim",),
     ("teleop.gate",),
-    ("teleop.summary", "teleop.record", "teleop.batch", "teleop.peg"),
+    ("teleop.summary", "teleop.record", "teleop.batch", "teleop.peg", "teleop.plots"),
     ("teleop.pipeline",),
     ("teleop.design", "teleop.study", "teleop.reproduce"),
+    ("teleop.api",),
     ("teleop.cli",),
 )
 # The package ``teleop`` itself (its ``__init__``: the public API) sits on top, beside the command line.

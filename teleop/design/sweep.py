@@ -148,6 +148,17 @@ class SweepResult:
         where = tuple((a.key, float(a.values[i])) for a, i in zip(self.axes, cell, strict=True))
         return float(self.map.margin[cell]), where
 
+    def plot(self) -> Any:
+        """The map as a matplotlib figure (:func:`teleop.design.plots.sweep_figure`)."""
+        from teleop.design.plots import sweep_figure
+
+        return sweep_figure(self)
+
+    def __repr__(self) -> str:
+        counts = ", ".join(f"{v}: {n}" for v, n in self.counts().items())
+        keys = " x ".join(f"{a.key} ({a.values.size})" for a in self.axes)
+        return f"<SweepResult {self.scenario} over {keys}: {counts}>"
+
     def to_json(self) -> dict[str, Any]:
         """``scenario``, ``axes`` (key, unit, values), ``nominal``, ``elapsed_s`` and the map's arrays."""
         out = {
