@@ -168,22 +168,15 @@ def rational_matrix(
     """
     p, m = direct.shape
     total = np.linalg.norm(c) * np.linalg.norm(b)
-    nums, dens = [], []
+    rows = []
     for i in range(p):
+        row = []
         for j in range(m):
             poly = np.array([mass[i, j], direct[i, j]])
             if a.shape[0] and np.linalg.norm(c[i]) * np.linalg.norm(b[:, j]) > tol * total:
                 num, den = siso_tf(a, b[:, j], c[i], tol)
             else:
                 num, den = np.zeros(1), np.ones(1)
-            full = np.polyadd(np.polymul(poly, den), num)
-            nums.append(full)
-            dens.append(den)
-    k = max(max(len(x) for x in nums), max(len(x) for x in dens))
-    num_arr = np.zeros((p, m, k))
-    den_arr = np.zeros((p, m, k))
-    for idx, (nn, dd) in enumerate(zip(nums, dens, strict=True)):
-        i, j = divmod(idx, m)
-        num_arr[i, j, k - len(nn) :] = nn
-        den_arr[i, j, k - len(dd) :] = dd
-    return RationalMatrix(num_arr, den_arr, np.zeros((p, m)))
+            row.append((np.polyadd(np.polymul(poly, den), num), den))
+        rows.append(row)
+    return RationalMatrix.from_pairs(rows)

@@ -86,7 +86,8 @@ class RationalMatrix:
         n = len(entries)
         if n == 0 or any(len(row) != n for row in entries):
             raise NetworkError("entries must form a non-empty square matrix")
-        nums, dens, dels = [], [], np.zeros((n, n))
+        pairs: list[tuple[np.ndarray, np.ndarray]] = []
+        dels = np.zeros((n, n))
         for i, row in enumerate(entries):
             for j, e in enumerate(row):
                 where = f"entry [{i}][{j}]"
@@ -114,17 +115,24 @@ class RationalMatrix:
                     raise NetworkError(f"{where}: delay must be a number") from None
                 if not np.isfinite(d) or d < 0:
                     raise NetworkError(f"{where}: delay must be finite and >= 0")
-                nums.append(nn)
-                dens.append(dd)
+                pairs.append((nn, dd))
                 dels[i, j] = d
-        k = max(max(len(a) for a in nums), max(len(a) for a in dens))
-        num = np.zeros((n, n, k))
-        den = np.zeros((n, n, k))
-        for idx, (a, b) in enumerate(zip(nums, dens, strict=True)):
-            i, j = divmod(idx, n)
-            num[i, j, k - len(a) :] = a
-            den[i, j, k - len(b) :] = b
-        return RationalMatrix(num, den, dels)
+        return RationalMatrix.from_pairs([pairs[i * n : (i + 1) * n] for i in range(n)], dels)
+
+    @staticmethod
+    def from_pairs(
+        rows: Sequence[Sequence[tuple[np.ndarray, np.ndarray]]], delay: np.ndarray | None = None
+    ) -> RationalMatrix:
+        """From a nested list of ``(num, den)`` coefficient arrays (highest power first, already
+        checked), left-padded to a common length; ``delay`` defaults to zero."""
+        k = max(max(nn.size, dd.size) for row in rows for nn, dd in row)
+        shape = (len(rows), len(rows[0]))
+        num, den = np.zeros(shape + (k,)), np.zeros(shape + (k,))
+        for i, row in enumerate(rows):
+            for j, (nn, dd) in enumerate(row):
+                num[i, j, k - nn.size :] = nn
+                den[i, j, k - dd.size :] = dd
+        return RationalMatrix(num, den, np.zeros(shape) if delay is None else delay)
 
     def __call__(self, s: np.ndarray) -> np.ndarray:
         """Evaluate at complex ``s`` (shape ``(F,)``); returns ``batch + (F, n, n)``."""

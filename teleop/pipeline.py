@@ -163,17 +163,17 @@ class Check:
     @property
     def damping_margin(self) -> float:
         """The structured damping margin (N s/m) of the teleoperator."""
-        return float(self.exact.damping_margin)
+        return float(self.gate.damping_margin)
 
     @property
     def passive(self) -> bool:
         """Whether the teleoperator n-port is passive."""
-        return bool(self.gate.analysis.passive)
+        return bool(self.gate.passive)
 
     @property
     def witness(self) -> Witness | None:
         """For an ``unstable`` verdict: passive terminations with a right-half-plane closed-loop pole."""
-        return self.exact.witness
+        return self.gate.witness
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -190,11 +190,8 @@ class Check:
         return self.gate.sampled
 
     def __repr__(self) -> str:
-        return (
-            f"<Check {self.scenario.name}: {self.decision} ({self.verdict}, damping margin "
-            f"{self.damping_margin:.6g} N s/m, {'passive' if self.passive else 'not passive'}, "
-            f"sampled spectral radius {self.sampled.spectral_radius:.9g})>"
-        )
+        contact = "" if self.contact is None else f", in contact {self.contact.decision}"
+        return f"<Check {self.scenario.name}: {self.decision}{contact}; {self.gate!r}>"
 
     def to_json(self) -> dict[str, Any]:
         """The gate's JSON (:meth:`teleop.gate.GateReport.to_json`) plus ``gate_contact`` for a task."""

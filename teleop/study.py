@@ -413,7 +413,7 @@ def worst_samples(samples: Sequence[dict[str, Any]], count: int = 5) -> list[int
 
 
 def aggregate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Counts and distributions over the samples (see :func:`run_chunk` for one sample's dict)."""
+    """Counts and distributions over the samples (one sample's dict: :func:`teleop.pipeline.run_variants`)."""
     ran = [r for r in samples if r["status"] != "refused"]
     neg = sum(_negative(r) for r in ran)
     decisions: dict[str, int] = {}

@@ -94,18 +94,6 @@ TERMINATION_TYPES: dict[str, tuple[str, ...]] = {
 }
 
 
-def _pad(entries: list[list[tuple[np.ndarray, np.ndarray]]]) -> RationalMatrix:
-    m = len(entries)
-    k = max(max(n.size, d.size) for row in entries for n, d in row)
-    num = np.zeros((m, m, k))
-    den = np.zeros((m, m, k))
-    for i, row in enumerate(entries):
-        for j, (n, d) in enumerate(row):
-            num[i, j, k - n.size :] = n
-            den[i, j, k - d.size :] = d
-    return RationalMatrix(num, den, np.zeros((m, m)))
-
-
 @dataclass(frozen=True, eq=False)
 class _Split:
     """``T(s) = L s + D + K0/s + T_r(s)`` entrywise, ``T_r`` strictly proper without a pole at 0."""
@@ -140,7 +128,7 @@ class Termination:
         rows = [[cancel(np.asarray(n, float), np.asarray(d, float)) for n, d in row] for row in entries]
         if not rows or any(len(r) != len(rows) for r in rows):
             raise ValueError("termination entries must form a non-empty square matrix")
-        return cls(kind, _pad(rows))
+        return cls(kind, RationalMatrix.from_pairs(rows))
 
     @classmethod
     def from_rlk(cls, kind: str, r: np.ndarray, l: np.ndarray, k: np.ndarray) -> Termination:  # noqa: E741

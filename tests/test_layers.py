@@ -34,7 +34,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("teleop.gate",),
     ("teleop.summary", "teleop.record", "teleop.batch", "teleop.peg", "teleop.plots"),
     ("teleop.pipeline",),
-    ("teleop.design", "teleop.study", "teleop.reproduce"),
+    ("teleop.design", "teleop.study", "teleop.reproduce", "teleop.impedance"),
     ("teleop.api",),
     ("teleop.cli",),
 )

@@ -12,7 +12,7 @@ from analysis.verdicts import analyze
 __all__ = ["register", "run", "format_report"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     """Add the ``analyze`` subcommand."""
     p = sub.add_parser("analyze", help="absolute stability and passivity of an n-port network (JSON)")
     p.add_argument("network", help="network description (JSON, see analysis/netjson.py)")

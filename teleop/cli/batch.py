@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
+from teleop.cli.options import add_progress, progress_wanted
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
 from teleop.scenario import load_scenario
@@ -33,7 +34,7 @@ from teleop.summary import format_value as _g
 __all__ = ["register", "run", "format_report"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     """Add the ``batch`` subcommand."""
     p = sub.add_parser("batch", help="simulate a scenario against many sampled operators at once")
     p.add_argument("scenario", help="bundled scenario name or path to a scenario TOML file")
@@ -60,12 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--retries", type=int, default=2, help="resubmissions of a failed chunk (default 2)")
     p.add_argument("--threads", type=int, default=1, help="MuJoCo batch threads per chunk (default 1)")
     p.add_argument("--worst", type=int, default=5, metavar="K", help="how many worst samples to print")
-    p.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="progress bar on stderr (default: when stderr is a terminal)",
-    )
+    add_progress(p)
     p.set_defaults(func=run)
 
 
@@ -139,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     load_scenario(args.scenario, overrides[0])  # bad --vary keys fail here, before any worker starts
     workers = max(args.workers, 1)
     chunk = args.chunk or max(16, -(-args.samples // (2 * workers)))
-    enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
+    enabled = progress_wanted(args)
     bar = _Bar(sys.stderr, enabled, args.samples)
     start = time.perf_counter()
     try:

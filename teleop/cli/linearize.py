@@ -4,8 +4,8 @@ Prints the port names and ``Z(j omega)`` (real and imaginary parts) at every req
 the port inertia, damping and stiffness matrices when the rigid form ``Z = M s + B + K/s`` applies.
 ``--json`` prints ``{"ports", "omega", "real", "imag", ...}`` (frequency x row x column).
 
-The model is loaded and linearized by :func:`linearize_model` (no argument parsing there), so other
-front ends (scenarios) can reuse it.
+The model is loaded, linearized and evaluated by :mod:`teleop.impedance` (no argument parsing there),
+so other front ends can reuse it.
 """
 
 from __future__ import annotations
@@ -18,15 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from analysis.linearize import ROUTES, Linearization, QposSpec, linearize
-from analysis.ports import ModelError
-from analysis.results import jsonable
+from analysis.linearize import ROUTES, QposSpec
 from teleop.errors import UserError
+from teleop.impedance import is_scenario, linearize_model, model_response, scenario_response
 
-__all__ = ["register", "run", "parse_qpos", "parse_omega", "linearize_model", "report", "format_report"]
+__all__ = ["register", "run", "parse_qpos", "parse_omega", "format_report"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     """Add the ``linearize`` subcommand."""
     p = sub.add_parser(
         "linearize",
@@ -108,47 +107,6 @@ def _number(t: str, what: str) -> float:
     return x
 
 
-def linearize_model(
-    path: str,
-    ports: Sequence[str],
-    *,
-    lock: Sequence[str] = (),
-    qpos: QposSpec = None,
-    route: str = "structural",
-) -> Linearization:
-    """Load an MJCF file and linearize it at its ports; model errors become :class:`UserError`."""
-    try:
-        return linearize(path, ports, qpos=qpos, lock=lock, route=route)
-    except ModelError as exc:
-        raise UserError(str(exc)) from None
-
-
-def report(lin: Linearization, omega: np.ndarray) -> dict[str, Any]:
-    """The ``--json`` dictionary: ports, frequencies, ``Z(j omega)`` parts and the linearization's facts."""
-    z = lin.impedance(omega)
-    return jsonable(
-        {
-            "ports": list(lin.port_names),
-            "omega": omega,
-            "real": z.real,
-            "imag": z.imag,
-            "labels": list(lin.labels),
-            "route": lin.route,
-            "form": lin.form,
-            "M": lin.port_M,
-            "B": lin.port_B,
-            "K": lin.port_K,
-            "locked": list(lin.locked),
-            "lock_method": lin.lock_method,
-            "removed": {k: list(v) for k, v in lin.removed.items()},
-            "dofs": list(lin.dofs),
-            "coordinates": list(lin.coordinates),
-            "qpos": lin.qpos,
-            "qpos_shift": lin.qpos_shift,
-        }
-    )
-
-
 def _matrix(rows: list[list[float]], labels: Sequence[str], indent: str = "    ") -> list[str]:
     width = max(len(lab) for lab in labels)
     return [
@@ -158,7 +116,7 @@ def _matrix(rows: list[list[float]], labels: Sequence[str], indent: str = "    "
 
 
 def format_report(model: str, rep: dict[str, Any]) -> str:
-    """Human-readable form of :func:`report`."""
+    """Human-readable form of :func:`teleop.impedance.model_response`."""
     labels = rep["labels"]
     lines = [
         f"model   {model}",
@@ -182,38 +140,6 @@ def format_report(model: str, rep: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _is_scenario(arg: str) -> bool:
-    from teleop.scenario import list_scenarios
-
-    return arg.endswith(".toml") or arg in {name for name, _ in list_scenarios()}
-
-
-def scenario_report(name: str, overrides: Sequence[str], omega: np.ndarray) -> dict[str, Any]:
-    """The ``--json`` dictionary for a scenario: the closed-loop teleoperator's ``Z(j omega)``."""
-    from teleop.scenario import load_scenario
-    from teleop.system import build_system
-
-    system = build_system(load_scenario(name, overrides))
-    z = system.teleoperator.freqresp(omega)
-    labels = [
-        f"{p}[{k}]" if m > 1 else p
-        for p, m in zip(system.port_names, system.port_sizes, strict=True)
-        for k in range(m)
-    ]
-    return jsonable(
-        {
-            "scenario": system.scenario.name,
-            "ports": list(system.port_names),
-            "sizes": list(system.port_sizes),
-            "omega": omega,
-            "real": z.real,
-            "imag": z.imag,
-            "labels": labels,
-            "notes": system.notes,
-        }
-    )
-
-
 def _format_scenario(rep: dict[str, Any]) -> str:
     lines = [f"scenario {rep['scenario']}: closed-loop teleoperator impedance, ports {rep['ports']}"]
     for k, w in enumerate(rep["omega"]):
@@ -230,10 +156,10 @@ def _format_scenario(rep: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     """Run ``teleop linearize``; returns 0."""
     omega = parse_omega(args.omega)
-    if _is_scenario(args.model):
+    if is_scenario(args.model):
         if args.port:
             raise UserError("--port applies to model files; a scenario's ports are its own")
-        rep = scenario_report(args.model, args.overrides, omega)
+        rep = scenario_response(args.model, args.overrides, omega)
         print(json.dumps(rep) if args.json else _format_scenario(rep))
         return 0
     if not args.port:
@@ -242,6 +168,6 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--set applies to scenarios, not model files")
     qpos = parse_qpos(args.qpos)
     lin = linearize_model(args.model, args.port, lock=args.lock, qpos=qpos, route=args.route)
-    rep = report(lin, omega)
+    rep = model_response(lin, omega)
     print(json.dumps(rep) if args.json else format_report(args.model, rep))
     return 0

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 __all__ = ["register"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     """Add the ``reproduce`` subcommand."""
     p = sub.add_parser("reproduce", help="reproduce the three papers: report.md, figures, results.json")
     p.add_argument("--out", type=Path, default=Path("reproduce"), metavar="DIR", help="output directory")

@@ -10,8 +10,9 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
+from teleop.cli.options import add_progress, progress_wanted
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
 
@@ -20,7 +21,7 @@ __all__ = ["register", "run", "Progress"]
 _PROGRESS_AFTER = 2.0  # s of wall time before the bar appears
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     """Add the ``run`` subcommand."""
     p = sub.add_parser("run", help="simulate a scenario in MuJoCo after the stability gate")
     p.add_argument("scenario", help="bundled scenario name or path to a scenario TOML file")
@@ -31,12 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", type=Path, metavar="OUT.rrd", help="write a rerun recording")
     p.add_argument("--summary", type=Path, metavar="OUT.json", help="write the summary as JSON")
     p.add_argument("--allow-unstable", action="store_true", help="run even when the gate refuses")
-    p.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="progress bar on stderr (default: when stderr is a terminal)",
-    )
+    add_progress(p)
     p.set_defaults(func=run)
 
 
@@ -85,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if not chk.passes and not args.allow_unstable:  # refused in contact (a scripted task)
         print(f"teleop: {chk.refusal}", file=sys.stderr)
         return 1
-    enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
+    enabled = progress_wanted(args)
     bar = Progress(sys.stderr, chk.scenario.dt, enabled)
     try:
         done = simulate(chk, allow_unstable=args.allow_unstable, progress=bar)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 from teleop.cli.analyze import format_report
 from teleop.pipeline import check, load
@@ -12,7 +13,7 @@ from teleop.scenario import list_scenarios
 __all__ = ["register"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     """Add the ``list`` and ``check`` subcommands."""
     p = sub.add_parser("list", help="the bundled scenarios, one line each")
     p.set_defaults(func=_list)

@@ -1,0 +1,24 @@
+"""Options that several subcommands share (argument parsing only)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["add_progress", "progress_wanted"]
+
+
+def add_progress(parser: argparse.ArgumentParser) -> None:
+    """Add ``--progress`` / ``--no-progress`` (default: a bar when stderr is a terminal)."""
+    parser.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress bar on stderr (default: when stderr is a terminal)",
+    )
+
+
+def progress_wanted(args: argparse.Namespace) -> bool:
+    """Whether to draw the progress bar: as ``--progress`` / ``--no-progress`` say, else when stderr is a
+    terminal."""
+    return sys.stderr.isatty() if args.progress is None else bool(args.progress)
