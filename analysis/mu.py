@@ -40,6 +40,7 @@ __all__ = [
     "scaled",
     "damping_margin_batch",
     "eps_at_scaling",
+    "lambda_min_herm3",
     "mu_upper_batch",
     "mu_upper_with_scalings",
     "mu_at_scaling",
@@ -79,12 +80,95 @@ def _herm(m: np.ndarray) -> np.ndarray:
     return 0.5 * (m + np.conj(np.swapaxes(m, -1, -2)))
 
 
-def _skew(m: np.ndarray) -> np.ndarray:
-    return 0.5 * (m - np.conj(np.swapaxes(m, -1, -2)))
+def lambda_min_herm3(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest eigenvalue of Hermitian ``3 x 3`` matrices in closed form (batched, ``(N, 3, 3)``).
+
+    The trigonometric solution of the characteristic cubic: with ``q = tr H / 3`` and
+    ``p = ||H - q I||_F / sqrt(6)``, ``r = det((H - q I) / p) / 2`` and
+    ``lambda_min = q + 2 p cos(acos(r) / 3 + 2 pi / 3)``. Only the upper triangle is read.
+
+    Returns
+    -------
+    (lam, ok)
+        ``lam`` with shape ``(N,)`` and the mask of the matrices where it is accurate to a few
+        ``eps ||H||``. Elsewhere (``1 - r < 1e-2``: the two smallest eigenvalues nearly coalesce,
+        where ``d lambda / d r`` grows like ``1 / sqrt(1 - r)``; or values that are not finite)
+        ``lam`` must be recomputed (``numpy.linalg.eigvalsh``).
+    """
+    a, b, c = h[:, 0, 0].real, h[:, 1, 1].real, h[:, 2, 2].real
+    d, e, f = h[:, 0, 1], h[:, 1, 2], h[:, 0, 2]
+    q = (a + b + c) / 3.0
+    a, b, c = a - q, b - q, c - q
+    d2, e2, f2 = d.real**2 + d.imag**2, e.real**2 + e.imag**2, f.real**2 + f.imag**2
+    p2 = (a * a + b * b + c * c + 2.0 * (d2 + e2 + f2)) / 6.0
+    p = np.sqrt(p2)
+    det = a * b * c - a * e2 - b * f2 - c * d2 + 2.0 * (d * e * np.conj(f)).real
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = det / (2.0 * p2 * p)
+    ok = (r < 1.0 - 1e-2) & np.isfinite(r)
+    r = np.where(ok, np.maximum(r, -1.0), 0.0)
+    lam = q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0)
+    return lam, ok
+
+
+def _min_eigenpair(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest eigenvalue and a unit eigenvector of Hermitian matrices ``(N, n, n)``.
+
+    For ``n = 3`` the eigenvalue is the closed form (:func:`lambda_min_herm3`) and the vector the
+    largest cross product of two rows of ``H - lambda I`` (each row is orthogonal to the null vector
+    in the bilinear product); kept where the residual ``||H v - lambda v||`` is below
+    ``1e-14 ||H||_F``, ``numpy.linalg.eigh`` elsewhere and for other sizes.
+    """
+    if h.shape[-1] != 3:
+        lam, vec = np.linalg.eigh(h)
+        return lam[:, 0], vec[..., 0]
+    lam, ok = lambda_min_herm3(h)
+    a, b, c = h[:, 0, 0].real - lam, h[:, 1, 1].real - lam, h[:, 2, 2].real - lam
+    d, e, f = h[:, 0, 1], h[:, 1, 2], h[:, 0, 2]
+    dc, ec, fc = np.conj(d), np.conj(e), np.conj(f)
+    # rows (a, d, f), (d*, b, e), (f*, e*, c): their pairwise cross products
+    crosses = (
+        (d * e - f * b, f * dc - a * e, a * b - d * dc),
+        (d * c - f * ec, f * fc - a * c, a * ec - d * fc),
+        (b * c - e * ec, e * fc - dc * c, dc * ec - b * fc),
+    )
+    sizes = [sum(x.real**2 + x.imag**2 for x in cr) for cr in crosses]
+    pick = np.argmax(np.stack(sizes), axis=0)
+    v = np.empty((h.shape[0], 3), dtype=complex)
+    size = np.choose(pick, sizes)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = 1.0 / np.sqrt(size)
+        for j in range(3):
+            v[:, j] = np.choose(pick, [cr[j] for cr in crosses]) * scale
+        r0 = a * v[:, 0] + d * v[:, 1] + f * v[:, 2]
+        r1 = dc * v[:, 0] + b * v[:, 1] + e * v[:, 2]
+        r2 = fc * v[:, 0] + ec * v[:, 1] + c * v[:, 2]
+        res = (r0.real**2 + r0.imag**2 + r1.real**2 + r1.imag**2 + r2.real**2 + r2.imag**2) ** 0.5
+        hn = np.sqrt(np.einsum("nij,nij->n", h.real, h.real) + np.einsum("nij,nij->n", h.imag, h.imag))
+    ok &= res <= 1e-14 * hn
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        lb, vb = np.linalg.eigh(h[bad])
+        lam[bad], v[bad] = lb[:, 0], vb[..., 0]
+    return lam, v
+
+
+def _lambda_min(h: np.ndarray) -> np.ndarray:
+    """Smallest eigenvalue of Hermitian matrices ``(N, n, n)``: closed form for ``n = 3`` where it is
+    accurate (:func:`lambda_min_herm3`), ``numpy.linalg.eigvalsh`` otherwise."""
+    if h.shape[-1] != 3:
+        return np.linalg.eigvalsh(h)[..., 0]
+    lam, ok = lambda_min_herm3(h)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        lam[bad] = np.linalg.eigvalsh(h[bad])[:, 0]
+    return lam
 
 
 def _block_norms(m: np.ndarray, ports: Sequence[int]) -> np.ndarray:
     """Frobenius norms of the ``p x p`` blocks, shape ``(N, p, p)``."""
+    if all(int(k) == 1 for k in ports):  # scalar blocks: the entries' moduli
+        return np.abs(m)
     b = block_index(ports)
     p = len(ports)
     a2 = np.abs(m) ** 2
@@ -146,7 +230,7 @@ class _Model:
         return -np.conj(np.swapaxes(ms, -1, -2)) @ ms
 
     def value(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        return np.linalg.eigvalsh(self.matrix(x, idx))[..., 0]
+        return _lambda_min(self.matrix(x, idx))
 
     def ceiling(self, idx: np.ndarray) -> np.ndarray:
         """A scaling-independent upper bound of ``phi`` (optimality certificate when attained).
@@ -167,15 +251,14 @@ class _Model:
         """Value and a supergradient ``(d/dx_k) v^H H v`` for any unit eigenvector ``v`` of ``lambda_min``."""
         ms = self._scaled(x, idx)
         h = _herm(ms) if self.kind == "eps" else -np.conj(np.swapaxes(ms, -1, -2)) @ ms
-        lam, vec = np.linalg.eigh(h)
-        v0 = vec[..., 0]
+        lam, v0 = _min_eigenpair(h)
         if self.kind == "eps":
-            kv0 = _skew(ms) @ v0[..., None]
+            kv0 = (ms - h) @ v0[..., None]  # the skew-Hermitian part
             p0 = 2.0 * (np.conj(v0) * kv0[..., 0]).real
         else:
             t0 = (ms @ v0[..., None])[..., 0]
-            p0 = -2.0 * (np.abs(t0) ** 2 + lam[:, :1] * np.abs(v0) ** 2)
-        return lam[:, 0], p0 @ self.ind.T
+            p0 = -2.0 * (np.abs(t0) ** 2 + lam[:, None] * np.abs(v0) ** 2)
+        return lam, p0 @ self.ind.T
 
     def derivatives(
         self, x: np.ndarray, idx: np.ndarray
@@ -197,8 +280,7 @@ class _Model:
         lam, vec = np.linalg.eigh(h)
         v0 = vec[..., 0]
         if self.kind == "eps":
-            k = _skew(ms)
-            kv = k @ vec  # K V, its first column K v0
+            kv = (ms - h) @ vec  # the skew-Hermitian part  # K V, its first column K v0
             p = np.conj(v0)[:, :, None] * kv + np.conj(kv[:, :, :1]) * vec
             gmat = np.conj(v0)[:, :, None] * h * v0[:, None, :]
             sign = 1.0

@@ -67,7 +67,6 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from analysis.criteria.passivity import nport_passivity
 from analysis.network import NPort, RationalMatrix
@@ -92,6 +91,23 @@ TERMINATION_TYPES: dict[str, tuple[str, ...]] = {
     "msd": ("type", "m", "b", "k"),
     "spring_wall": ("type", "k", "b"),
 }
+
+
+def _controller_form(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C)`` of the controller (companion) form of a strictly proper ``num / den``.
+
+    The realization of ``scipy.signal.tf2ss``: ``A`` has ``-den[1:] / den[0]`` as its first row and
+    an identity below, ``B = e_1``, ``C`` the numerator padded to ``len(den) - 1`` (divided by
+    ``den[0]``).
+    """
+    den = trim(den)
+    num = np.asarray(num, dtype=float) / den[0]
+    den = den / den[0]
+    k = den.size - 1
+    a = np.vstack([-den[None, 1:], np.eye(k - 1, k)])
+    c = np.zeros((1, k))
+    c[0, k - num.size :] = num
+    return a, np.eye(k, 1), c
 
 
 @dataclass(frozen=True, eq=False)
@@ -240,7 +256,7 @@ class Termination:
                 r, den = sp.rest[i][j]
                 if not np.any(r != 0):
                     continue
-                a, b, c, _ = scipy.signal.tf2ss(r, den)
+                a, b, c = _controller_form(r, den)
                 blocks.append((i, j, a, b, c))
         n = sum(blk[2].shape[0] for blk in blocks)
         A, B, C = np.zeros((n, n)), np.zeros((n, m)), np.zeros((m, n))

@@ -64,7 +64,6 @@ def _check_output(path: Path | None, what: str) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     from teleop.pipeline import check, load, simulate
-    from teleop.record import write_recording
     from teleop.summary import format_summary, write_json
 
     _check_output(args.record, "record")
@@ -88,7 +87,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     result, summary = done.result, done.summary()
-    if args.record is not None:
+    if args.record is not None:  # rerun is imported only to record
+        from teleop.record import write_recording
+
         write_recording(args.record, result)
     if args.summary is not None:
         write_json(args.summary, summary)

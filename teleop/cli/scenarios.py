@@ -6,9 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from teleop.cli.analyze import format_report
-from teleop.pipeline import check, load
-from teleop.scenario import list_scenarios
+from teleop.catalog import list_scenarios
 
 __all__ = ["register"]
 
@@ -40,6 +38,9 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from teleop.cli.analyze import format_report
+    from teleop.pipeline import check, load
+
     chk = check(load(args.scenario, args.overrides))
     scn, system, report = chk.scenario, chk.system, chk.gate
     rep = chk.to_json()
