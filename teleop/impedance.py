@@ -15,9 +15,9 @@ import numpy as np
 from analysis.linearize import Linearization, QposSpec, linearize
 from analysis.ports import ModelError
 from analysis.results import jsonable
+from teleop.catalog import list_scenarios
 from teleop.errors import UserError
 from teleop.pipeline import build
-from teleop.scenario import list_scenarios
 
 __all__ = ["linearize_model", "model_response", "is_scenario", "scenario_response"]
 

@@ -43,7 +43,7 @@ from teleop.errors import UserError
 from teleop.gate import GateReport, evaluate_gate
 from teleop.operators import MODES, HandImpedance, PegGeometry, PegOperator, Procedure
 from teleop.scenario import Scenario, load_scenario, validate
-from teleop.sim import SimResult, Simulation
+from teleop.sim import SimResult, Simulation, StepPlan
 from teleop.system import System, build_system
 
 __all__ = [
@@ -290,17 +290,18 @@ def run_peg(
 
 
 def run_task(
-    system: System,
+    source: System | StepPlan,
     progress: Callable[[int, int], None] | None = None,
     procedure: Procedure | None = None,
 ) -> tuple[SimResult, PegTask]:
-    """Simulate ``system`` with the scripted operator of its ``[task]`` attached (no gate).
+    """Simulate a system (or its compiled step plan) with the scripted operator of its ``[task]``
+    attached (no gate).
 
     ``progress`` is passed to :meth:`teleop.sim.Simulation.run`; ``procedure`` replaces the ``[task]``
     table's (see :meth:`PegTask.attach`). Returns the run and the task (for its metrics).
     """
-    sim = Simulation(system)
-    task = PegTask.attach(system, sim, procedure)
+    sim = Simulation(source)
+    task = PegTask.attach(sim.system, sim, procedure)
     return sim.run(progress=progress, operator=task.operator), task
 
 

@@ -107,13 +107,17 @@ class Check:
     Attributes
     ----------
     system
-        What was checked (and what :func:`simulate` runs).
+        What was checked.
     gate
         The gate on the scenario as written (:class:`teleop.gate.GateReport`).
+    plan
+        The compiled step plan (:class:`teleop.sim.StepPlan`): the gate's sampled model is derived
+        from it and :func:`simulate` steps it, so what is gated is what runs.
     """
 
     system: System
     gate: GateReport
+    plan: StepPlan
 
     @property
     def scenario(self) -> Scenario:
@@ -208,7 +212,8 @@ def _contact_json(report: GateReport) -> dict[str, Any]:
 def check(scenario: str | Path | Scenario | System, overrides: Sequence[str] = ()) -> Check:
     """Build (when needed) and gate ``scenario``."""
     system = build(scenario, overrides)
-    return Check(system, evaluate_gate(system))
+    plan = compile_plan(system)
+    return Check(system, evaluate_gate(system, plan), plan)
 
 
 @dataclass(frozen=True, eq=False)
@@ -276,11 +281,10 @@ def simulate(
     chk = checked if isinstance(checked, Check) else check(checked)
     if not allow_unstable and not chk.passes:
         raise Refused(chk)
-    system = chk.system
-    if system.scenario.task:
-        result, task = run_task(system, progress)
+    if chk.scenario.task:
+        result, task = run_task(chk.plan, progress)
         return Run(chk, result, task)
-    return Run(chk, Simulation(system).run(progress=progress))
+    return Run(chk, Simulation(chk.plan).run(progress=progress))
 
 
 def run(
