@@ -35,7 +35,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("teleop.gate",),
     ("teleop.summary", "teleop.record", "teleop.peg", "teleop.plots"),
     ("teleop.pipeline",),
-    ("teleop.design", "teleop.study", "teleop.reproduce"),
+    ("teleop.design", "teleop.study", "teleop.reproduce", "teleop.impedance"),
     ("teleop.api",),
     ("teleop.cli",),
 )
