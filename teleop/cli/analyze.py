@@ -19,7 +19,7 @@ GATE_PASSES = ("stable", "marginal")
 """Absolute-stability verdicts with which ``analyze --gate`` exits 0 (as ``teleop check`` passes them)."""
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     """Add the ``analyze`` subcommand."""
     p = sub.add_parser("analyze", help="absolute stability and passivity of an n-port network (JSON)")
     p.add_argument("network", help="network description (JSON, see analysis/netjson.py)")

@@ -14,6 +14,7 @@ from typing import Any
 from analysis.exact import ExactResult
 from analysis.results import jsonable
 from controllers.registry import build_law
+from teleop.cli.options import add_progress, progress_wanted
 from teleop.design.bisection import bisect, search_range
 from teleop.design.maps import VERDICTS
 from teleop.design.sweep import key_value, parse_grid, setting, sweep, unit_of
@@ -43,7 +44,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     axes = [parse_grid(g) for g in args.grid]
     json_out = check_output(args.json, "--json")
     png_out = check_output(args.png, "--png", suffixes=IMAGE_SUFFIXES)
-    enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
+    enabled = progress_wanted(args)
     res = sweep(args.scenario, args.set, axes, progress=_progress("sweep", enabled))
     table = sys.stderr if _on_stdout(json_out, png_out) else sys.stdout
     counts = res.counts()
@@ -158,12 +159,7 @@ def register(sub: Any) -> None:
         metavar="FILE",
         help="write the map's numbers as JSON to FILE (default: standard output)",
     )
-    p.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="progress bar on stderr (default: when stderr is a terminal)",
-    )
+    add_progress(p)
     p.set_defaults(func=_cmd_sweep)
 
     d = sub.add_parser("design", help="largest/smallest value of a key keeping the design stable (bisection)")

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
+
+from teleop.cli.options import add_progress, progress_wanted
 
 __all__ = ["register"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     """Add the ``reproduce`` subcommand."""
     p = sub.add_parser("reproduce", help="reproduce the three papers: report.md, figures, results.json")
     p.add_argument(
@@ -22,12 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--quick", action="store_true", help="shorter simulations of papers 000, 001 (5 s instead of 20 s)"
     )
-    p.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="progress on stderr (default: when stderr is a terminal)",
-    )
+    add_progress(p)
     p.set_defaults(func=_run)
 
 
@@ -37,7 +35,7 @@ def _run(args: argparse.Namespace) -> int:
     from teleop.reproduce import reproduce
 
     out = check_directory(args.out, "--out")
-    enabled = sys.stderr.isatty() if args.progress is None else bool(args.progress)
+    enabled = progress_wanted(args)
     bar = ProgressBar(sys.stderr, enabled, label="reproduce")
 
     def show(done: int, total: int, what: str) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from teleop.catalog import list_scenarios
 from teleop.outputs import check_output
@@ -10,7 +11,7 @@ from teleop.outputs import check_output
 __all__ = ["register"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     """Add the ``list`` and ``check`` subcommands."""
     p = sub.add_parser(
         "list", help="the bundled scenarios, one line each (exit 2 when there are none: a broken install)"
