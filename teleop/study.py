@@ -227,6 +227,14 @@ def rerun_command(scenario: str, overrides: Sequence[str], allow_unstable: bool 
 
 
 # ---------------------------------------------------------------------- chunks
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during :func:`run_sweep`: ``samples`` of the chunks that finished, in order."""
+
+    def __init__(self, samples: list[dict[str, Any]], retried: list[str]) -> None:
+        super().__init__()
+        self.samples, self.retried = samples, retried
+
+
 class ChunkFailure(RuntimeError):
     """Chunks that still failed after their retries: ``failed`` maps a chunk index to its error."""
 
@@ -275,6 +283,8 @@ def run_sweep(
     ------
     ChunkFailure
         A chunk failed ``retries + 1`` times (the other chunks are still completed).
+    BatchInterrupted
+        Ctrl-C or SIGTERM: carries the samples of the chunks finished so far (``index`` set).
     """
     parts = [[list(o) for o in overrides[i : i + chunk]] for i in range(0, len(overrides), chunk)]
     results: dict[int, list[dict[str, Any]]] = {}
@@ -285,40 +295,45 @@ def run_sweep(
 
     def finish(c: int, recs: list[dict[str, Any]]) -> None:
         nonlocal done
+        for j, rec in enumerate(recs):
+            rec["index"] = c * chunk + j
         results[c] = recs
         done += len(recs)
         if progress is not None:
             progress(done)
 
-    if client is None:
-        for c, part in enumerate(parts):
-            while c not in results and c not in failed:
-                try:
-                    finish(c, chunk_fn(scenario, part, allow_unstable, nthread))
-                except UserError:
-                    raise
-                except Exception as exc:  # noqa: BLE001 - a chunk's failure is reported, not dropped
-                    _failed_try(c, exc, tries, retries, retried, failed)
-    else:
-        from distributed import as_completed
+    try:
+        if client is None:
+            for c, part in enumerate(parts):
+                while c not in results and c not in failed:
+                    try:
+                        finish(c, chunk_fn(scenario, part, allow_unstable, nthread))
+                    except UserError:
+                        raise
+                    except Exception as exc:  # noqa: BLE001 - a chunk's failure is reported, not dropped
+                        _failed_try(c, exc, tries, retries, retried, failed)
+        else:
+            from distributed import as_completed
 
-        def submit(c: int) -> Any:
-            fut = client.submit(chunk_fn, scenario, parts[c], allow_unstable, nthread, pure=False)
-            index[fut.key] = c
-            return fut
+            def submit(c: int) -> Any:
+                fut = client.submit(chunk_fn, scenario, parts[c], allow_unstable, nthread, pure=False)
+                index[fut.key] = c
+                return fut
 
-        index: dict[str, int] = {}
-        queue = as_completed([submit(c) for c in range(len(parts))])
-        for fut in queue:
-            c = index[fut.key]
-            if fut.status == "finished":
-                finish(c, fut.result())
-                continue
-            exc = fut.exception()
-            if isinstance(exc, UserError):
-                raise exc
-            if _failed_try(c, exc, tries, retries, retried, failed):
-                queue.add(submit(c))
+            index: dict[str, int] = {}
+            queue = as_completed([submit(c) for c in range(len(parts))])
+            for fut in queue:
+                c = index[fut.key]
+                if fut.status == "finished":
+                    finish(c, fut.result())
+                    continue
+                exc = fut.exception()
+                if isinstance(exc, UserError):
+                    raise exc
+                if _failed_try(c, exc, tries, retries, retried, failed):
+                    queue.add(submit(c))
+    except KeyboardInterrupt:
+        raise BatchInterrupted([r for c in sorted(results) for r in results[c]], retried) from None
     if failed:
         raise ChunkFailure(failed, retried)
     return [r for c in range(len(parts)) for r in results[c]], retried
@@ -361,7 +376,10 @@ def dask_client(workers: int = 1, scheduler: str | None = None) -> Iterator[Any]
         raise UserError("--workers/--scheduler need Dask distributed (pip install distributed)") from None
     cluster = None
     if scheduler is not None:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout="5s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise UserError(f"--scheduler: no scheduler at {scheduler} ({type(exc).__name__})") from None
     else:
         cluster = LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40
@@ -413,7 +431,7 @@ def worst_samples(samples: Sequence[dict[str, Any]], count: int = 5) -> list[int
 
 
 def aggregate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Counts and distributions over the samples (see :func:`run_chunk` for one sample's dict)."""
+    """Counts and distributions over the samples (one sample's dict: :func:`teleop.pipeline.run_variants`)."""
     ran = [r for r in samples if r["status"] != "refused"]
     neg = sum(_negative(r) for r in ran)
     decisions: dict[str, int] = {}
@@ -454,12 +472,12 @@ def sweep_report(
     ``facts`` (seed, distributions, chunking, wall time: whatever the caller records).
     """
     for i, rec in enumerate(samples):
-        rec["index"] = i
+        rec.setdefault("index", i)
         rec["command"] = rerun_command(scenario, rec["overrides"], rec["decision"] == "refuse")
     out = {
         "scenario": base.name,
         **facts,
-        "aggregate": aggregate(samples),
+        "aggregate": aggregate(samples) if samples else None,
         "disagreements": disagreements(samples),
         "worst": [samples[i] for i in worst_samples(samples, worst)],
         "samples": samples,

@@ -21,6 +21,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("controllers",),
     (
         "teleop.errors",
+        "teleop.limits",
+        "teleop.outputs",
+        "teleop.signals",
         "teleop.catalog",
         "teleop.schema",
         "teleop.inputs",
@@ -35,7 +38,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("teleop.gate",),
     ("teleop.summary", "teleop.record", "teleop.peg", "teleop.plots"),
     ("teleop.pipeline",),
-    ("teleop.design", "teleop.study", "teleop.reproduce", "teleop.confirm"),
+    ("teleop.design", "teleop.study", "teleop.reproduce", "teleop.impedance", "teleop.confirm"),
     ("teleop.api",),
     ("teleop.cli",),
 )

@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 import argparse
-import json
+from typing import Any
 
 from teleop.catalog import list_scenarios
+from teleop.outputs import check_output
 
 __all__ = ["register"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     """Add the ``list`` and ``check`` subcommands."""
-    p = sub.add_parser("list", help="the bundled scenarios, one line each")
+    p = sub.add_parser(
+        "list", help="the bundled scenarios, one line each (exit 2 when there are none: a broken install)"
+    )
     p.set_defaults(func=_list)
     c = sub.add_parser("check", help="every criterion and the gate decision for a scenario")
-    c.add_argument("scenario", help="bundled scenario name or path to a .toml file")
+    c.add_argument("scenario", help="bundled scenario name or path to a scenario TOML file")
     c.add_argument(
         "--set",
         dest="overrides",
@@ -24,7 +27,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="KEY=VALUE",
         help="override any scenario field (dotted key, TOML value); repeatable",
     )
-    c.add_argument("--json", action="store_true", help="machine-readable output")
+    c.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write the verdicts and gate as JSON to FILE (default: standard output, not the table)",
+    )
     c.add_argument(
         "--confirm-witness",
         action="store_true",
@@ -47,15 +56,16 @@ def _check(args: argparse.Namespace) -> int:
     from teleop.confirm import describe
     from teleop.pipeline import check, load
 
+    out = check_output(args.json, "--json")
     chk = check(load(args.scenario, args.overrides))
     scn, system, report = chk.scenario, chk.system, chk.gate
     rep = chk.to_json()
     run = describe(system, report.witness) if args.confirm_witness else None
     if run is not None:
         rep["witness_run"] = jsonable(run)
-    if args.json:
-        print(json.dumps(rep, indent=2))
-    else:
+    if out is not None:
+        out.write_json(rep)
+    if out is None or out.target is not None:
         net = system.teleoperator
         print(format_report(f"scenario {scn.name}", net.form, list(net.ports), rep))
         print(f"sampled loop       {report.sampled.detail}")

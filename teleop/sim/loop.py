@@ -45,6 +45,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from teleop.limits import check_job
 from teleop.sim.checks import CHECK_EVERY, first_bad, measure
 from teleop.sim.plan import DevicePlan, StepPlan, compile_plan
 from teleop.sim.result import SimResult
@@ -92,6 +93,14 @@ class Simulation:
         self.system, self.dt, self.n_steps, self.n = plan.system, plan.dt, plan.n_steps, plan.n
         self.labels, self.notes = plan.labels, list(plan.notes)
         cols = plan.columns
+        nq = sum(int(dv.model.nq) for dv in plan.devices)
+        row = cols.width + 5 * self.n + len(plan.system.port_sizes) + nq  # history, series, qpos
+        check_job(
+            f"{self.n_steps} steps of dt = {self.dt:g} s held in memory",
+            f"duration = {self.n_steps * self.dt:g} s",
+            memory=8.0 * (self.n_steps + 1) * row,
+            lower="shorten --duration",
+        )
         self._datas = [dv.initial_data() for dv in plan.devices]
         self.history = np.zeros((self.n_steps + 1, cols.width))
         self.history[0] = plan.initial_row(self._datas)
@@ -121,22 +130,6 @@ class Simulation:
         raise KeyError(name)
 
     # ------------------------------------------------------------------ the per-step path
-    def _hook(self, operator: Operator) -> Callable[[int, np.ndarray], None]:
-        """The operator's step as a row update: ``F*_k`` from ``x_k, V_k`` into the input columns."""
-        plan, dt, add = self.plan, self.dt, np.add
-        xcol, vcol, xoff, cin = plan.xcol, plan.vcol, plan.xoff, plan.columns.input
-        ox, ov, of = self._op
-
-        def hook(k: int, row: np.ndarray) -> None:
-            row.take(xcol, out=ox)
-            add(ox, xoff, out=ox)
-            row.take(vcol, out=ov)
-            of[:] = row[cin]
-            operator.step(k * dt, ox, ov, of)
-            row[cin] = of
-
-        return hook
-
     def advance(self, start: int, stop: int, operator: Operator | None = None) -> int:
         """Run steps ``start .. stop - 1`` (the per-step path; allocates nothing).
 
@@ -146,10 +139,12 @@ class Simulation:
 
         Returns the number of steps completed (``stop`` unless interrupted by Ctrl-C).
         """
-        W, R, gdot = self.history, self.plan.columns.R, self.plan.G.dot  # bound: skips numpy's dispatch
+        plan = self.plan
+        W, R, gdot = self.history, plan.columns.R, plan.G.dot  # bound: skips numpy's dispatch
         delays, plain, with_sites = self._delays, self._plain, self._with_sites
-        hook = None if operator is None else self._hook(operator)
-        before = bool(delays) or hook is not None
+        xcol, vcol, xoff, cin, dt, add = plan.xcol, plan.vcol, plan.xoff, plan.columns.input, self.dt, np.add
+        ox, ov, of = self._op
+        before = bool(delays) or operator is not None
         step = mujoco.mj_step
         k, row = start, W[start]
         try:
@@ -158,8 +153,13 @@ class Simulation:
                     for lag, line, ring in delays:
                         if k >= lag - 1:
                             row[line] = W[k - lag + 1, ring]
-                    if hook is not None:
-                        hook(k, row)
+                    if operator is not None:  # F*_k from x_k, V_k
+                        row.take(xcol, out=ox)
+                        add(ox, xoff, out=ox)
+                        row.take(vcol, out=ov)
+                        of[:] = row[cin]
+                        operator.step(k * dt, ox, ov, of)
+                        row[cin] = of
                 gdot(row, out=nxt[:R])
                 for m, d, qfrc, qpos, qvel, cf, cq, cv in plain:
                     qfrc[:] = nxt[cf]
