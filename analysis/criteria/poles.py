@@ -117,8 +117,8 @@ def exact_model(net: NPort) -> Exact | None:
         if s.imag < 0:
             continue
         o, _ = red.leading(s)
-        res = _contour_residue(net, s, poles)
-        allow = _rounding_allowance(rm, s, o)
+        res, rounding = _contour_residue(net, s, poles)
+        allow = _rounding_allowance(rm, s, o) + rounding
         axis.append(AxisPole(s, abs(s.imag), _label(s), o, np.where(o >= 2, 0j, res), allow))
     has_delay = bool(np.any(red.delay != 0))
     if not has_delay:
@@ -130,7 +130,7 @@ def exact_model(net: NPort) -> Exact | None:
 _CONTOUR_POINTS = 64
 
 
-def _contour_residue(net: NPort, p: complex, poles: np.ndarray) -> np.ndarray:
+def _contour_residue(net: NPort, p: complex, poles: np.ndarray) -> tuple[np.ndarray, float]:
     """Residue matrix at ``p`` by the trapezoidal rule on a circle, from the network's own values.
 
     ``(1 / 2 pi j) oint M(s) ds`` over ``|s - p| = r``, ``r`` at most 0.3 times the distance
@@ -140,7 +140,9 @@ def _contour_residue(net: NPort, p: complex, poles: np.ndarray) -> np.ndarray:
     not depend on where rounding put the pole nor on whether a near pole-zero pair of one entry
     was taken to cancel (an entry whose residue is small but not zero keeps it, so a rank-one
     residue stays positive semidefinite). Rational entries are evaluated exactly
-    (:func:`analysis.laurent.exact_values`), others by the network.
+    (:func:`analysis.laurent.exact_values`), others by the network. Returns the residue and the
+    rounding of the sum (``~ eps r max ||M||`` on the circle, Frobenius), which the residue tests
+    add to their allowance.
     """
     others = poles[np.abs(poles - p) > 1e-9 * max(1.0, abs(p))]
     d = float(np.min(np.abs(others - p))) if others.size else max(1.0, abs(p))
@@ -148,7 +150,9 @@ def _contour_residue(net: NPort, p: complex, poles: np.ndarray) -> np.ndarray:
     ring = r * np.exp(2j * np.pi * (np.arange(_CONTOUR_POINTS) + 0.5) / _CONTOUR_POINTS)
     with np.errstate(all="ignore"):
         vals = net(p + ring) if net.rational is None else exact_values(net.rational, p + ring)
-    return np.mean(ring[:, None, None] * vals, axis=0)
+    terms = ring[:, None, None] * vals
+    rounding = 4.0 * _CONTOUR_POINTS * np.finfo(float).eps * float(np.max(np.abs(terms)))
+    return np.mean(terms, axis=0), rounding * net.n
 
 
 def _rounding_allowance(rm: RationalMatrix, p: complex, orders: np.ndarray) -> float:
