@@ -1,87 +1,110 @@
-"""Steps per second of the closed loop (``teleop run``) against a bare ``mj_step`` loop, with and without
-the rerun recording. Run by hand: ``python benchmarks/bench_sim.py [--repeats N] [--duration S]``.
+"""Speed of the closed loop (``teleop run``) against a bare ``mj_step`` loop on every bundled scenario,
+with and without the rerun recording. Run by hand:
+``python benchmarks/bench_sim.py [--repeats N] [--duration S] [SCENARIO ...]``.
 
-For each scenario, in one process and interleaved (best of ``--repeats``), timed in CPU seconds of this
-process (``time.process_time``, all threads: rerun encodes and writes on its own threads), which is
-steadier than wall time on a shared machine; ``--wall`` times wall-clock seconds instead:
+For each scenario, in one process and interleaved ``--repeats`` times, both wall-clock seconds and
+CPU seconds of this process (``time.process_time``, all threads: idle OpenBLAS workers spinning,
+rerun encoding on its own threads) are timed; medians are printed:
 
 * ``bare``: ``mj_step`` on every device's simulated model (the same models, timestep and
   armature as the run), no forces, in a plain Python loop;
 * ``loop``: :meth:`teleop.sim.Simulation.run` (the per-step path plus the divergence checks);
 * ``loop+rrd``: the same run followed by :func:`teleop.record.write_recording` to a temporary file.
 
-Targets (issue 5): ``loop`` at least half the speed of ``bare``; recording adds less than 30 %.
+OpenBLAS runs one thread unless ``OPENBLAS_NUM_THREADS`` says otherwise, as in ``teleop`` itself
+(:func:`teleop.cli.main`). Targets: ``loop`` at least 0.6x the speed of ``bare`` in wall and CPU
+time on every scenario; recording adds less than 30 %.
 """
 
 from __future__ import annotations
 
-import argparse
-import tempfile
-import time
-from pathlib import Path
+import os
 
-import mujoco
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as teleop.cli.main, before numpy is imported
 
-from teleop.record import write_recording
-from teleop.scenario import load_scenario
-from teleop.sim import Simulation
-from teleop.system import build_system
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-SCENARIOS = ("dual-user-peb", "two-handed-3dof-fixed")
+import mujoco  # noqa: E402
+
+from teleop.catalog import list_scenarios  # noqa: E402
+from teleop.record import write_recording  # noqa: E402
+from teleop.scenario import load_scenario  # noqa: E402
+from teleop.sim import Simulation  # noqa: E402
+from teleop.system import build_system  # noqa: E402
 
 
-CLOCK = time.process_time
+def _clocks() -> tuple[float, float]:
+    return time.perf_counter(), time.process_time()
 
 
-def bare(models: list[mujoco.MjModel], steps: int) -> float:
-    """Seconds for ``steps`` steps of every model, no control."""
+def _since(t: tuple[float, float]) -> tuple[float, float]:
+    w, c = _clocks()
+    return w - t[0], c - t[1]
+
+
+def bare(models: list[mujoco.MjModel], steps: int) -> tuple[float, float]:
+    """Wall and CPU seconds for ``steps`` steps of every model, no control."""
     datas = [mujoco.MjData(m) for m in models]
     pairs = list(zip(models, datas, strict=True))
     step = mujoco.mj_step
-    t0 = CLOCK()
+    t0 = _clocks()
     for _ in range(steps):
         for m, d in pairs:
             step(m, d)
-    return CLOCK() - t0
+    return _since(t0)
 
 
-def measure(name: str, duration: float, repeats: int, out: Path) -> dict[str, float]:
+def measure(name: str, duration: float, repeats: int, out: Path) -> dict[str, tuple[float, float]]:
+    """Median (wall, CPU) seconds per step of ``bare``, ``loop`` and ``loop+rrd``."""
     system = build_system(load_scenario(name, [f"duration={duration}"]))
-    steps = system.scenario.n_steps
-    models = list(Simulation(system).run().models)
-    best = {"bare": float("inf"), "loop": float("inf"), "loop+rrd": float("inf")}
+    first = Simulation(system).run()
+    steps = first.steps  # a diverging scenario stops early: compare the same number of steps
+    models = list(first.models)
+    rows: dict[str, list[tuple[float, float]]] = {"bare": [], "loop": [], "loop+rrd": []}
     for _ in range(repeats):
-        best["bare"] = min(best["bare"], bare(models, steps))
+        rows["bare"].append(bare(models, steps))
         sim = Simulation(system)
-        t0 = CLOCK()
+        t0 = _clocks()
         sim.run()
-        best["loop"] = min(best["loop"], CLOCK() - t0)
+        rows["loop"].append(_since(t0))
         sim = Simulation(system)
-        t0 = CLOCK()
+        t0 = _clocks()
         write_recording(out, sim.run())
-        best["loop+rrd"] = min(best["loop+rrd"], CLOCK() - t0)
-    return {k: steps / v for k, v in best.items()} | {"steps": steps}
+        rows["loop+rrd"].append(_since(t0))
+    return {
+        k: (statistics.median(w for w, _ in v) / steps, statistics.median(c for _, c in v) / steps)
+        for k, v in rows.items()
+    }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenarios", nargs="*", help="bundled scenario names (default: all)")
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
-    ap.add_argument("--wall", action="store_true", help="time wall-clock seconds instead of CPU seconds")
     args = ap.parse_args()
-    global CLOCK
-    if args.wall:
-        CLOCK = time.perf_counter
-    print(f"{'scenario':<24}{'bare':>12}{'loop':>12}{'loop+rrd':>12}{'loop/bare':>11}{'rrd cost':>10}")
+    names = args.scenarios or [n for n, _ in list_scenarios()]
+    blas = os.environ["OPENBLAS_NUM_THREADS"]
+    print(f"OPENBLAS_NUM_THREADS={blas}; microseconds per step, median of {args.repeats}")
+    head = f"{'scenario':<24}{'bare':>14}{'loop':>14}{'loop+rrd':>14}"
+    print(f"{head}{'loop/bare wall':>16}{'CPU':>6}{'rrd cost':>10}")
+    worst = [float("inf"), float("inf")]
     with tempfile.TemporaryDirectory() as tmp:
-        for name in SCENARIOS:
+        for name in names:
             r = measure(name, args.duration, args.repeats, Path(tmp) / "bench.rrd")
+            ratio = [r["bare"][i] / r["loop"][i] for i in (0, 1)]
+            worst = [min(a, b) for a, b in zip(worst, ratio, strict=True)]
+            cell = {k: f"{1e6 * w:6.2f}/{1e6 * c:<6.2f}" for k, (w, c) in r.items()}
             print(
-                f"{name:<24}{r['bare']:>12,.0f}{r['loop']:>12,.0f}{r['loop+rrd']:>12,.0f}"
-                f"{r['loop'] / r['bare']:>11.2f}{r['loop'] / r['loop+rrd'] - 1:>10.0%}"
+                f"{name:<24}{cell['bare']:>14}{cell['loop']:>14}{cell['loop+rrd']:>14}"
+                f"{ratio[0]:>16.2f}{ratio[1]:>6.2f}{r['loop+rrd'][1] / r['loop'][1] - 1:>10.0%}"
             )
-    clock = "wall-clock" if args.wall else "CPU"
-    print(f"steps per {clock} second, best of {args.repeats}; rrd cost = extra time of writing the recording")
+    print("columns: wall/CPU us per step; loop/bare = speed of the loop relative to bare mj_step")
+    print(f"worst loop/bare: {worst[0]:.2f} wall, {worst[1]:.2f} CPU (target >= 0.6 both)")
 
 
 if __name__ == "__main__":

@@ -2,12 +2,14 @@
 
 ``teleop list`` reads the scenario files without numpy; ``check`` and ``run`` stay off
 ``scipy.signal`` (and its ``scipy.stats``/``scipy.interpolate``); ``run`` imports rerun only to
-write ``--record``. Each check runs in a fresh interpreter, so earlier imports cannot hide one.
+write ``--record``; OpenBLAS defaults to one thread. The commands run in a fresh interpreter, so
+no earlier import can hide one.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -28,12 +30,15 @@ def _modules_after_each(commands: list[list[str]], tmp_path: Path) -> list[tuple
     code = (
         "import json, sys\n"
         "from teleop.cli import main\n"
+        "import os\n"
         "seen = []\n"
         f"for argv in {commands!r}:\n"
-        "    seen.append([main(argv), sorted(sys.modules)])\n"
+        "    rc = main(argv)\n"
+        "    seen.append([rc, sorted(sys.modules) + ['$BLAS=' + os.environ['OPENBLAS_NUM_THREADS']]])\n"
         f"open({str(out)!r}, 'w').write(json.dumps(seen))\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, env=env)
     assert proc.returncode == 0, proc.stderr
     return [(rc, set(mods)) for rc, mods in json.loads(out.read_text())]
 
@@ -63,6 +68,8 @@ def test_each_command_imports_only_what_it_needs(tmp_path: Path) -> None:
         assert not _loaded(ran, heavy), heavy  # ran includes everything check imported
     assert _loaded(checked, "analysis.exact") and _loaded(ran, "mujoco")
     assert _loaded(recorded, "rerun") and rrd.is_file()
+    # one OpenBLAS thread unless the user asks for more, set before numpy was imported (by list)
+    assert "$BLAS=1" in listed
 
 
 @pytest.mark.parametrize("command", sorted(cli.COMMANDS))

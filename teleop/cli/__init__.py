@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -43,7 +44,13 @@ def _command(argv: Sequence[str]) -> str | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (0 ok, 1 refused/unstable gate, 2 bad input, 3 diverged)."""
+    """Entry point; returns the exit status (0 ok, 1 refused/unstable gate, 2 bad input, 3 diverged).
+
+    Unless the environment says otherwise, OpenBLAS runs one thread (``OPENBLAS_NUM_THREADS=1``,
+    set before numpy is first imported): every product here is small, and idle OpenBLAS workers
+    spin for ~0.1 s after each threaded call, which would double the CPU time of the 1 kHz loop.
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     words = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(_command(words))
     args = parser.parse_args(words)
@@ -53,8 +60,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"teleop: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KeyboardInterrupt:
