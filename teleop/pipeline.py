@@ -91,13 +91,20 @@ def load(
     return load_scenario(str(scenario), sets)
 
 
-def build(scenario: str | Path | Scenario | System, overrides: Sequence[str] = ()) -> System:
-    """The devices, the control law and the teleoperator of ``scenario`` (loaded by :func:`load`)."""
+def build(
+    scenario: str | Path | Scenario | System,
+    overrides: Sequence[str] = (),
+    linearized: dict[tuple, Any] | None = None,
+) -> System:
+    """The devices, the control law and the teleoperator of ``scenario`` (loaded by :func:`load`).
+
+    ``linearized``: device linearizations to reuse and extend (:func:`teleop.system.build_system`).
+    """
     if isinstance(scenario, System):
         if overrides:
-            return build_system(load(scenario.scenario, overrides))
+            return build_system(load(scenario.scenario, overrides), linearized)
         return scenario
-    return build_system(load(scenario, overrides))
+    return build_system(load(scenario, overrides), linearized)
 
 
 @dataclass(frozen=True, eq=False)
@@ -348,7 +355,8 @@ def run_variants(
     (:func:`gate_variants`) and the run's (:meth:`teleop.sim.batch.BatchSimulation.run`). A module-level
     function of plain arguments, so that Dask can ship it to a worker (:mod:`teleop.study`).
     """
-    systems = [build(scenario, list(o)) for o in overrides]
+    linearized: dict[tuple, Any] = {}  # each distinct device linearized once for all variants
+    systems = [build(scenario, list(o), linearized) for o in overrides]
     plans = [compile_plan(s) for s in systems]  # compiled once: gated and simulated
     gates = gate_variants(systems, overrides, plans)
     out = [{"overrides": list(o), **g} for o, g in zip(overrides, gates, strict=True)]

@@ -10,6 +10,7 @@ law (``System.teleoperator``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -85,8 +86,12 @@ class System:
     notes: list[str] = field(default_factory=list)
 
 
-def build_system(scn: Scenario) -> System:
+def build_system(scn: Scenario, linearized: dict[tuple, Linearization] | None = None) -> System:
     """Compile, lock and linearize every device, build the law, and close the loop.
+
+    ``linearized`` (optional) holds linearizations already made, keyed by model file, ports,
+    operating point and locked joints; a device found there is not linearized again and a new one
+    is added (so many variants of one scenario linearize each distinct device once).
 
     Raises
     ------
@@ -100,10 +105,15 @@ def build_system(scn: Scenario) -> System:
     devices = []
     for spec in scn.devices:
         qpos = np.asarray(spec.qpos, dtype=float) if spec.qpos else None
-        try:
-            lin = linearize(spec.model_path, list(spec.ports), qpos=qpos, lock=list(spec.lock))
-        except ModelError as exc:
-            raise UserError(f"devices.{spec.name}: {exc}") from None
+        key = (str(Path(spec.model_path).resolve()), spec.ports, spec.qpos, spec.lock)
+        lin = None if linearized is None else linearized.get(key)
+        if lin is None:
+            try:
+                lin = linearize(spec.model_path, list(spec.ports), qpos=qpos, lock=list(spec.lock))
+            except ModelError as exc:
+                raise UserError(f"devices.{spec.name}: {exc}") from None
+            if linearized is not None:
+                linearized[key] = lin
         devices.append(Device(spec=spec, lin=lin, port_names=tuple(by_device.get(spec.name, ()))))
     sizes = tuple(scn.ports[k].dof for k in names)
     z_dev = block_diagonal([d.lin.network for d in devices], names=names)

@@ -264,3 +264,19 @@ def test_cli_refusal_and_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["batch", "dual-user-peb", "--samples", "0"]) == 2
     assert main(["batch", "dual-user-peb", "--samples", "2", "--vary", "controller.alpha=beta:1:2"]) == 2
     assert main(["batch", "dual-user-peb", "--samples", "2", "--vary", "controller.nope=const:1"]) == 2
+
+
+def test_variants_share_each_distinct_device_linearization() -> None:
+    """Many variants of one scenario linearize each distinct device once; the shared linearization
+    gives the same teleoperator as building the variant alone."""
+    shared: dict = {}
+    sets = [["controller.Kv_s.0.0=55.0"], ["duration=2.0"], []]
+    systems = [build("two-handed-3dof-fixed", s, shared) for s in sets]
+    assert len(shared) == len(systems[0].devices) == 2
+    assert all(
+        a.lin is b.lin for s in systems[1:] for a, b in zip(systems[0].devices, s.devices, strict=True)
+    )
+    w = np.array([0.3, 3.0, 30.0])
+    for s, o in zip(systems, sets, strict=True):
+        alone = build("two-handed-3dof-fixed", o)
+        np.testing.assert_array_equal(s.teleoperator.freqresp(w), alone.teleoperator.freqresp(w))

@@ -109,9 +109,12 @@ class BatchSimulation:
         """One ``mujoco.batch.Batch`` for one device of every sample, at each sample's initial state.
 
         The samples' models differ only in parameters (armature, damping): those fields are
-        expanded per simulation and ``set_const`` derives the rest; every sample's batch model is
-        then compared with its own compiled model field by field, and caller models
-        (``set_models``, slower per step) are used when any differs.
+        expanded per simulation and ``set_const`` derives the rest. Every other field is equal to
+        the base model's in every sample (that is how the expanded fields are chosen), so what
+        remains to check is that ``set_const`` derives what the compiler did: one sample's batch
+        model (the one whose parameters lie farthest from the base model's) is compared with its
+        own compiled model field by field, and caller models (``set_models``, slower per step) are
+        used when it differs.
         """
         base = devs[0].model
         b = mujoco.batch.Batch(base, self.N, nthread)
@@ -120,7 +123,8 @@ class BatchSimulation:
             b.expand(f)[:] = np.stack([_field(dv.model, f) for dv in devs])
         if fields:
             b.set_const()
-            if not all(_same_model(b.get_model(i), dv.model) for i, dv in enumerate(devs)):
+            far = _farthest(fields, base, [dv.model for dv in devs])
+            if not _same_model(b.get_model(far), devs[far].model):
                 b = mujoco.batch.Batch(base, self.N, nthread)
                 b.set_models([dv.model for dv in devs])
         for f in ("qpos", "qvel", "ctrl", "act", "qacc_warmstart", "qfrc_applied"):
@@ -256,6 +260,17 @@ def _field(model: mujoco.MjModel, name: str) -> np.ndarray:
 def _differs(name: str, base: mujoco.MjModel, models: Sequence[mujoco.MjModel]) -> bool:
     ref = _field(base, name)
     return any(not np.array_equal(_field(m, name), ref) for m in models)
+
+
+def _farthest(fields: Sequence[str], base: mujoco.MjModel, models: Sequence[mujoco.MjModel]) -> int:
+    """Index of the model whose ``fields`` differ most from ``base``'s (largest relative change)."""
+    dist = np.zeros(len(models))
+    for f in fields:
+        ref = _field(base, f).astype(float)
+        vals = np.stack([_field(m, f) for m in models]).astype(float)
+        rel = np.abs(vals - ref) / (np.abs(ref) + 1.0)
+        dist = np.maximum(dist, rel.reshape(len(models), -1).max(axis=1, initial=0.0))
+    return int(np.argmax(dist))
 
 
 def _same_model(a: mujoco.MjModel, b: mujoco.MjModel) -> bool:
