@@ -11,15 +11,23 @@ seed 0 (:func:`teleop.study.draw_overrides`), timed in CPU seconds of this proce
 * ``batch``: :meth:`teleop.sim.batch.BatchSimulation.run` (the batched law, terminations, energies,
   checks), the build excluded;
 * ``alone``: :meth:`teleop.sim.Simulation.run` of each sample in turn (the ``teleop run`` loop; at
-  most 16 samples, its rate does not depend on ``N``).
+  most 16 samples, its rate does not depend on ``N``);
+* ``command``: the whole ``teleop batch dual-user-peb --samples N --set duration=S`` process
+  (interpreter, imports, loading, building, gating and simulating the same ``N`` variants), as a
+  subprocess; its CPU time is the child's (user + sys), its wall time the process's.
 
-Targets (issue 7): ``batch`` at least 60 % of ``open`` at ``N = 256`` and at least 20x ``alone``.
+Targets: ``batch`` at least 60 % of ``open`` at ``N = 256`` and at least 20x ``alone`` (issue 7);
+the whole ``command`` at least 70 % of ``open`` at ``N = 256`` (issue 17).
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import mujoco
 import mujoco.batch
@@ -32,6 +40,21 @@ from teleop.study import draw_overrides
 from teleop.system import build_system
 
 SCENARIO = "dual-user-peb"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def command(n: int, duration: float, wall: bool) -> float:
+    """Seconds of the whole ``teleop batch`` process for ``n`` samples (CPU of the child, or wall)."""
+    code = "import sys; from teleop.cli import main; sys.exit(main(sys.argv[1:]))"
+    argv = ["batch", SCENARIO, "--samples", str(n), "--set", f"duration={duration!r}"]
+    ru0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code, *argv], cwd=ROOT, capture_output=True, text=True)
+    ru1, t1 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+    if out.returncode not in (0, 1):
+        raise SystemExit(f"teleop batch failed: {out.stderr.strip()}")
+    if wall:
+        return t1 - t0
+    return (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
 
 
 def open_loop(sims: list[Simulation], steps: int, nthread: int, clock) -> float:
@@ -65,14 +88,14 @@ def main() -> None:
         f"best of {args.repeats}"
     )
     print(
-        f"{'N':>5} {'open':>12} {'batch':>12} {'alone':>12} {'batch/open':>11} {'batch/alone':>12}"
-        "  (sample-steps/s)"
+        f"{'N':>5} {'open':>12} {'batch':>12} {'alone':>12} {'command':>12} {'batch/open':>11}"
+        f" {'batch/alone':>12} {'command/open':>13}  (sample-steps/s)"
     )
     for n in args.sizes:
         sets = [[f"duration={args.duration!r}", *o] for o in draw_overrides(base, [], n, seed=0)]
         systems = [build_system(load_scenario(SCENARIO, o)) for o in sets]
         steps = systems[0].scenario.n_steps
-        best = {"open": np.inf, "batch": np.inf, "alone": np.inf}
+        best = {"open": np.inf, "batch": np.inf, "alone": np.inf, "command": np.inf}
         k = min(n, 16)
         for _ in range(args.repeats):
             sims = [Simulation(s) for s in systems]
@@ -85,10 +108,12 @@ def main() -> None:
             for s in sims[:k]:
                 s.run()
             best["alone"] = min(best["alone"], (clock() - t) * n / k)
+            best["command"] = min(best["command"], command(n, args.duration, args.wall))
         rate = {key: n * steps / v for key, v in best.items()}
         print(
             f"{n:>5} {rate['open']:>12.4g} {rate['batch']:>12.4g} {rate['alone']:>12.4g} "
-            f"{rate['batch'] / rate['open']:>11.2f} {rate['batch'] / rate['alone']:>12.2f}"
+            f"{rate['command']:>12.4g} {rate['batch'] / rate['open']:>11.2f} "
+            f"{rate['batch'] / rate['alone']:>12.2f} {rate['command'] / rate['open']:>13.2f}"
         )
 
 
