@@ -114,13 +114,17 @@ class Check:
     Attributes
     ----------
     system
-        What was checked (and what :func:`simulate` runs).
+        What was checked.
     gate
         The gate on the scenario as written (:class:`teleop.gate.GateReport`).
+    plan
+        The compiled step plan (:class:`teleop.sim.StepPlan`): the gate's sampled model is derived
+        from it and :func:`simulate` steps it, so what is gated is what runs.
     """
 
     system: System
     gate: GateReport
+    plan: StepPlan
 
     @property
     def scenario(self) -> Scenario:
@@ -170,17 +174,17 @@ class Check:
     @property
     def damping_margin(self) -> float:
         """The structured damping margin (N s/m) of the teleoperator."""
-        return float(self.exact.damping_margin)
+        return float(self.gate.damping_margin)
 
     @property
     def passive(self) -> bool:
         """Whether the teleoperator n-port is passive."""
-        return bool(self.gate.analysis.passive)
+        return bool(self.gate.passive)
 
     @property
     def witness(self) -> Witness | None:
         """For an ``unstable`` verdict: passive terminations with a right-half-plane closed-loop pole."""
-        return self.exact.witness
+        return self.gate.witness
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -197,11 +201,8 @@ class Check:
         return self.gate.sampled
 
     def __repr__(self) -> str:
-        return (
-            f"<Check {self.scenario.name}: {self.decision} ({self.verdict}, damping margin "
-            f"{self.damping_margin:.6g} N s/m, {'passive' if self.passive else 'not passive'}, "
-            f"sampled spectral radius {self.sampled.spectral_radius:.9g})>"
-        )
+        contact = "" if self.contact is None else f", in contact {self.contact.decision}"
+        return f"<Check {self.scenario.name}: {self.decision}{contact}; {self.gate!r}>"
 
     def to_json(self) -> dict[str, Any]:
         """The gate's JSON (:meth:`teleop.gate.GateReport.to_json`) plus ``gate_contact`` for a task."""
@@ -218,7 +219,8 @@ def _contact_json(report: GateReport) -> dict[str, Any]:
 def check(scenario: str | Path | Scenario | System, overrides: Sequence[str] = ()) -> Check:
     """Build (when needed) and gate ``scenario``."""
     system = build(scenario, overrides)
-    return Check(system, evaluate_gate(system))
+    plan = compile_plan(system)
+    return Check(system, evaluate_gate(system, plan), plan)
 
 
 @dataclass(frozen=True, eq=False)
@@ -286,11 +288,10 @@ def simulate(
     chk = checked if isinstance(checked, Check) else check(checked)
     if not allow_unstable and not chk.passes:
         raise Refused(chk)
-    system = chk.system
-    if system.scenario.task:
-        result, task = run_task(system, progress)
+    if chk.scenario.task:
+        result, task = run_task(chk.plan, progress)
         return Run(chk, result, task)
-    return Run(chk, Simulation(system).run(progress=progress))
+    return Run(chk, Simulation(chk.plan).run(progress=progress))
 
 
 def run(
