@@ -86,9 +86,10 @@ def load(
         A scenario that does not exist or does not validate (one line).
     """
     sets = list(overrides) + ([] if duration is None else [f"duration={duration!r}"])
+    sources = [f"--set {o}" for o in overrides] + ([] if duration is None else [f"--duration {duration:g}"])
     if isinstance(scenario, Scenario):
-        return with_overrides(scenario, sets)
-    return load_scenario(str(scenario), sets)
+        return with_overrides(scenario, sets, sources=sources)
+    return load_scenario(str(scenario), sets, sources=sources)
 
 
 def build(

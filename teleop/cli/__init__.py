@@ -1,11 +1,16 @@
-"""The ``teleop`` command line: one module per subcommand, registered here."""
+"""The ``teleop`` command line: one module per subcommand, registered here.
+
+:func:`main` is the one error boundary: bad input is one line and exit status 2, any other
+exception one line and exit status 1 with a hint to rerun with ``--debug`` (which shows the
+traceback), Ctrl-C 130 and SIGTERM 143 (:mod:`teleop.signals`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from teleop.errors import UserError
 
@@ -25,12 +30,58 @@ COMMANDS: dict[str, str] = {
     "batch": "teleop.cli.batch",
 }
 
+DESCRIPTION = """\
+Simulate multilateral haptic teleoperation in MuJoCo, gated by an exact n-port stability analysis.
+
+Start with 'teleop list' (the bundled scenarios), 'teleop check dual-user-peb' (is it stable, and
+why) and 'teleop run dual-user-peb' (simulate it). 'teleop COMMAND --help' explains each command.
+"""
+
+EPILOG = """\
+exit status:
+  0    done (and, for check/analyze --gate/run, the gate passes)
+  1    the gate refuses, the analysis is not stable (analyze --gate), or an unexpected error
+       (rerun with --debug for its traceback)
+  2    bad input (a file, an option or a value), or a job over its memory or time limit
+  3    the run diverged
+  130  interrupted (Ctrl-C); 143 terminated (SIGTERM): files written so far are marked partial
+
+Units are SI: forces in N (or N m), positions in m (or rad), energies in J, damping in N s/m."""
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("teleop")
+    except PackageNotFoundError:  # pragma: no cover - run from a source tree without installing
+        return "unknown"
+
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The argument parser: with ``command``, only that subcommand's module; else every subcommand."""
     import importlib
 
-    parser = argparse.ArgumentParser(prog="teleop", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="teleop",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"teleop {_version()}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+    parser.add_argument(
+        "--max-memory",
+        type=float,
+        metavar="GIB",
+        help="memory a job may use (GiB; default half the machine's memory, at most 8)",
+    )
+    parser.add_argument(
+        "--max-time",
+        type=float,
+        metavar="S",
+        help="seconds an uninterruptible computation may take (default 120)",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     mods = [COMMANDS[command]] if command in COMMANDS else list(dict.fromkeys(COMMANDS.values()))
     for mod in mods:
@@ -38,33 +89,81 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(text: str) -> str:
+    """``text`` on one line: line breaks shown escaped, as ``\\n``."""
+    return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
+def guarded(func: Callable[[], int], debug: bool = False) -> int:
+    """Run ``func`` inside the error boundary; returns its exit status (see the module docstring)."""
+    from teleop.signals import interrupted_status
+
+    try:
+        return int(func())
+    except UserError as exc:  # one line, whatever the message quotes (a key with a newline in it)
+        print(f"teleop: error: {_one_line(str(exc))}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    except KeyboardInterrupt:
+        status = interrupted_status()
+        print("teleop: terminated" if status == 143 else "teleop: interrupted", file=sys.stderr)
+        return status
+    except MemoryError:
+        print("teleop: error: out of memory (lower teleop --max-memory to refuse such jobs)", file=sys.stderr)
+        return 1
+    except Exception as exc:  # the boundary: anything unexpected is one line, exit 1
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        line = _one_line(str(exc)) or "(no message)"
+        print(
+            f"teleop: internal error: {type(exc).__name__}: {line[:300]}"
+            + ("" if debug else " (rerun with --debug for the traceback)"),
+            file=sys.stderr,
+        )
+        return 1
+
+
+_VALUED = ("--max-memory", "--max-time")
+"""Top-level options that take a value (skipped when looking for the subcommand)."""
+
+
 def _command(argv: Sequence[str]) -> str | None:
-    """The subcommand named in ``argv`` (its first word not starting with ``-``), if any."""
-    return next((a for a in argv if not a.startswith("-")), None)
+    """The subcommand named in ``argv`` (its first word that is neither an option nor an option's
+    value), if any."""
+    words = iter(argv)
+    for a in words:
+        if a in _VALUED:
+            next(words, None)
+        elif not a.startswith("-"):
+            return a
+    return None
+
+
+def _dispatch(argv: list[str]) -> int:
+    from teleop.limits import set_limits
+
+    args = build_parser(_command(argv)).parse_args(argv)
+    set_limits(args.max_memory, args.max_time)
+    return int(args.func(args))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (0 ok, 1 refused/unstable gate, 2 bad input, 3 diverged).
+    """Entry point; returns the exit status (listed in ``teleop --help``).
 
     Unless the environment says otherwise, OpenBLAS runs one thread (``OPENBLAS_NUM_THREADS=1``,
     set before numpy is first imported): every product here is small, and idle OpenBLAS workers
     spin for ~0.1 s after each threaded call, which would double the CPU time of the 1 kHz loop.
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    words = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(_command(words))
-    args = parser.parse_args(words)
-    try:
-        return int(args.func(args))
-    except UserError as exc:  # analysis.network.NetworkError included
-        print(f"teleop: error: {exc}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-    except KeyboardInterrupt:
-        print("teleop: interrupted", file=sys.stderr)
-        return 130
+    from teleop.signals import install
+
+    install()
+    args = list(sys.argv[1:] if argv is None else argv)
+    return guarded(lambda: _dispatch(args), debug="--debug" in args)
 
 
 if __name__ == "__main__":  # pragma: no cover

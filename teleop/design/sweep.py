@@ -25,6 +25,7 @@ from controllers.linear import LinearLaw
 from controllers.registry import build_law
 from teleop.design.maps import VERDICTS, CellStack, MapResult, stability_map
 from teleop.errors import UserError
+from teleop.limits import SWEEP_BYTES_PER_VALUE, SWEEP_FREQUENCIES, check_job
 from teleop.pipeline import build, load
 from teleop.scenario import Scenario, apply_overrides, validate
 
@@ -73,6 +74,12 @@ def parse_grid(text: str) -> Axis:
         raise UserError(f"--grid {text}: expected KEY=LO:HI:N") from None
     if not sep or not key.strip() or len(parts) != 3 or n < 2 or not (np.isfinite(lo) and np.isfinite(hi)):
         raise UserError(f"--grid {text}: expected KEY=LO:HI:N with N >= 2")
+    check_job(
+        f"{n} grid points",
+        "--grid",
+        memory=float(n) * SWEEP_FREQUENCIES * SWEEP_BYTES_PER_VALUE,
+        lower="use fewer grid points",
+    )
     return Axis(key.strip(), np.linspace(lo, hi, n))
 
 
@@ -278,8 +285,19 @@ def sweep(
     (:func:`teleop.design.maps.stability_map`). ``progress(done, total)`` is called as cells finish.
     """
     t0 = time.perf_counter()
+    keys = [a.key for a in axes]
+    if len(set(keys)) != len(keys):
+        raise UserError(f"--grid {keys[-1]}: the same key twice (give different keys)")
     scn = load(scenario, overrides)
     system = build(scn)
+    n = int(sum(system.port_sizes))
+    cells = int(np.prod([a.values.size for a in axes]))
+    check_job(
+        f"{cells} cells of {n} x {n} values at ~{SWEEP_FREQUENCIES} frequencies",
+        "--grid",
+        memory=float(cells) * SWEEP_FREQUENCIES * n * n * SWEEP_BYTES_PER_VALUE,
+        lower="use fewer grid points",
+    )
     stack = sweep_stack(scn, axes, system.port_sizes)
     shape = tuple(a.values.size for a in axes)
     res = stability_map(system.device_impedance, stack, shape, progress=progress)
