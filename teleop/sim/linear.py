@@ -43,7 +43,7 @@ import numpy as np
 from teleop.errors import UserError
 from teleop.sim.plan import DevicePlan, StepPlan
 
-__all__ = ["DeviceTransition", "LinearStep", "device_transition", "linear_step"]
+__all__ = ["DeviceTransition", "LinearStep", "device_transition"]
 
 _NONSMOOTH = (
     mujoco.mjtDisableBit.mjDSBL_CONTACT
@@ -253,8 +253,3 @@ class LinearStep:
                 if k - j >= 0:
                     s[reg.start + (j - 1) * n : reg.start + j * n] = history[k - j, d.ring]
         return s
-
-
-def linear_step(plan: StepPlan, gain_scale: float = 1.0, port_damping: float = 0.0) -> np.ndarray:
-    """The matrix of :class:`LinearStep` of ``plan`` (see :meth:`LinearStep.matrix`)."""
-    return LinearStep(plan).matrix(gain_scale, port_damping)

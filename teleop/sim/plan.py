@@ -229,14 +229,17 @@ class StepPlan:
 
     @property
     def scenario(self) -> str:
+        """Scenario name."""
         return self.system.scenario.name
 
     @property
     def port_names(self) -> tuple[str, ...]:
+        """The scenario's ports, in order."""
         return self.system.port_names
 
     @property
     def port_sizes(self) -> tuple[int, ...]:
+        """DOFs of each port."""
         return self.system.port_sizes
 
     def input_series(self) -> np.ndarray:
