@@ -56,6 +56,9 @@ error naming it.
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
+import math
 import os
 import tomllib
 import xml.etree.ElementTree as ET
@@ -100,9 +103,15 @@ __all__ = [
     "parse_override",
     "apply_overrides",
     "model_ports",
+    "scenario_digest",
+    "MAX_MAGNITUDE",
 ]
 
 EXPECT = ("stable", "marginal", "unstable", "inconclusive")
+MAX_MAGNITUDE = 1e9
+"""Largest magnitude of a scenario number (SI units; ``seed`` and the divergence ``[bounds]``
+excepted): beyond it the analysis is no longer numerically meaningful (the closed loop's matrices span
+more than double precision resolves)."""
 
 _TOP = (
     "name",
@@ -205,8 +214,12 @@ class Scenario:
 def _resolve(name_or_path: str | os.PathLike[str]) -> Path:
     p = Path(name_or_path)
     if p.suffix == ".toml" or len(p.parts) > 1:
-        if not p.is_file():
+        if p.is_dir():
+            raise UserError(f"{p}: is a directory, not a scenario file")
+        if not p.exists():
             raise UserError(f"scenario file not found: {p}")
+        if not p.is_file():
+            raise UserError(f"{p}: not a regular file")
         return p
     f = SCENARIOS / f"{p}.toml"
     if not f.is_file():
@@ -215,8 +228,21 @@ def _resolve(name_or_path: str | os.PathLike[str]) -> Path:
     return f
 
 
+def scenario_digest(scn: Scenario) -> str:
+    """A short hash (12 hex digits) of the scenario after overrides: equal trees, equal digests.
+
+    It names a run's identity (the recording id, :mod:`teleop.record`): two designs differ in it.
+    """
+    text = json.dumps(scn.raw, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
 def load_scenario(
-    name_or_path: str | os.PathLike[str], overrides: Sequence[Override] = (), *, check_models: bool = True
+    name_or_path: str | os.PathLike[str],
+    overrides: Sequence[Override] = (),
+    *,
+    check_models: bool = True,
+    sources: Sequence[str] | None = None,
 ) -> Scenario:
     """Read, override and validate a scenario.
 
@@ -230,6 +256,9 @@ def load_scenario(
         validation.
     check_models
         Read every model file for its ports and joints (see the module docstring).
+    sources
+        What the user typed for each override, for messages (default ``--set KEY=VALUE``; e.g.
+        ``--duration -5`` when a command turned its option into an override).
 
     Raises
     ------
@@ -237,10 +266,12 @@ def load_scenario(
         One line naming the file, the override or the dotted key at fault.
     """
     path = _resolve(name_or_path)
-    return _overridden(read_toml(path), overrides, path, check_models)
+    return _overridden(read_toml(path), overrides, path, check_models, sources)
 
 
-def with_overrides(scn: Scenario, overrides: Sequence[str]) -> Scenario:
+def with_overrides(
+    scn: Scenario, overrides: Sequence[str], *, sources: Sequence[str] | None = None
+) -> Scenario:
     """``scn`` with ``--set`` overrides applied to its tree and validated again (as :func:`load_scenario`).
 
     Raises
@@ -248,20 +279,38 @@ def with_overrides(scn: Scenario, overrides: Sequence[str]) -> Scenario:
     teleop.errors.UserError
         One line naming the override or the dotted key at fault.
     """
-    return _overridden(scn.raw, overrides, scn.path, True) if overrides else scn
+    return _overridden(scn.raw, overrides, scn.path, True, sources) if overrides else scn
 
 
 def _overridden(
-    raw: dict[str, Any], overrides: Sequence[str], path: Path | None, check_models: bool
+    raw: dict[str, Any],
+    overrides: Sequence[Override],
+    path: Path | None,
+    check_models: bool,
+    sources: Sequence[str] | None = None,
 ) -> Scenario:
-    raw, keys = apply_overrides(raw, overrides)
+    labels = _labels(overrides, sources)
+    raw, keys = apply_overrides(raw, overrides, sources=labels)
     try:
         return validate(raw, path=path, check_models=check_models)
     except SchemaError as exc:
-        hit = next((k for k in keys if _related(k, exc.key)), None)
+        hit = next((i for i, k in enumerate(keys) if _related(k, exc.key)), None)
         if hit is None:
             raise
-        raise SchemaError(exc.key, f"{exc.message} (set by --set {hit})") from None
+        raise SchemaError(exc.key, f"{exc.message} (set by {labels[hit]})") from None
+
+
+def _text(item: Override) -> str:
+    """An override as ``KEY=VALUE`` text."""
+    return item if isinstance(item, str) else f"{item[0]}={item[1]!r}"
+
+
+def _labels(overrides: Sequence[Override], sources: Sequence[str] | None) -> list[str]:
+    if sources is None:
+        return [f"--set {_text(o)}" for o in overrides]
+    if len(sources) != len(overrides):
+        raise ValueError("one source per override")
+    return list(sources)
 
 
 def _related(a: str, b: str) -> bool:
@@ -269,16 +318,28 @@ def _related(a: str, b: str) -> bool:
 
 
 # ---------------------------------------------------------------------- overrides
-def parse_override(text: str) -> tuple[str, Any]:
-    """``"a.b.0.c=VALUE"`` -> ``("a.b.0.c", value)``; the value is a TOML literal or a bare string."""
+_STRUCTURED = ("[", "{", '"', "'")
+
+
+def parse_override(text: str, source: str | None = None) -> tuple[str, Any]:
+    """``"a.b.0.c=VALUE"`` -> ``("a.b.0.c", value)``; the value is a TOML literal or a bare string.
+
+    A value that starts like an array, an inline table or a quoted string must parse as one
+    (``[5,`` is an error, not the string ``"[5,"``). ``source`` names the override in messages
+    (default ``--set TEXT``).
+    """
+    where = source or f"--set {text}"
     key, sep, value = text.partition("=")
     key = key.strip()
     if not sep or not key or any(not p.strip() for p in key.split(".")):
-        raise UserError(f"--set {text}: expected KEY=VALUE with a dotted KEY")
+        raise UserError(f"{where}: expected KEY=VALUE with a dotted KEY")
     value = value.strip()
     try:
         parsed: Any = tomllib.loads(f"v = {value}")["v"]
-    except tomllib.TOMLDecodeError:
+    except tomllib.TOMLDecodeError as exc:
+        if value.startswith(_STRUCTURED):
+            reason = str(exc).split(" (at ")[0]
+            raise UserError(f"{where}: cannot parse the value as TOML: {reason}") from None
         parsed = value
     return key, parsed
 
@@ -287,19 +348,23 @@ Override = str | tuple[str, Any]
 """``"KEY=VALUE"`` (``--set``: a TOML literal) or a ``(KEY, value)`` pair (Python value, same rules)."""
 
 
-def apply_overrides(raw: dict[str, Any], overrides: Sequence[Override]) -> tuple[dict[str, Any], list[str]]:
-    """A copy of ``raw`` with every override applied, and the keys they set."""
+def apply_overrides(
+    raw: dict[str, Any], overrides: Sequence[Override], *, sources: Sequence[str] | None = None
+) -> tuple[dict[str, Any], list[str]]:
+    """A copy of ``raw`` with every override applied, and the keys they set.
+
+    ``sources`` names each override in messages (default ``--set KEY=VALUE``).
+    """
     tree = copy.deepcopy(raw)
     keys = []
-    for item in overrides:
+    labels = _labels(overrides, sources)
+    for item, where in zip(overrides, labels, strict=True):
         if isinstance(item, str):
-            key, value = parse_override(item)
-            text = item
+            key, value = parse_override(item, where)
         else:
             key, value = item
-            text = f"{key}={value!r}"
             if not isinstance(key, str) or not key or any(not p.strip() for p in key.split(".")):
-                raise UserError(f"override {text}: expected a dotted KEY")
+                raise UserError(f"override {_text(item)}: expected a dotted KEY")
         parts = key.split(".")
         node: Any = tree
         for depth, part in enumerate(parts):
@@ -307,7 +372,7 @@ def apply_overrides(raw: dict[str, Any], overrides: Sequence[Override]) -> tuple
             last = depth == len(parts) - 1
             if isinstance(node, list):
                 if not part.isdigit() or int(part) >= len(node):
-                    raise SchemaError(here, f"no entry {part!r} in a list of {len(node)} (--set {text})")
+                    raise SchemaError(here, f"no entry {part!r} in a list of {len(node)} ({where})")
                 if last:
                     node[int(part)] = value
                 else:
@@ -319,7 +384,7 @@ def apply_overrides(raw: dict[str, Any], overrides: Sequence[Override]) -> tuple
                     node = node.setdefault(part, {})
             else:
                 parent = ".".join(parts[:depth])
-                raise SchemaError(parent, f"is a value, not a table: cannot set {here} (--set {text})")
+                raise SchemaError(parent, f"is a value, not a table: cannot set {here} ({where})")
         keys.append(key)
     return tree, keys
 
@@ -370,6 +435,7 @@ def model_ports(path: Path, key: str = "model") -> tuple[dict[str, int], set[str
 def validate(raw: dict[str, Any], *, path: Path | None = None, check_models: bool = True) -> Scenario:
     """Validate a scenario tree (the parsed TOML, overrides applied) into a :class:`Scenario`."""
     check_keys(raw, "", _TOP, _TOP_REQUIRED)
+    _check_magnitudes(raw, "")
     name = string(raw["name"], "name")
     if path is not None and name != path.stem:
         raise SchemaError("name", f"must equal the file stem {path.stem!r} (got {name!r})")
@@ -422,6 +488,23 @@ def validate(raw: dict[str, Any], *, path: Path | None = None, check_models: boo
         raw=raw,
         task=copy.deepcopy(table(raw["task"], "task")) if "task" in raw else {},
     )
+
+
+def _check_magnitudes(x: Any, key: str) -> None:
+    """Every number in the tree within :data:`MAX_MAGNITUDE` (``seed`` and ``bounds`` excepted)."""
+    if isinstance(x, dict):
+        for k, v in x.items():
+            if not (key == "" and k in ("seed", "bounds")):
+                _check_magnitudes(v, f"{key}.{k}" if key else str(k))
+    elif isinstance(x, list):
+        for i, v in enumerate(x):
+            _check_magnitudes(v, f"{key}.{i}")
+    elif isinstance(x, (int, float)) and not isinstance(x, bool):
+        if abs(x) > MAX_MAGNITUDE and not (isinstance(x, float) and not math.isfinite(x)):
+            shown = f"{x:g}" if isinstance(x, float) else (str(x) if abs(x) < 10**30 else "a huge integer")
+            raise SchemaError(
+                key, f"{shown} is outside the numerically meaningful range (|value| <= {MAX_MAGNITUDE:g})"
+            )
 
 
 def _devices_raw(x: Any, check_models: bool) -> list[dict[str, Any]]:

@@ -8,7 +8,8 @@ process (``--workers 1``) or on Dask ``distributed`` workers: an embedded ``Loca
 back as they finish (progress bar on stderr); a chunk that raises is resubmitted up to ``--retries``
 times, every retry is reported, and a chunk that still fails makes the command fail (exit 4) with
 its samples listed, never dropped silently. The variants are drawn once, here, so the result does not
-depend on the chunking or on the workers.
+depend on the chunking or on the workers. Ctrl-C or SIGTERM keeps the chunks already finished: the
+report (and ``--json``) holds them, marked ``"partial": true``, and the command exits 130 or 143.
 
 Exit status: 0 every sample simulated and the gate agrees with every run; 1 the gate refuses some
 variants (they are not simulated unless ``--allow-unstable``); 2 bad input; 3 a sample the gate passes
@@ -21,14 +22,21 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 from typing import Any, TextIO
 
 from teleop.cli.options import add_progress, progress_wanted
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
 from teleop.scenario import load_scenario
-from teleop.study import ChunkFailure, dask_client, draw_overrides, parse_vary, run_sweep, sweep_report
+from teleop.study import (
+    BatchInterrupted,
+    ChunkFailure,
+    dask_client,
+    draw_overrides,
+    parse_vary,
+    run_sweep,
+    sweep_report,
+)
 from teleop.summary import format_value as _g
 
 __all__ = ["register", "run", "format_report"]
@@ -50,8 +58,14 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="base override"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
-    p.add_argument("--json", type=Path, metavar="OUT.json", help="write every sample and the aggregate")
+    p.add_argument("--seed", type=int, default=0, help="seed of the draws, >= 0 (default 0)")
+    p.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write every sample and the aggregate as JSON to FILE (default: standard output)",
+    )
     p.add_argument("--allow-unstable", action="store_true", help="simulate the variants the gate refuses too")
     p.add_argument("--workers", type=int, default=1, metavar="W", help="Dask workers (LocalCluster when > 1)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask scheduler")
@@ -59,8 +73,10 @@ def register(sub: Any) -> None:
         "--chunk", type=int, metavar="C", help="samples per chunk (default: N / (2 W), at least 16)"
     )
     p.add_argument("--retries", type=int, default=2, help="resubmissions of a failed chunk (default 2)")
-    p.add_argument("--threads", type=int, default=1, help="MuJoCo batch threads per chunk (default 1)")
-    p.add_argument("--worst", type=int, default=5, metavar="K", help="how many worst samples to print")
+    p.add_argument("--threads", type=int, default=1, help="MuJoCo batch threads per chunk, >= 1 (default 1)")
+    p.add_argument(
+        "--worst", type=int, default=5, metavar="K", help="how many worst samples to print, >= 0 (default 5)"
+    )
     add_progress(p)
     p.set_defaults(func=run)
 
@@ -88,9 +104,9 @@ def format_report(report: dict[str, Any]) -> str:
         f"variants; {a['sampled_bounded_but_diverged']} of them diverged",
     ]
     for key, label in (
-        ("energy_min", "E min"),
-        ("energy_final", "E final"),
-        ("max_position_error", "err max"),
+        ("energy_min", "E min J"),
+        ("energy_final", "E fin J"),
+        ("max_position_error", "err m|rad"),
     ):
         st = a[key]
         if st:
@@ -112,7 +128,7 @@ def format_report(report: dict[str, Any]) -> str:
     if report["worst"]:
         lines.append("worst samples (re-run one alone with the line shown):")
         for w in report["worst"]:
-            head = f"  #{w['index']:<5} {w['status']:<10} E min {_g(w['energy_min'])}"
+            head = f"  #{w['index']:<5} {w['status']:<10} E min {_g(w['energy_min'])} J"
             lines.append(f"{head}  {w['message']}" if w["message"] else head)
             lines.append(f"         {w['command']}")
     return "\n".join(lines)
@@ -120,24 +136,34 @@ def format_report(report: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
-    from teleop.summary import write_json
+    from teleop.limits import BATCH_BYTES_PER_SAMPLE, check_job
+    from teleop.outputs import check_output
+    from teleop.signals import interrupted_status
 
     if args.samples < 1:
         raise UserError("--samples must be at least 1")
     if args.workers < 1 or args.retries < 0 or (args.chunk is not None and args.chunk < 1):
         raise UserError("--workers and --chunk must be at least 1, --retries at least 0")
-    if args.json is not None and not args.json.resolve().parent.is_dir():
-        raise UserError(f"--json {args.json}: directory {args.json.resolve().parent} does not exist")
+    if args.seed < 0:
+        raise UserError("--seed must be >= 0")
+    if args.threads < 1:
+        raise UserError("--threads must be at least 1")
+    if args.worst < 0:
+        raise UserError("--worst must be >= 0")
+    check_job(f"{args.samples} samples", "--samples", memory=float(args.samples) * BATCH_BYTES_PER_SAMPLE)
+    out = check_output(args.json, "--json")
     base = load_scenario(args.scenario, args.overrides)
     vary = [parse_vary(v) for v in args.vary]
     drawn = draw_overrides(base, vary, args.samples, args.seed, defaults=not args.no_default_vary)
     overrides = [list(args.overrides) + d for d in drawn]
-    load_scenario(args.scenario, overrides[0])  # bad --vary keys fail here, before any worker starts
+    sources = [f"--set {o}" for o in args.overrides] + _vary_sources(args, drawn[0])
+    load_scenario(args.scenario, overrides[0], sources=sources)  # bad --vary keys fail here, before work
     workers = max(args.workers, 1)
     chunk = args.chunk or max(16, -(-args.samples // (2 * workers)))
     enabled = progress_wanted(args)
     bar = _Bar(sys.stderr, enabled, args.samples)
     start = time.perf_counter()
+    interrupted = False
     try:
         with dask_client(args.workers, args.scheduler) as client:
             samples, retried = run_sweep(
@@ -156,6 +182,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"teleop: {line}", file=sys.stderr)
         print(f"teleop: chunks failed after {args.retries} retries: {exc}", file=sys.stderr)
         return 4
+    except BatchInterrupted as exc:
+        samples, retried, interrupted = exc.samples, exc.retried, True
     finally:
         bar.close()
     wall = time.perf_counter() - start
@@ -166,6 +194,8 @@ def run(args: argparse.Namespace) -> int:
         args.scenario,
         samples,
         worst=args.worst,
+        partial=interrupted,
+        samples_requested=args.samples,
         seed=args.seed,
         vary={k: str(d) for k, d in vary},
         default_vary=not args.no_default_vary,
@@ -174,9 +204,18 @@ def run(args: argparse.Namespace) -> int:
         retried=retried,
         wall_time=wall,
     )
-    if args.json is not None:
-        write_json(args.json, report)
-    print(format_report(report))
+    if out is not None:
+        out.write_json(report)
+    table = out is None or out.target is not None  # JSON on stdout replaces the table
+    if interrupted:
+        kept = f" (kept in {out})" if out is not None else ""
+        done = f"{len(samples)} of {args.samples} samples finished"
+        print(f"teleop: interrupted: {done}{kept}", file=sys.stderr)
+        if samples and table:
+            print(format_report(report))
+        return interrupted_status()
+    if table:
+        print(format_report(report))
     a, dis = report["aggregate"], report["disagreements"]
     if dis:
         print(f"teleop: DISAGREEMENT between the gate and the runs: samples {dis}", file=sys.stderr)
@@ -189,3 +228,15 @@ def run(args: argparse.Namespace) -> int:
         )
         return 1
     return 3 if a["diverged"] else 0
+
+
+def _vary_sources(args: argparse.Namespace, drawn: list[str]) -> list[str]:
+    """One label per drawn override: the ``--vary`` that produced it, or the default variation."""
+    given = {v.partition("=")[0].strip(): v for v in args.vary}
+    out = []
+    for d in drawn:
+        key = d.partition("=")[0]
+        port = key.removesuffix(".termination")
+        hit = next((v for k, v in given.items() if k == key or k.startswith(port + ".")), None)
+        out.append(f"--vary {hit}" if hit is not None else f"the default variation of {key}")
+    return out

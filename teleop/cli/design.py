@@ -8,25 +8,26 @@ described in :mod:`teleop.design.sweep`.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from pathlib import Path
 from typing import Any
 
 from analysis.exact import ExactResult
 from analysis.results import jsonable
+from controllers.registry import build_law
+from teleop.cli.options import add_progress, progress_wanted
 from teleop.design.bisection import bisect, search_range
 from teleop.design.maps import VERDICTS
-from teleop.design.sweep import parse_grid, setting, sweep, unit_of
+from teleop.design.sweep import key_value, parse_grid, setting, sweep, unit_of
 from teleop.errors import UserError
+from teleop.outputs import IMAGE_SUFFIXES, Output, check_output
 from teleop.progress import ProgressBar
 from teleop.scenario import load_scenario
 
 __all__ = ["register"]
 
 
-def _progress(label: str) -> Any:
-    bar = ProgressBar(sys.stderr, label=label)
+def _progress(label: str, enabled: bool) -> Any:
+    bar = ProgressBar(sys.stderr, enabled, label=label)
 
     def show(done: int, total: int) -> None:
         bar.draw(done, total, f"{100 * done / max(total, 1):5.1f}% {bar.wall:6.1f} s")
@@ -41,22 +42,33 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if not 1 <= len(args.grid) <= 2:
         raise UserError("--grid: give one or two axes")
     axes = [parse_grid(g) for g in args.grid]
-    res = sweep(args.scenario, args.set, axes, progress=_progress("sweep"))
+    json_out = check_output(args.json, "--json")
+    png_out = check_output(args.png, "--png", suffixes=IMAGE_SUFFIXES)
+    enabled = progress_wanted(args)
+    res = sweep(args.scenario, args.set, axes, progress=_progress("sweep", enabled))
+    table = sys.stderr if _on_stdout(json_out, png_out) else sys.stdout
     counts = res.counts()
     margin, cell = res.best()
     where = ", ".join(f"{key} = {value:.6g}" for key, value in cell)
     cells, points = res.map.verdict.size, res.map.grid_points
-    print(f"{res.scenario}: {cells} cells, {points} frequencies, {res.elapsed:.1f} s")
-    print("  " + ", ".join(f"{v}: {counts[v]}" for v in VERDICTS))
-    print(f"  largest damping margin {margin:.4g} N s/m at {where}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(res.to_json(), indent=1))
-    if args.png:
+    print(f"{res.scenario}: {cells} cells, {points} frequencies, {res.elapsed:.1f} s", file=table)
+    print("  " + ", ".join(f"{v}: {counts[v]}" for v in VERDICTS), file=table)
+    print(f"  largest damping margin {margin:.4g} N s/m at {where}", file=table)
+    if json_out is not None:
+        json_out.write_json(res.to_json())
+    if png_out is not None:
         from teleop.design.plots import sweep_plot
 
-        sweep_plot(res, args.png)
-        print(f"  map written to {args.png}")
+        fmt = png_out.target.suffix.lstrip(".").lower() if png_out.target is not None else "png"
+        with png_out.staged() as tmp:
+            sweep_plot(res, tmp, fmt=fmt or "png")
+        print(f"  map written to {png_out}", file=table)
     return 0
+
+
+def _on_stdout(*outs: Output | None) -> bool:
+    """Whether one of the outputs is standard output (``-``): then the table goes to stderr."""
+    return any(o is not None and o.target is None for o in outs)
 
 
 # ---------------------------------------------------------------------- design
@@ -75,7 +87,13 @@ def _parse_constraint(text: str | None) -> float:
 def _cmd_design(args: argparse.Namespace) -> int:
     key = args.maximize or args.minimize
     margin = _parse_constraint(args.subject_to)
+    json_out = check_output(args.json, "--json")
     scn = load_scenario(args.scenario, args.set)
+    if key_value(scn.raw, key) is None:  # an unknown key fails here, as any --set of it would
+        goal = "--maximize" if args.maximize else "--minimize"
+        sources = [f"--set {o}" for o in args.set] + [f"{goal} {key}"]
+        trial = load_scenario(args.scenario, [*args.set, setting(key, 1.0)], sources=sources)
+        build_law(trial.controller, [p.dof for p in trial.ports.values()])
     if args.range is not None:
         try:
             lo, hi = (float(v) for v in args.range.split(":"))
@@ -87,52 +105,68 @@ def _cmd_design(args: argparse.Namespace) -> int:
         raise UserError(f"--range {lo:g}:{hi:g}: needs LO < HI")
     out = bisect(args.scenario, args.set, key, lo, hi, margin, maximize=args.maximize is not None)
     r: ExactResult = out["result"]
+    table = sys.stderr if _on_stdout(json_out) else sys.stdout
     goal = "largest" if args.maximize else "smallest"
     cond = f"stable with damping margin >= {margin:g} N s/m"
     if not out["found"]:
         print(
             f"{scn.name}: no {goal} {key} in [{lo:g}, {hi:g}] is {cond}: "
-            f"at {out['value']:.6g} the verdict is {r.verdict} (margin {r.damping_margin:.4g} N s/m)"
+            f"at {out['value']:.6g} the verdict is {r.verdict} (margin {r.damping_margin:.4g} N s/m)",
+            file=table,
         )
         code = 1
     else:
         v = out["value"]
         edge = "" if out["infeasible"] is not None else f" (the whole range is; {goal} in range)"
-        print(f"{scn.name}: {goal} {key} = {v:.6g} {unit_of(key)} keeps it {cond}{edge}")
+        print(f"{scn.name}: {goal} {key} = {v:.6g} {unit_of(key)} keeps it {cond}{edge}", file=table)
         print(
             f"  verdict {r.verdict}, damping margin {r.damping_margin:.4g} N s/m "
-            f"at {r.omega_margin:.4g} rad/s, mu peak {r.mu_peak:.6g} ({out['evaluations']} exact tests)"
+            f"at {r.omega_margin:.4g} rad/s, mu peak {r.mu_peak:.6g} ({out['evaluations']} exact tests)",
+            file=table,
         )
-        print("  --set " + " --set ".join([*args.set, setting(key, v)]))
+        print("  --set " + " --set ".join([*args.set, setting(key, v)]), file=table)
         code = 0
-    if args.json:
+    if json_out is not None:
         doc = {k: v for k, v in out.items() if k != "result"} | {
             "key": key,
             "margin_required": margin,
             "range": [lo, hi],
             "exact": r.to_json(),
         }
-        Path(args.json).write_text(json.dumps(jsonable(doc), indent=1))
+        json_out.write_json(jsonable(doc))
     return code
 
 
 def register(sub: Any) -> None:
     """Add the ``sweep`` and ``design`` subcommands."""
     p = sub.add_parser("sweep", help="stability map over one or two scenario keys")
-    p.add_argument("scenario")
+    p.add_argument("scenario", help="bundled scenario name or path to a scenario TOML file")
     p.add_argument(
-        "--grid", action="append", default=[], metavar="KEY=LO:HI:N", help="an axis (once or twice)"
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=LO:HI:N",
+        help="an axis: N values of KEY from LO to HI (once or twice, two different keys)",
     )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override before sweeping")
-    p.add_argument("--png", help="draw the map into this PNG file")
-    p.add_argument("--json", help="write the map's numbers into this JSON file")
+    p.add_argument(
+        "--png", metavar="FILE", help="draw the map into FILE (.png, .pdf, .svg, ...; - for PNG on stdout)"
+    )
+    p.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write the map's numbers as JSON to FILE (default: standard output)",
+    )
+    add_progress(p)
     p.set_defaults(func=_cmd_sweep)
 
     d = sub.add_parser("design", help="largest/smallest value of a key keeping the design stable (bisection)")
-    d.add_argument("scenario")
+    d.add_argument("scenario", help="bundled scenario name or path to a scenario TOML file")
     g = d.add_mutually_exclusive_group(required=True)
-    g.add_argument("--maximize", metavar="KEY")
-    g.add_argument("--minimize", metavar="KEY")
+    g.add_argument("--maximize", metavar="KEY", help="find the largest value of this dotted scenario key")
+    g.add_argument("--minimize", metavar="KEY", help="find the smallest value of this dotted scenario key")
     d.add_argument("--subject-to", metavar="margin>=X", help="required damping margin (default: > 0)")
     d.add_argument(
         "--range", metavar="LO:HI", help="search interval (default nominal .. 10 x nominal, or 0 .. nominal)"
@@ -140,5 +174,11 @@ def register(sub: Any) -> None:
     d.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override before designing"
     )
-    d.add_argument("--json", help="write the result into this JSON file")
+    d.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write the result as JSON to FILE (default: standard output)",
+    )
     d.set_defaults(func=_cmd_design)

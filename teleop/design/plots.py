@@ -14,18 +14,33 @@ import numpy as np
 from teleop.design.maps import VERDICTS
 from teleop.design.sweep import SweepResult, unit_of
 
-__all__ = ["sweep_figure", "sweep_plot"]
+__all__ = ["sweep_figure", "sweep_plot", "round_ticks"]
 
 
-def sweep_plot(result: SweepResult, path: str | Path) -> None:
-    """Draw a stability map (:func:`sweep_figure`) into a PNG file, off screen.
+def round_ticks(low: float, high: float) -> np.ndarray:
+    """Colour-bar ticks at round values (1, 2, 2.5, 5 times a power of ten) on each side of zero."""
+    from matplotlib.ticker import MaxNLocator
+
+    ticks = [0.0]
+    for end, count in ((low, 4), (high, 3)):
+        if end != 0:
+            lo, hi = min(end, 0.0), max(end, 0.0)
+            side = MaxNLocator(nbins=count, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
+            ticks += [t for t in side if lo <= t <= hi]
+    return np.unique(np.round(ticks, 12))
+
+
+def sweep_plot(result: SweepResult, path: str | Path, fmt: str = "png") -> None:
+    """Draw a stability map (:func:`sweep_figure`) into an image file, off screen.
 
     Parameters
     ----------
     result
         The map (:func:`teleop.design.sweep.sweep`), one or two axes.
     path
-        The PNG file to write.
+        The file to write.
+    fmt
+        Its image format (``png``, ``pdf``, ``svg``, ...).
     """
     import matplotlib
 
@@ -33,7 +48,7 @@ def sweep_plot(result: SweepResult, path: str | Path) -> None:
     import matplotlib.pyplot as plt
 
     fig = sweep_figure(result)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format=fmt)
     plt.close(fig)
 
 
@@ -55,6 +70,7 @@ def sweep_figure(result: SweepResult) -> Any:
         raise ValueError("a map of one or two axes can be drawn")
     import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.ticker import FormatStrFormatter
 
     code = np.vectorize({v: i for i, v in enumerate(VERDICTS)}.get)(res.verdict).astype(float)
     margin = np.where(np.isfinite(res.margin), res.margin, np.nan)
@@ -94,7 +110,8 @@ def sweep_figure(result: SweepResult) -> Any:
             )
             ax.legend(loc="upper right")
         bar = fig.colorbar(im, ax=ax, label="damping margin (N s/m)")
-        bar.set_ticks(np.unique(np.concatenate([np.linspace(low, 0.0, 5), np.linspace(0.0, high, 3)])))
+        bar.set_ticks(round_ticks(low, high))
+        bar.ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
     else:
         colors = {"stable": "tab:green", "marginal": "tab:olive", "unstable": "tab:red"}
         ax.plot(x, margin, "k-", lw=1.5, label="damping margin")

@@ -45,6 +45,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from teleop.limits import check_job
 from teleop.sim.checks import CHECK_EVERY, first_bad, measure
 from teleop.sim.plan import DevicePlan, StepPlan, compile_plan
 from teleop.sim.result import SimResult
@@ -92,6 +93,14 @@ class Simulation:
         self.system, self.dt, self.n_steps, self.n = plan.system, plan.dt, plan.n_steps, plan.n
         self.labels, self.notes = plan.labels, list(plan.notes)
         cols = plan.columns
+        nq = sum(int(dv.model.nq) for dv in plan.devices)
+        row = cols.width + 5 * self.n + len(plan.system.port_sizes) + nq  # history, series, qpos
+        check_job(
+            f"{self.n_steps} steps of dt = {self.dt:g} s held in memory",
+            f"duration = {self.n_steps * self.dt:g} s",
+            memory=8.0 * (self.n_steps + 1) * row,
+            lower="shorten --duration",
+        )
         self._datas = [dv.initial_data() for dv in plan.devices]
         self.history = np.zeros((self.n_steps + 1, cols.width))
         self.history[0] = plan.initial_row(self._datas)
