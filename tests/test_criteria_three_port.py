@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from paper_cases import (
     dual_user_peb,
@@ -16,6 +16,7 @@ from paper_cases import (
 
 from analysis import immittance as imm
 from analysis.criteria import block_two_port, nport_passivity, three_port, three_port_printed
+from analysis.criteria.frequency_sweep import NOISE_EXACT, RTOL, default_grid
 from analysis.network import NPort, RationalMatrix
 
 
@@ -141,6 +142,12 @@ coef = st.floats(-2.0, 2.0).map(lambda v: round(v, 3))
 
 
 @settings(max_examples=30, deadline=None)
+@example(
+    r=[0.5, 0.779, 0.316, -1.824, 0, 1.145, 1, -0.078, 0],
+    lk=[0, 0, 0, 0, 0, 1, 0.008, 0, 0],
+    d=[1, 1, 1],
+    signs=[False, False, False],
+)  # lambda_min(R) = 8.5e-5 inside the band set by a 6.4e-5 mass next to a 1 kg one (was flaky)
 @given(
     st.lists(coef, min_size=9, max_size=9),
     st.lists(coef, min_size=9, max_size=9),
@@ -158,13 +165,20 @@ def test_diagonally_similar_networks(r, lk, d, signs):
     res = three_port(net)
     expected = np.linalg.eigvalsh(rr)[0]
     assert res.applicable
-    if abs(expected) > 1e-6:  # away from the tolerance band around a singular R
-        assert res.holds == (expected > 0)
-        assert res.margin == pytest.approx(expected, rel=1e-6)
+    # The documented zero band (frequency_sweep.tolerance): RTOL of the tested real part plus the
+    # rounding floor NOISE_EXACT of |Z| -- which grows like the largest mass times the grid's top
+    # frequency. Inside it a positive lambda_min(R) reads as marginal, never as a failure.
+    grid = default_grid(net)
+    zmax = float(np.max(np.linalg.norm(net.freqresp(grid[-1:]), axis=(-2, -1))))
+    band = max(1e-6, 2.0 * (NOISE_EXACT * zmax + RTOL * np.linalg.norm(rr)))
     blk = block_two_port(NPort.from_rational(net.rational, ports=[1, 1, 1]))
     assert blk.verdict == res.verdict
-    if abs(expected) > 1e-6:
+    if abs(expected) > band:
+        assert res.holds == (expected > 0)
+        assert res.margin == pytest.approx(expected, rel=1e-6)
         assert blk.margin == pytest.approx(expected, rel=1e-6)
+    elif expected > 0:
+        assert res.verdict in ("stable", "marginal") and res.margin >= 0.0
 
 
 def test_residue_of_z_eq_must_be_psd():
