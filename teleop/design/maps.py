@@ -59,6 +59,7 @@ _CLUSTER = np.log10(1.0 + np.array([-0.03, 0.0, 0.03]))
 _REFINE_ITERS = 20
 _CANDIDATES = 4  # local minima refined per cell (plus the global grid minimum)
 _ROUNDING = 1e-13
+_CELLS_PER_CALL = 100  # cells per call of the batched margin (about 35k matrices on a 345-point grid)
 
 
 @dataclass(frozen=True)
@@ -343,7 +344,13 @@ def stability_map(
     s = np.broadcast_to(1j * grid, (N, F))
     zd = z_dev(1j * grid)[None]
     z = stack.closed_loop(zd, s)
-    eps, _ = mumod.damping_margin_batch(z, ports)
+    # the margin cell block by cell block: the same values, with temporaries that stay in cache
+    eps = np.concatenate(
+        [
+            mumod.damping_margin_batch(z[i : i + _CELLS_PER_CALL], ports)[0]
+            for i in range(0, N, _CELLS_PER_CALL)
+        ]
+    )
     scale = np.linalg.norm(z, axis=(-1, -2))
     allow = _ROUNDING * scale
     k = _candidates(eps + allow, _CANDIDATES)
