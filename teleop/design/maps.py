@@ -61,6 +61,7 @@ _CLUSTER = np.log10(1.0 + np.array([-0.03, 0.0, 0.03]))
 _REFINE_ITERS = 20
 _CANDIDATES = 8  # local minima refined per cell (plus the global grid minimum)
 _ROUNDING = 1e-13
+_CELLS_PER_CALL = 100  # cells per call of the batched margin (about 35k matrices on a 345-point grid)
 
 
 @dataclass(frozen=True)
@@ -345,7 +346,13 @@ def stability_map(
     F = grids.shape[1]
     zd = z_dev(1j * grids.ravel()).reshape(N, F, z_dev.n, z_dev.n)
     z = stack.closed_loop(zd, 1j * grids)
-    eps, _ = mumod.damping_margin_batch(z, ports)
+    # the margin cell block by cell block: the same values, with temporaries that stay in cache
+    eps = np.concatenate(
+        [
+            mumod.damping_margin_batch(z[i : i + _CELLS_PER_CALL], ports)[0]
+            for i in range(0, N, _CELLS_PER_CALL)
+        ]
+    )
     eps = np.where(pad, np.inf, eps)
     scale = np.linalg.norm(z, axis=(-1, -2))
     allow = np.where(pad, 0.0, _ROUNDING * scale)
