@@ -45,7 +45,8 @@ values = st.one_of(
     st.dictionaries(st.text(min_size=1, max_size=6), scalars, max_size=3),
 )
 keys = st.one_of(
-    st.text(min_size=1, max_size=8), st.sampled_from(["type", "num", "den", "law", "ports", "delay"])
+    st.text(min_size=1, max_size=8),
+    st.sampled_from(["type", "num", "den", "law", "ports", "delay", "a\nb", "\x85", "x\u2028y", "\r"]),
 )
 
 

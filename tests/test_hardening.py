@@ -44,6 +44,9 @@ def files(tmp_path: Path) -> Path:
     (tmp_path / "bin.json").write_bytes(b"\xff\xfe\x00bad")
     (tmp_path / "dir.toml").mkdir()
     (tmp_path / "abc.json").write_text('{"entries": [[{"num": "abc", "den": [1]}]]}')
+    (tmp_path / "tiny.json").write_text('{"entries": [[{"num": [1e-308, 10.0, 5.0], "den": [1.0, 0.0]}]]}')
+    text = (ROOT / "assets" / "scenarios" / "dual-user-peb.toml").read_text()
+    (tmp_path / "key.toml").write_text('"a\\u0085b\\nc" = 1\n' + text)  # a key with two line breaks
     return tmp_path
 
 
@@ -53,6 +56,8 @@ def files(tmp_path: Path) -> Path:
         (["check", "{d}/bin.toml"], "bin.toml: not a TOML file (not UTF-8 text at byte 0)"),
         (["analyze", "{d}/bin.json"], "bin.json: not a JSON file (not UTF-8 text at byte 0)"),
         (["check", "{d}/dir.toml"], "dir.toml: is a directory, not a scenario file"),
+        (["check", "{d}/key.toml"], "a\\x85b\\nc: unknown key"),
+        (["analyze", "{d}/tiny.json"], "coefficients 1e-308 and 10 are outside the numerically meaningful"),
         (["analyze", "{d}"], "is a directory, not a network file"),
         (["analyze", "{d}/abc.json"], "entry [0][0] num: coefficients must be a non-empty list of numbers"),
         (["run", "dual-user-peb", "--duration", "-5"], "duration: must be > 0 (set by --duration -5)"),

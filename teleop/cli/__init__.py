@@ -88,9 +88,13 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+_BREAKS = {c: ascii(chr(c))[1:-1] for c in (0x0A, 0x0B, 0x0C, 0x0D, 0x1C, 0x1D, 0x1E, 0x85, 0x2028, 0x2029)}
+"""Every character that ends a line (``str.splitlines``), and its escape (``\\n``, ``\\x85``, ...)."""
+
+
 def _one_line(text: str) -> str:
-    """``text`` on one line: line breaks shown escaped, as ``\\n``."""
-    return text.replace("\r", "\\r").replace("\n", "\\n")
+    """``text`` on one line: every line break shown escaped."""
+    return text.translate(_BREAKS)
 
 
 def guarded(func: Callable[[], int], debug: bool = False) -> int:
