@@ -29,6 +29,18 @@ from analysis.network import FORMS, NetworkError, NPort, RationalMatrix
 
 __all__ = ["network_from_dict", "load_network"]
 
+MAX_DEGREE = 64
+"""Highest polynomial degree of an entry (the roots of a degree-20000 polynomial take minutes and GBs)."""
+MAX_COEFFICIENT = 1e30
+"""Largest magnitude of a polynomial coefficient: the criteria multiply entries (determinants, minors of
+up to a few ports), and beyond this their products leave double precision."""
+MIN_COEFFICIENT = 1e-30
+"""Smallest magnitude of a nonzero coefficient (a denominator of ``1e-308 s`` is an overflowing gain)."""
+MAX_COEFFICIENT_RATIO = 1e30
+"""Largest ratio of two nonzero coefficients of one polynomial: beyond it a root lies so far out
+(or so close to zero) that its powers leave double precision."""
+
+
 _KEYS = {"form", "ports", "effort_ports", "names", "reference", "entries", "omega", "real", "imag", "comment"}
 
 
@@ -75,6 +87,7 @@ def network_from_dict(d: Any) -> NPort:
         if not isinstance(entries, list) or not all(isinstance(r, list) for r in entries):
             raise NetworkError("'entries' must be a list of rows")
         rm = RationalMatrix.from_entries(entries)
+        _check_range(rm)
         rel = rm.relative_degree()
         limit = 0 if form == "scattering" else 1
         bad = np.argwhere(rel > limit)
@@ -94,6 +107,27 @@ def network_from_dict(d: Any) -> NPort:
             "sampled 'omega', 'real', 'imag' must be numeric arrays of matching shape"
         ) from None
     return NPort.from_samples(omega, data, form, ports, effort, **kw)
+
+
+def _check_range(rm: RationalMatrix) -> None:
+    """Refuse coefficients outside the numerically meaningful range (one line naming the entry)."""
+    n = rm.num.shape[-2]
+    degree = max(rm.num.shape[-1], rm.den.shape[-1]) - 1
+    if degree > MAX_DEGREE:
+        raise NetworkError(f"entries: polynomial degree {degree} is over the limit of {MAX_DEGREE}")
+    for i in range(n):
+        for j in range(n):
+            for part, poly in (("num", rm.num[i, j]), ("den", rm.den[i, j])):
+                nz = np.abs(poly[poly != 0])
+                if not nz.size:
+                    continue
+                lo, hi = float(nz.min()), float(nz.max())
+                if hi > MAX_COEFFICIENT or lo < MIN_COEFFICIENT or hi > MAX_COEFFICIENT_RATIO * lo:
+                    raise NetworkError(
+                        f"entry [{i}][{j}] {part}: coefficients from {lo:g} to {hi:g} are outside the "
+                        f"numerically meaningful range ({MIN_COEFFICIENT:g} <= |c| <= {MAX_COEFFICIENT:g}, "
+                        f"ratio <= {MAX_COEFFICIENT_RATIO:g})"
+                    )
 
 
 def load_network(path: str | Path) -> NPort:

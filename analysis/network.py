@@ -38,14 +38,6 @@ class NetworkError(UserError):
     """Malformed network description (shape, block sizes, coefficients, form)."""
 
 
-MAX_COEFFICIENT = 1e60
-"""Largest magnitude of a polynomial coefficient: the criteria multiply entries (determinants, minors of
-up to a few ports), and beyond this their products leave double precision."""
-MAX_COEFFICIENT_RATIO = 1e60
-"""Largest ratio of two nonzero coefficients of one polynomial: beyond it a root lies so far out
-(or so close to zero) that its powers leave double precision."""
-
-
 def _is_real(v: object) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
@@ -62,17 +54,6 @@ def _as_coeffs(c: object, what: str) -> np.ndarray:
         raise NetworkError(f"{what}: coefficients must be a non-empty list of numbers")
     if not np.all(np.isfinite(a)):
         raise NetworkError(f"{what}: non-finite coefficient")
-    if np.any(np.abs(a) > MAX_COEFFICIENT):
-        raise NetworkError(
-            f"{what}: coefficient {float(np.max(np.abs(a))):g} is outside the numerically meaningful range "
-            f"(|c| <= {MAX_COEFFICIENT:g})"
-        )
-    nz = np.abs(a[a != 0])
-    if nz.size and nz.max() > MAX_COEFFICIENT_RATIO * nz.min():
-        raise NetworkError(
-            f"{what}: coefficients {float(nz.min()):g} and {float(nz.max()):g} are outside the numerically "
-            f"meaningful range (ratio <= {MAX_COEFFICIENT_RATIO:g})"
-        )
     return np.trim_zeros(a, "f") if np.any(a != 0) else np.zeros(1)
 
 

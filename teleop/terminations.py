@@ -368,8 +368,15 @@ class DiscreteTermination:
 
 
 # ---------------------------------------------------------------------- scenario tables
+MAX_DEGREE = 32
+"""Highest polynomial degree of a termination's ``num``/``den`` (a physical hand or environment model
+has a handful of poles; a degree in the thousands is a mistake whose roots would take minutes)."""
+
+
 def _coeffs(d: dict[str, Any], key: str, name: str) -> np.ndarray:
     c = number_list(require(d, key, name), f"{key}.{name}")
+    if c.size - 1 > MAX_DEGREE:
+        raise SchemaError(f"{key}.{name}", f"degree {c.size - 1} is over the limit of {MAX_DEGREE}")
     if not np.any(c != 0) and name == "den":
         raise SchemaError(f"{key}.{name}", "must not be all zero")
     return c

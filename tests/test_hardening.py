@@ -45,6 +45,8 @@ def files(tmp_path: Path) -> Path:
     (tmp_path / "dir.toml").mkdir()
     (tmp_path / "abc.json").write_text('{"entries": [[{"num": "abc", "den": [1]}]]}')
     (tmp_path / "tiny.json").write_text('{"entries": [[{"num": [1e-308, 10.0, 5.0], "den": [1.0, 0.0]}]]}')
+    huge = json.dumps({"entries": [[{"num": [1.0] * 20000, "den": [1.0, 0.0]}]]})
+    (tmp_path / "huge.json").write_text(huge)  # roots of a degree-19999 polynomial: minutes and GBs
     text = (ROOT / "assets" / "scenarios" / "dual-user-peb.toml").read_text()
     (tmp_path / "key.toml").write_text('"a\\u0085b\\nc" = 1\n' + text)  # a key with two line breaks
     return tmp_path
@@ -57,7 +59,8 @@ def files(tmp_path: Path) -> Path:
         (["analyze", "{d}/bin.json"], "bin.json: not a JSON file (not UTF-8 text at byte 0)"),
         (["check", "{d}/dir.toml"], "dir.toml: is a directory, not a scenario file"),
         (["check", "{d}/key.toml"], "a\\x85b\\nc: unknown key"),
-        (["analyze", "{d}/tiny.json"], "coefficients 1e-308 and 10 are outside the numerically meaningful"),
+        (["analyze", "{d}/huge.json"], "entries: polynomial degree 19999 is over the limit of 64"),
+        (["analyze", "{d}/tiny.json"], "entry [0][0] num: coefficients from 1e-308 to 10 are outside"),
         (["analyze", "{d}"], "is a directory, not a network file"),
         (["analyze", "{d}/abc.json"], "entry [0][0] num: coefficients must be a non-empty list of numbers"),
         (["run", "dual-user-peb", "--duration", "-5"], "duration: must be > 0 (set by --duration -5)"),
@@ -93,6 +96,12 @@ def test_bad_input_is_one_line(
 ) -> None:
     line = one_line_error(capsys, [a.format(d=files) for a in argv])
     assert message in line
+
+
+def test_a_termination_of_huge_degree_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    den = "[1" + ",1" * 40 + "]"
+    argv = ["check", "dual-user-peb", "--set", f"ports.h1.termination={{type='tf', num=[1], den={den}}}"]
+    assert "ports.h1.termination.den: degree 40 is over the limit of 32" in one_line_error(capsys, argv)
 
 
 def test_a_missing_scheduler_fails_fast_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
