@@ -8,6 +8,7 @@ traceback), Ctrl-C 130 and SIGTERM 143 (:mod:`teleop.signals`).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -107,8 +108,6 @@ def guarded(func: Callable[[], int], debug: bool = False) -> int:
         print(f"teleop: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KeyboardInterrupt:
@@ -157,7 +156,13 @@ def _dispatch(argv: list[str]) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (listed in ``teleop --help``)."""
+    """Entry point; returns the exit status (listed in ``teleop --help``).
+
+    Unless the environment says otherwise, OpenBLAS runs one thread (``OPENBLAS_NUM_THREADS=1``,
+    set before numpy is first imported): every product here is small, and idle OpenBLAS workers
+    spin for ~0.1 s after each threaded call, which would double the CPU time of the 1 kHz loop.
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from teleop.signals import install
 
     install()
