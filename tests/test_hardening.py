@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from teleop.cli import build_parser, main
+from teleop.cli import build_parser, main, subcommand_parsers
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -222,9 +222,8 @@ def test_every_positional_and_option_has_help() -> None:
     import argparse
 
     parser = build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     missing = []
-    for name, p in [("teleop", parser), *sub.choices.items()]:
+    for name, p in [("teleop", parser), *subcommand_parsers().items()]:
         for a in p._actions:
             if isinstance(a, (argparse._HelpAction, argparse._SubParsersAction)):
                 continue

@@ -6,18 +6,9 @@ the reference can never drift from the command line.
 
 from __future__ import annotations
 
-import argparse
-
 from docutils import nodes
 from sphinx.application import Sphinx
 from sphinx.util.docutils import SphinxDirective
-
-
-def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
-    for action in parser._actions:  # argparse keeps its subparsers only here
-        if isinstance(action, argparse._SubParsersAction):
-            return dict(action.choices)
-    return {}
 
 
 class CliReference(SphinxDirective):
@@ -26,12 +17,12 @@ class CliReference(SphinxDirective):
     def run(self) -> list[nodes.Node]:
         import os
 
-        from teleop.cli import build_parser
+        from teleop.cli import build_parser, subcommand_parsers
 
         os.environ["COLUMNS"] = "100"  # a fixed width: the same text on every machine
         parser = build_parser()
         out: list[nodes.Node] = [nodes.literal_block(text=parser.format_help())]
-        for name, sub in sorted(_subparsers(parser).items()):
+        for name, sub in sorted(subcommand_parsers().items()):
             sec = nodes.section(ids=[f"teleop-{name}"])
             sec += nodes.title(text=f"teleop {name}")
             sec += nodes.literal_block(text=sub.format_help())

@@ -60,6 +60,15 @@ def _version() -> str:
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The argument parser: with ``command``, only that subcommand's module; else every subcommand."""
+    return _build(command)[0]
+
+
+def subcommand_parsers() -> dict[str, argparse.ArgumentParser]:
+    """Every subcommand's parser by name (the CLI reference in the documentation renders them)."""
+    return _build(None)[1]
+
+
+def _build(command: str | None) -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
     import importlib
 
     parser = argparse.ArgumentParser(
@@ -86,7 +95,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     mods = [COMMANDS[command]] if command in COMMANDS else list(dict.fromkeys(COMMANDS.values()))
     for mod in mods:
         importlib.import_module(mod).register(sub)
-    return parser
+    return parser, dict(sub.choices)
 
 
 _BREAKS = {c: ascii(chr(c))[1:-1] for c in (0x0A, 0x0B, 0x0C, 0x0D, 0x1C, 0x1D, 0x1E, 0x85, 0x2028, 0x2029)}
