@@ -21,8 +21,9 @@ frequencies in rad/s.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from analysis.lazy import lazy_exports as _lazy_exports
 
 __all__ = [
     "Analysis",
@@ -67,14 +68,4 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from analysis.verdicts import Analysis, analyze
 
 
-def __getattr__(name: str) -> Any:
-    where = _WHERE.get(name)
-    if where is None:
-        raise AttributeError(f"module 'analysis' has no attribute {name!r}")
-    value = getattr(importlib.import_module(where), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = _lazy_exports(__name__, _WHERE)

@@ -138,6 +138,12 @@ def delay_grid(
     return np.unique(np.concatenate(out))
 
 
+def _brackets(grid: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices of the interior local minima of ``v`` and their brackets ``[log grid[k-1], log grid[k+1]]``."""
+    interior = np.flatnonzero((v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:])) + 1
+    return interior, np.log(grid[interior - 1]), np.log(grid[interior + 1])
+
+
 def refine_minima(
     f: Callable[[np.ndarray], np.ndarray],
     grid: np.ndarray,
@@ -165,11 +171,9 @@ def refine_minima(
     v = np.asarray(values, dtype=float)
     if grid.size < 3:
         return grid.copy(), v.copy()
-    interior = np.flatnonzero((v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:])) + 1
+    interior, a, b = _brackets(grid, v)
     if interior.size == 0:
         return np.zeros(0), np.zeros(0)
-    a = np.log(grid[interior - 1])
-    b = np.log(grid[interior + 1])
     g = (np.sqrt(5.0) - 1.0) / 2.0
     x1 = b - g * (b - a)
     x2 = a + g * (b - a)
@@ -228,11 +232,9 @@ def zoom_minima(
     v = np.asarray(values, dtype=float)
     if grid.size < 3:
         return grid.copy(), v.copy()
-    interior = np.flatnonzero((v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:])) + 1
+    interior, a, b = _brackets(grid, v)
     if interior.size == 0:
         return np.zeros(0), np.zeros(0)
-    a = np.log(grid[interior - 1])
-    b = np.log(grid[interior + 1])
     best_x, best_f = np.log(grid[interior]), v[interior].copy()
     t = np.arange(1, points + 1) / (points + 1.0)
     rows = np.arange(interior.size)

@@ -15,8 +15,9 @@ Every error the project raises on purpose is a :class:`TeleopError`; bad input i
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from analysis.lazy import lazy_exports as _lazy_exports
 
 __all__ = [
     "Check",
@@ -56,14 +57,4 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from teleop.scenario import Scenario
 
 
-def __getattr__(name: str) -> Any:
-    where = _WHERE.get(name)
-    if where is None:
-        raise AttributeError(f"module 'teleop' has no attribute {name!r}")
-    value = getattr(importlib.import_module(where), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = _lazy_exports(__name__, _WHERE)

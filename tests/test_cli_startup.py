@@ -63,7 +63,7 @@ def test_each_command_imports_only_what_it_needs(tmp_path: Path) -> None:
     (_, listed), (_, checked), (_, ran), (_, recorded) = steps
     for heavy in ("numpy", "scipy", "mujoco", "rerun", "controllers", "teleop.scenario", "analysis.network"):
         assert not _loaded(listed, heavy), heavy
-    assert {m for m in listed if m.startswith("analysis.")} == {"analysis.errors"}
+    assert {m for m in listed if m.startswith("analysis.")} == {"analysis.errors", "analysis.lazy"}
     for heavy in ("scipy.signal", "scipy.stats", "scipy.interpolate", "rerun", "matplotlib"):
         assert not _loaded(ran, heavy), heavy  # ran includes everything check imported
     assert _loaded(checked, "analysis.exact") and _loaded(ran, "mujoco")
