@@ -249,8 +249,9 @@ def test_analyze_gate_has_the_check_contract(capsys: pytest.CaptureFixture[str])
 
 # ---------------------------------------------------------------------- interruptions
 def test_sigterm_is_like_ctrl_c_exit_143_files_marked_partial(tmp_path: Path) -> None:
+    # long enough that the bar (shown after 2 s of wall time) appears on any machine: ~18 s at 170x
     rrd, js = tmp_path / "x.rrd", tmp_path / "s.json"
-    argv = ["run", "dual-user-peb", "--duration", "300", "--record", str(rrd), "--summary", str(js)]
+    argv = ["run", "dual-user-peb", "--duration", "3000", "--record", str(rrd), "--summary", str(js)]
     proc = subprocess.Popen(
         [sys.executable, "-c", "import sys; from teleop.cli import main; sys.exit(main(sys.argv[1:]))", *argv,
          "--progress"],

@@ -11,6 +11,7 @@ import argparse
 import json
 from typing import Any
 
+from teleop.cli.options import add_json
 from teleop.outputs import check_output
 
 __all__ = ["register", "run", "format_report", "GATE_PASSES"]
@@ -23,13 +24,7 @@ def register(sub: Any) -> None:
     """Add the ``analyze`` subcommand."""
     p = sub.add_parser("analyze", help="absolute stability and passivity of an n-port network (JSON)")
     p.add_argument("network", help="network description (JSON, see analysis/netjson.py)")
-    p.add_argument(
-        "--json",
-        nargs="?",
-        const="-",
-        metavar="FILE",
-        help="write the verdicts as JSON to FILE (default: standard output, instead of the table)",
-    )
+    add_json(p, "the verdicts", instead="instead of the table")
     p.add_argument(
         "--gate",
         action="store_true",

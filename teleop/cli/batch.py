@@ -24,7 +24,7 @@ import sys
 import time
 from typing import Any, TextIO
 
-from teleop.cli.options import add_progress, progress_wanted
+from teleop.cli.options import add_json, add_progress, progress_wanted
 from teleop.errors import UserError
 from teleop.progress import ProgressBar
 from teleop.scenario import load_scenario
@@ -59,13 +59,7 @@ def register(sub: Any) -> None:
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="base override"
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the draws, >= 0 (default 0)")
-    p.add_argument(
-        "--json",
-        nargs="?",
-        const="-",
-        metavar="FILE",
-        help="write every sample and the aggregate as JSON to FILE (default: standard output)",
-    )
+    add_json(p, "every sample and the aggregate")
     p.add_argument("--allow-unstable", action="store_true", help="simulate the variants the gate refuses too")
     p.add_argument("--workers", type=int, default=1, metavar="W", help="Dask workers (LocalCluster when > 1)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask scheduler")

@@ -14,7 +14,7 @@ from typing import Any
 from analysis.exact import ExactResult
 from analysis.results import jsonable
 from controllers.registry import build_law
-from teleop.cli.options import add_progress, progress_wanted
+from teleop.cli.options import add_json, add_progress, progress_wanted
 from teleop.design.bisection import bisect, sample_step, search_range
 from teleop.design.maps import VERDICTS
 from teleop.design.sweep import key_value, parse_grid, setting, sweep, unit_of
@@ -158,13 +158,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--png", metavar="FILE", help="draw the map into FILE (.png, .pdf, .svg, ...; - for PNG on stdout)"
     )
-    p.add_argument(
-        "--json",
-        nargs="?",
-        const="-",
-        metavar="FILE",
-        help="write the map's numbers as JSON to FILE (default: standard output)",
-    )
+    add_json(p, "the map's numbers")
     add_progress(p)
     p.set_defaults(func=_cmd_sweep)
 
@@ -180,11 +174,5 @@ def register(sub: Any) -> None:
     d.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override before designing"
     )
-    d.add_argument(
-        "--json",
-        nargs="?",
-        const="-",
-        metavar="FILE",
-        help="write the result as JSON to FILE (default: standard output)",
-    )
+    add_json(d, "the result")
     d.set_defaults(func=_cmd_design)

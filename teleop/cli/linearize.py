@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from analysis.linearize import ROUTES, QposSpec
+from teleop.cli.options import add_json
 from teleop.errors import UserError
 from teleop.impedance import is_scenario, linearize_model, model_response, scenario_response
 from teleop.outputs import Output, check_output
@@ -54,13 +55,7 @@ def register(sub: Any) -> None:
         help="operating point: a keyframe, NAME=VALUE pairs (joints) or all nq values; default qpos0",
     )
     p.add_argument("--route", choices=ROUTES, default="structural", help="how M, B, K are obtained")
-    p.add_argument(
-        "--json",
-        nargs="?",
-        const="-",
-        metavar="FILE",
-        help="write the port impedance as JSON to FILE (default: standard output, instead of the table)",
-    )
+    add_json(p, "the port impedance", instead="instead of the table")
     p.set_defaults(func=run)
 
 

@@ -5,7 +5,23 @@ from __future__ import annotations
 import argparse
 import sys
 
-__all__ = ["add_progress", "progress_wanted"]
+__all__ = ["add_json", "add_progress", "progress_wanted"]
+
+
+def add_json(parser: argparse.ArgumentParser, what: str, *, instead: str = "") -> None:
+    """Add ``--json [FILE]``: ``what`` as JSON to FILE, or to standard output with ``-`` or no value.
+
+    The same option, with the same meaning, on every subcommand; ``instead`` says what standard
+    output then leaves out (e.g. ``"instead of the table"``).
+    """
+    tail = f", {instead}" if instead else ""
+    parser.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help=f"write {what} as JSON to FILE (default: standard output{tail})",
+    )
 
 
 def add_progress(parser: argparse.ArgumentParser) -> None:

@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from teleop.catalog import list_scenarios
+from teleop.cli.options import add_json
 from teleop.outputs import check_output
 
 __all__ = ["register"]
@@ -27,13 +28,7 @@ def register(sub: Any) -> None:
         metavar="KEY=VALUE",
         help="override any scenario field (dotted key, TOML value); repeatable",
     )
-    c.add_argument(
-        "--json",
-        nargs="?",
-        const="-",
-        metavar="FILE",
-        help="write the verdicts and gate as JSON to FILE (default: standard output, not the table)",
-    )
+    add_json(c, "the verdicts and gate", instead="not the table")
     c.add_argument(
         "--confirm-witness",
         action="store_true",
