@@ -26,8 +26,8 @@ evaluating coefficient polynomials loses digits) and is what the criteria sweep.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from fractions import Fraction
 from math import factorial
 
 import numpy as np
@@ -515,11 +515,30 @@ def laurent_at_zero(rm: RationalMatrix | ReducedMatrix, order: int = 0) -> tuple
     return _reduced(rm).laurent_at_zero(order)
 
 
-def _horner_exact(coef: np.ndarray, x: Fraction, y: Fraction) -> tuple[Fraction, Fraction]:
-    re, im = Fraction(0), Fraction(0)
-    for c in coef:
-        re, im = re * x - im * y + Fraction(float(c)), re * y + im * x
-    return re, im
+def _scaled_ints(values: Sequence[float]) -> tuple[list[int], int]:
+    """Integers ``C_i`` and one ``b`` with ``values[i] == C_i / 2**b`` exactly (floats are dyadic)."""
+    ratios = [float(v).as_integer_ratio() for v in values]
+    b = max(q.bit_length() - 1 for _, q in ratios)
+    return [p << (b - (q.bit_length() - 1)) for p, q in ratios], b
+
+
+def _horner_exact(coef: np.ndarray, zr: int, zi: int, a: int) -> tuple[int, int, int]:
+    """``P(z) * 2**e`` as a Gaussian integer ``(re, im, e)``, exactly, for ``z = (zr + j zi) / 2**a``.
+
+    ``P(z) = sum_i c_i z^(d-i)`` (highest power first); with ``c_i = C_i / 2**b`` the scaled
+    polynomial ``sum_i C_i 2**(a i) Z^(d-i)`` of ``Z = zr + j zi`` is evaluated by Horner's rule in
+    integers, so ``e = b + a d``.
+    """
+    ints, b = _scaled_ints(coef)
+    re, im = 0, 0
+    for i, c in enumerate(ints):
+        re, im = re * zr - im * zi + (c << (a * i)), re * zi + im * zr
+    return re, im, b + a * (len(ints) - 1)
+
+
+def _ratio(num: int, den: int, shift: int) -> float:
+    """``num / den * 2**shift``, correctly rounded (Python's integer true division is)."""
+    return (num << shift) / den if shift >= 0 else num / (den << -shift)
 
 
 def exact_values(rm: RationalMatrix, s: np.ndarray) -> np.ndarray:
@@ -536,16 +555,19 @@ def exact_values(rm: RationalMatrix, s: np.ndarray) -> np.ndarray:
     s = np.atleast_1d(np.asarray(s, dtype=complex))
     out = np.empty((s.size, rm.n, rm.n), dtype=complex)
     for k, sk in enumerate(s):
-        x, y = Fraction(float(sk.real)), Fraction(float(sk.imag))
+        (zr, zi), a = _scaled_ints([sk.real, sk.imag])
         for i in range(rm.n):
             for j in range(rm.n):
-                nr, ni = _horner_exact(rm.num[i, j], x, y)
-                dr, di = _horner_exact(rm.den[i, j], x, y)
+                nr, ni, en = _horner_exact(rm.num[i, j], zr, zi, a)
+                dr, di, ed = _horner_exact(rm.den[i, j], zr, zi, a)
                 mag = dr * dr + di * di
                 if mag == 0:
                     out[k, i, j] = complex(np.inf, np.inf) if (nr or ni) else complex(np.nan, np.nan)
                     continue
-                out[k, i, j] = complex(float((nr * dr + ni * di) / mag), float((ni * dr - nr * di) / mag))
+                shift = ed - en  # n / d = (N / D) * 2**(ed - en)
+                out[k, i, j] = complex(
+                    _ratio(nr * dr + ni * di, mag, shift), _ratio(ni * dr - nr * di, mag, shift)
+                )
     if rm.has_delay:
         out = out * np.exp(-s[:, None, None] * rm.delay)
     return out
