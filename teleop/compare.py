@@ -107,6 +107,15 @@ CASES: tuple[Case, ...] = (
         "1 N s/m of damping in each master's coupling (the gate asks for at least 0.57 at every port)",
     ),
     Case(
+        "triple-user-ve-resonant",
+        "triple-user-ve",
+        ("ports.h1.input.omega=27.06",),
+        "triple-user-ve",
+        ("controller.bm=[1.0,1.0,1.0]", "ports.h1.input.omega=27.06"),
+        "the same damping; user 1's sine at 27.06 rad/s, where the gate finds the sampled damping margin "
+        "negative",
+    ),
+    Case(
         "delayed-peb",
         "dual-user-peb",
         DELAYED_PEB,
@@ -116,7 +125,8 @@ CASES: tuple[Case, ...] = (
     ),
 )
 """The bundled comparison: paper 001's non-passive PEB, paper 002's two unstable designs, paper
-000's sampled-unstable virtual object at 1 kHz, and a PEB delayed beyond its critical delay."""
+000's sampled-unstable virtual object at 1 kHz (as scripted, and driven at the frequency where the gate
+finds it unstable), and a PEB delayed beyond its critical delay."""
 
 VARIANTS = ("none", "tdpa", "tank", "corrected")
 

@@ -297,3 +297,119 @@ def test_cli_exit_status_with_and_without_a_guard(capsys) -> None:
     assert main([*common, "--guard", "tdpa"]) == 0
     out = capsys.readouterr().out
     assert "guard     tdpa: active in" in out
+
+
+# ------------------------------------------------------------------ saturation
+SATURATED = [
+    "duration=3.0",
+    "hardware.saturation=true",
+    "controller.Kv=[80.0,80.0,80.0]",  # Kv dt / J > 2 on the Phantom yaws: the law generates energy
+    "ports.m1.yaw.input.amplitude=3.0",  # and a push that drives both masters' motors to their limits
+]
+
+
+@pytest.mark.parametrize(
+    "guard", [{"type": "tdpa"}, {"type": "tdpa", "rule": "equal"}, {"type": "tank"}], ids=str
+)
+def test_a_guard_never_drives_a_motor_beyond_its_limit(guard) -> None:
+    """dual-user-experiment with saturation: the guard's correction comes after the motors' clip, and
+    the applied force (the step's generalized force minus the port's own, read from the history) stays
+    within the limit in force at every step. The damper of rule ``equal`` also loads ports whose force
+    already sits at its limit against the motion: unclipped it went 4.2 N m beyond 1.716 N m. The
+    observer books what was applied: its energy equals -sum U . dx recomputed here from the history."""
+    from teleop.sim.hardware import actuators
+
+    sim = Simulation(build_system(load_scenario("dual-user-experiment", [*SATURATED, ("guard", guard)])))
+    res = sim.run()
+    assert res.status == "completed"
+    K, W, cols = res.steps, sim.history, sim.plan.columns
+    log = res.guard
+    assert log.active.mean() > 0.1 and res.saturated_steps.sum() > 100
+    worst = 0.0
+    for i, a in enumerate(actuators(sim.plan)):
+        applied = W[1 : K + 1, a.column] - W[1 : K + 1, cols.force.start + a.port_dof]
+        worst = max(worst, float((np.abs(applied) - res.actuator_limit[:K, i]).max()))
+    assert worst <= 1e-12
+    U = W[1 : K + 1, cols.force.start + np.arange(sim.n)]
+    U = np.stack([W[1 : K + 1, a.column] for a in actuators(sim.plan)], axis=1) - U
+    dx = np.diff(res.position, axis=0)
+    mine = np.concatenate([[0.0], np.cumsum(-(U * dx).sum(axis=1))])
+    np.testing.assert_allclose(log.total_energy, mine, rtol=0, atol=1e-12)
+    assert log.total_energy.min() >= -1e-9 and res.total_energy.min() >= -1e-9
+
+
+# ------------------------------------------------------------------ causality
+def test_every_accepted_termination_is_impedance_causal_and_any_other_port_is_refused(monkeypatch) -> None:
+    """Every termination the scenario schema accepts is an impedance ``T(s)``: its discrete form gives
+    the force from the velocity (a force source is T = 0), so the guard's series damper is the right
+    form at every port. A port of another causality has no damper here and is refused in one line."""
+    import teleop.sim.guard as guard_mod
+    from teleop.sim.plan import compile_plan
+    from teleop.terminations import TERMINATION_TYPES
+
+    assert set(guard_mod.CAUSALITY) == set(TERMINATION_TYPES)
+    assert set(guard_mod.CAUSALITY.values()) == {"impedance"}
+    kinds = {
+        "force_source": FREE,
+        "tf": {"type": "tf", "num": [1.0], "den": [1.0, 1.0]},
+        "rlk": {"type": "rlk", "R": 2.0, "K": 3.0},
+        "msd": {"type": "msd", "m": 0.1, "b": 2.0, "k": 3.0},
+        "spring_wall": {"type": "spring_wall", "k": 3.0, "b": 2.0},
+    }
+    assert set(kinds) == set(TERMINATION_TYPES)
+    for kind, spec in kinds.items():
+        scn = load_scenario("dual-user-peb", [("ports.e.termination", spec), ("guard", {"type": "tdpa"})])
+        plan = compile_plan(build_system(scn))
+        assert plan.system.scenario.ports["e"].termination.kind == kind
+        assert guard_mod.port_causality(plan) == ("impedance",) * 3
+        # an impedance: a finite force for a finite velocity at every frequency (a velocity source is not)
+        T = plan.system.scenario.ports["e"].termination.freqresp(np.array([0.1, 1.0, 10.0, 1e3]))
+        assert np.all(np.isfinite(T))
+    monkeypatch.setitem(guard_mod.CAUSALITY, "msd", "admittance")
+    scn = load_scenario("dual-user-peb", [("ports.e.termination", kinds["msd"]), ("guard", {"type": "tdpa"})])
+    with pytest.raises(UserError, match="port 'e' \\(termination 'msd'\\) is not impedance-causal"):
+        Simulation(build_system(scn))
+
+
+# ------------------------------------------------------------------ triple-user-ve, read honestly
+RESONANT = "ports.h1.input.omega=27.06"
+"""User 1's sine at the frequency where the gate finds the sampled loop's damping margin negative
+(theta = 0.02706 rad/sample at dt = 1 ms: 27.06 rad/s; ``teleop check triple-user-ve``)."""
+
+
+@pytest.fixture(scope="module")
+def resonant_runs():
+    out = {}
+    for g in ("none", "tdpa", "tank"):
+        scn = load_scenario("triple-user-ve", [RESONANT, ("guard", {"type": g})])
+        out[g] = Simulation(build_system(scn)).run()
+    return out
+
+
+def _law_energy(res) -> np.ndarray:
+    """``-sum U . dx`` over the steps, by hand from the run's series (the guard's observer, unguarded)."""
+    return np.concatenate([[0.0], np.cumsum(-(res.control * np.diff(res.position, axis=0)).sum(axis=1))])
+
+
+def test_triple_user_ve_goes_negative_without_a_guard_only_when_driven_at_its_unstable_mode(
+    resonant_runs,
+) -> None:
+    """As scripted (user 1's sine at 1 rad/s) the sampled-unstable triple-user-ve neither diverges nor
+    shows a negative observed energy within its 20 s (the mode grows x1.9; the observer's energy first
+    dips below zero at t = 207 s, see docs/guards.md). Driven at the frequency the gate names, the law's
+    observed energy goes negative within the scenario's duration: the acceptance item holds there."""
+    scripted = Simulation(build_system(load_scenario("triple-user-ve", []))).run()
+    assert scripted.status == "completed" and _law_energy(scripted).min() >= 0.0
+    res = resonant_runs["none"]
+    E = _law_energy(res)
+    assert res.status == "completed" and E.min() < -1e-3
+    assert 5.0 < np.argmax(E < -1e-9) * DT < 10.0  # first negative at 6.8 s
+
+
+@pytest.mark.parametrize("guard", ["tdpa", "tank"])
+def test_a_guard_keeps_the_resonant_triple_user_ve_passive(resonant_runs, guard) -> None:
+    res = resonant_runs[guard]
+    assert res.status == "completed" and res.steps == res.n_steps
+    assert res.guard.active.any()
+    assert res.guard.total_energy.min() >= -1e-9 and res.total_energy.min() >= -1e-9
+    np.testing.assert_allclose(res.guard.total_energy, _law_energy(res), rtol=0, atol=1e-9)

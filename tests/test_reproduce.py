@@ -251,6 +251,7 @@ def test_guards_section(out: Path, results: dict) -> None:
         "two-handed-3dof",
         "two-handed-3dof-b",
         "triple-user-ve",
+        "triple-user-ve-resonant",
         "delayed-peb",
     }
     for case in g["cases"].values():

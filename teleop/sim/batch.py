@@ -97,7 +97,7 @@ class BatchSimulation:
         ]
         hw = HardwareStage(plans)  # the same sensing and actuation stages as the single run
         self._hw = hw if (hw.active or hw.quantized or hw.noisy) else None
-        self.guard = make_guard(plans)  # [guard]: one guard over every sample (teleop.sim.guard)
+        self.guard = make_guard(plans, 0, self._hw)  # [guard]: one guard over every sample (teleop.sim.guard)
 
     def _device_batch(
         self, devs: list[DevicePlan], datas: list[mujoco.MjData], nthread: int

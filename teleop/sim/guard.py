@@ -35,10 +35,15 @@ withholding the law's whole force for that step (no work at all; counted as ``ze
 
 TDPA (Hannaford and Ryu 2002; Ryu, Kwon and Hannaford 2004)
 ------------------------------------------------------------
-Every port of this simulator is in impedance causality: the law reads the port's motion and
-outputs a force, the device integrates it. The passivity controller is therefore the series
-variable damper ``dU_p = -alpha_p v_p`` on the force (the admittance form, which corrects a velocity
-command, has no place in a loop whose law commands no velocity). With ``E^- = E[k - 1] + sum_p a_p``
+Causality, per port (:data:`CAUSALITY`, :func:`port_causality`). The form of the passivity
+controller follows the port's causality: impedance (motion in, force out) takes a series damper on
+the force, admittance (force in, motion out) a parallel one on a commanded velocity. Every
+termination the simulator accepts (``force_source``, ``tf``, ``rlk``, ``msd``, ``spring_wall``) is
+an impedance ``T(s)`` in ``F = F* - T V``: there is no position or velocity source; the devices
+integrate the sum of the forces, and every law outputs forces (no law here commands a velocity).
+So every port is impedance-causal, and the controller is the series variable damper
+``dU_p = -alpha_p v_p`` on the force. A port of another causality is refused (a one-line error)
+rather than guarded with the wrong form. With ``E^- = E[k - 1] + sum_p a_p``
 (the observed energy if the law's nominal force is kept over the step's motion), the controller
 is active when ``E^- < 0`` and then dissipates exactly ``-E^-``, so that ``E[k] = 0``; the
 dissipated energy is the sum of the deficits.
@@ -62,6 +67,15 @@ granted only the fraction ``1 - lambda`` of the requested force, ``lambda`` the 
 leaves ``H = 0`` (``d = U``: ``W(1) = 0``, so the root lies in ``(0, 1]``). The refused force
 ``lambda U`` is recorded.
 
+Saturation
+----------
+With a hardware stage that clips the motors (:mod:`teleop.sim.hardware`), the guard reads the
+*applied* force (the clipped one: ``U = qfrc - f`` on a port joint), and its correction is clipped
+to the limit in force again before the devices are stepped, so the applied force never leaves the
+motor's range. A clipped correction dissipates less than asked; the refinements and, at last, the
+withheld force (``zeroed``, zero is within every limit) meet the rest. The correction logged
+(``refused``) and the energy booked as dissipated are those of the force actually applied.
+
 Allocation
 ----------
 Every array is preallocated for ``S`` samples (the single run is ``S = 1``); a step allocates nothing
@@ -78,10 +92,25 @@ import numpy as np
 
 from teleop.errors import UserError
 from teleop.guards import GuardSpec
+from teleop.sim.hardware import HardwareStage
 from teleop.sim.linear import device_transition
 from teleop.sim.plan import StepPlan
 
-__all__ = ["GuardLog", "Guard", "make_guard", "mobility"]
+__all__ = ["CAUSALITY", "GuardLog", "Guard", "make_guard", "mobility", "port_causality"]
+
+CAUSALITY: dict[str, str] = {
+    "force_source": "impedance",
+    "tf": "impedance",
+    "rlk": "impedance",
+    "msd": "impedance",
+    "spring_wall": "impedance",
+}
+"""The causality of a port by its termination type (:data:`teleop.terminations.TERMINATION_TYPES`),
+as the guard's damper sees it: every termination the simulator accepts is an impedance ``T(s)``
+(``F = F* - T V``), the device integrates the sum of the forces, and the law reads the motion and
+outputs a force, so every port is impedance-causal and takes the series damper on the force. A
+port of any other causality (a position or velocity source, which would take the admittance form:
+a parallel damper correcting a commanded velocity) is refused by :func:`port_causality`."""
 
 _REFINE = 2
 """Extra corrections per step at most (each one more device step) when the first left a residual."""
@@ -131,6 +160,27 @@ class GuardLog:
         return self.energy.sum(axis=1)
 
 
+def port_causality(plan: StepPlan) -> tuple[str, ...]:
+    """The causality of every port of ``plan`` for the guard's damper (see :data:`CAUSALITY`).
+
+    Raises
+    ------
+    UserError
+        A port whose termination type has no impedance causality: the guard has no damper for it.
+    """
+    out = []
+    for name in plan.port_names:
+        kind = plan.system.scenario.ports[name].termination.kind
+        c = CAUSALITY.get(kind)
+        if c != "impedance":
+            raise UserError(
+                f"guard: port {name!r} (termination {kind!r}) is not impedance-causal; the guard's "
+                "damper acts on the law's force only (no admittance form: no port here commands a velocity)"
+            )
+        out.append(c)
+    return tuple(out)
+
+
 def mobility(plan: StepPlan) -> np.ndarray:
     """``(n, n)``: the port velocities' response to the law's port forces over one step,
     ``Y = d V_{k+1} / d U_k`` (joint ports; MuJoCo's step derivative at the operating point)."""
@@ -162,6 +212,10 @@ class Guard:
     record
         Steps to keep per-step series for (the single run: ``n_steps``); ``0`` keeps running
         statistics only (the batch).
+    hardware
+        The loop's hardware stage (:class:`teleop.sim.hardware.HardwareStage`), or ``None``: with
+        saturation the corrected force of a motor joint is clipped to the limit in force, so the
+        applied force never exceeds it (see *Saturation* in the module docstring).
 
     Raises
     ------
@@ -169,12 +223,20 @@ class Guard:
         Site ports.
     """
 
-    def __init__(self, plans: Sequence[StepPlan], spec: GuardSpec, record: int = 0) -> None:
+    def __init__(
+        self,
+        plans: Sequence[StepPlan],
+        spec: GuardSpec,
+        record: int = 0,
+        hardware: HardwareStage | None = None,
+    ) -> None:
         first = plans[0]
         if any(dv.sites for dv in first.devices):
             raise UserError("guard: site ports are not guarded (their motion is not dt V_{k+1})")
         if any(dv.model.na for p in plans for dv in p.devices):
             raise UserError("guard: devices with actuator activation states are not guarded")
+        for p in plans:
+            port_causality(p)
         self.spec, self.kind = spec, spec.type
         S, n, P = len(plans), first.n, len(first.port_sizes)
         self.S, self.n, self.P, self.dt = S, n, P, first.dt
@@ -199,6 +261,18 @@ class Guard:
         self._need, self._need2 = np.zeros(S, dtype=bool), np.zeros(S, dtype=bool)
         self._du, self._tn = z((S, n)), z((S, n))
         self.E, self.D = z((S, P)), z((S, P))
+        self._U0 = z((S, n))  # the applied force of the nominal step (before any correction)
+        # saturation: the port DOFs driven by a limited motor, and the limits in force (a view)
+        sat = [] if hardware is None or not hardware.active else hardware.actuators
+        sat = [(a.port_dof, i) for i, a in enumerate(sat) if a.port_dof >= 0 and a.column == qcol[a.port_dof]]
+        sat = [(g, i) for g, i in sat if np.isfinite(hardware.peak[i])]
+        self._sat_q = np.array([qcol[g] for g, _ in sat], dtype=np.intp)
+        self._sat_f = np.array([self._fcol[g] for g, _ in sat], dtype=np.intp)
+        self._sat_a = np.array([i for _, i in sat], dtype=np.intp)
+        self._limits = hardware.limits if sat else None
+        m = len(sat)
+        self._sq, self._sf, self._sl, self._sn = z((S, m)), z((S, m)), z((S, m)), z((S, m))
+        self._over = np.zeros((S, m), dtype=bool)
         self.H = np.full(S, spec.initial)
         self.alpha = z((S, P))
         # running statistics (the batch's summary)
@@ -255,7 +329,31 @@ class Guard:
         self.zeroed_steps += need
         nxt[:, self._ucol] += du
         nxt[:, self._qcol] += du
+        self._saturate(nxt)
         return True
+
+    def _saturate(self, nxt: np.ndarray) -> None:
+        """Clip the applied force of every motor-driven port DOF of ``nxt`` to the motor's limit in
+        force (the hardware stage clipped the law's demand; a correction added after it must not
+        leave the limit either)."""
+        if self._limits is None:
+            return
+        sq, sf, sl, sn, over = self._sq, self._sf, self._sl, self._sn, self._over
+        nxt.take(self._sat_f, axis=1, out=sf)
+        nxt.take(self._sat_q, axis=1, out=sq)
+        np.subtract(sq, sf, out=sq)  # the applied law force (qfrc = U + f)
+        self._limits.take(self._sat_a, axis=1, out=sl)
+        np.abs(sq, out=sn)
+        np.greater(sn, sl, out=over)
+        if not over.any():  # (untouched otherwise: not even rounded by the subtraction)
+            return
+        np.negative(sl, out=sn)
+        np.maximum(sq, sn, out=sq)
+        np.minimum(sq, sl, out=sq)
+        np.add(sq, sf, out=sq)
+        nxt.take(self._sat_q, axis=1, out=sn)
+        np.copyto(sn, sq, where=over)
+        nxt[:, self._sat_q] = sn
 
     def _propose_check(self, prev: np.ndarray, nxt: np.ndarray) -> bool:
         """Whether a deficit beyond :data:`_RESIDUAL` is left (into ``_need2``)."""
@@ -293,6 +391,7 @@ class Guard:
             self._dU.fill(0.0)
             self.alpha.fill(0.0)
             np.copyto(self._need, need)
+            np.copyto(self._U0, self._U)
         if not need.any():
             return False
         d, dt = self._d, self.dt
@@ -354,11 +453,13 @@ class Guard:
         ucol, qcol = self._ucol, self._qcol
         nxt[:, ucol] += du
         nxt[:, qcol] += du
+        self._saturate(nxt)
         return True
 
     def _commit(self, prev: np.ndarray, nxt: np.ndarray, k: int, corrected: bool) -> None:
         if corrected:  # else the works of the nominal step, read by _propose, are the step's
             self._works(prev, nxt)  # the exact works of the forces applied over the actual motion
+            np.subtract(self._U, self._U0, out=self._dU)  # the correction as applied (after saturation)
             np.multiply(self._dU, self._dx, out=self._wd)
             np.negative(self._wd, out=self._wd)
             np.dot(self._wd, self._portsT, out=self._wpc)  # what the guard's own force absorbed
@@ -430,8 +531,11 @@ class Guard:
         return out
 
 
-def make_guard(plans: Sequence[StepPlan], record: int = 0) -> Guard | None:
-    """The guard the plans' scenario asks for (``[guard]``), or ``None``.
+def make_guard(
+    plans: Sequence[StepPlan], record: int = 0, hardware: HardwareStage | None = None
+) -> Guard | None:
+    """The guard the plans' scenario asks for (``[guard]``), or ``None`` (``hardware``: the loop's
+    hardware stage, see :class:`Guard`).
 
     Raises
     ------
@@ -441,4 +545,4 @@ def make_guard(plans: Sequence[StepPlan], record: int = 0) -> Guard | None:
     spec = plans[0].system.scenario.guard
     if any(p.system.scenario.guard != spec for p in plans):
         raise UserError("guard: every sample of a batch must use the same guard")
-    return Guard(plans, spec, record) if spec.active else None
+    return Guard(plans, spec, record, hardware) if spec.active else None

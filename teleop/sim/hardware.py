@@ -355,6 +355,15 @@ class HardwareStage:
                     )
                 )
 
+    @property
+    def limits(self) -> np.ndarray:
+        """``(samples, a)``: the torque limit in force at the step last actuated (peak, or continuous
+        while hot; ``inf`` without saturation). Read-only view: a run-time guard that corrects the
+        applied torque after :meth:`actuate` keeps it within these (:mod:`teleop.sim.guard`)."""
+        view = self._lim.view()
+        view.flags.writeable = False
+        return view
+
     # ------------------------------------------------------------------ per step (no allocation)
     def reset(self, rows: np.ndarray) -> None:
         """Start a run from ``rows`` (``(N, width)``, step 0): the encoders read it, nothing moved."""

@@ -141,7 +141,7 @@ class Simulation:
         self._hw = hw if (hw.active or hw.quantized or hw.noisy) else None
         if self._hw is not None:
             self._hw.reset(self.history[0:1])
-        self.guard = make_guard([plan], record=self.n_steps)  # [guard]: teleop.sim.guard
+        self.guard = make_guard([plan], self.n_steps, self._hw)  # [guard]: teleop.sim.guard
 
     def device_data(self, name: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """The simulated model and data of device ``name`` (for an operator that reads contacts)."""
