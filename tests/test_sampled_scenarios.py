@@ -6,7 +6,9 @@ refused scenario has a one-line fix that passes.
   unit circle; two of them are simulated and stay bounded;
 * sampled-unstable: the witness (mass/damper/spring terminations the simulator accepts) is verified on
   its own plan and a run grows at ``log(rho) / dt`` within 2 % (triple-user-ve-b grows by ``e`` in
-  about 12000 s: only its plan route is checked);
+  about 12000 s: its run starts on the growing mode and lasts until the mode has grown by 1 %, about
+  120 s of simulated time; the rate fitted to the simulated amplitude is within 2 % of ``log(rho) / dt``);
+* the nearby designs and their witnesses: tests/test_sampled_nearby.py;
 * the fixes printed in the README and the reproduction report pass ``teleop check``.
 """
 
@@ -21,7 +23,7 @@ from teleop.scenario import load_scenario
 from teleop.sim import Simulation
 from teleop.sim.linear import LinearStep
 from teleop.sim.plan import compile_plan
-from teleop.sim.sampled import msd_sets, sampled_verdict, simulate_witness
+from teleop.sim.sampled import msd_sets, sampled_verdict, simulate_mode, simulate_witness
 
 SAMPLED = {
     "dual-user-experiment": "unstable",
@@ -85,10 +87,12 @@ def test_sampled_unstable_grows_under_its_witness_at_the_predicted_rate(bundled_
     disc = bundled_gate(name).discrete
     w = disc.witness
     assert w is not None and w.verified and w.rho_plan > 1
-    if name in SLOW:
-        return
-    sim = simulate_witness(build(load_scenario(name), []), w)
-    assert abs(sim["relative_error"]) <= 0.02
+    system = build(load_scenario(name), [])
+    sim = simulate_mode(system, w) if name in SLOW else simulate_witness(system, w)
+    assert sim["measured"] is not None and sim["measured"] > 0, sim["detail"]
+    assert abs(sim["relative_error"]) <= 0.02, sim["detail"]
+    if name in SLOW:  # a real run of the whole growth it was asked for, not a few steps
+        assert sim["growth"] >= 1.0099 and sim["steps"] * system.scenario.dt >= 100.0
 
 
 @pytest.mark.parametrize(("name", "sets"), sorted(FIXES.items()))

@@ -28,7 +28,8 @@ maximizing the spectral radius of the closed loop of ``Y_d`` with their ``T_d`` 
 the scenario's own masses and from the exact test's critical frequency), then verified by a second
 route: the scenario variant with those terminations (``--set`` lines) compiled into its own plan and
 linearized (:class:`teleop.sim.linear.LinearStep`), and optionally simulated
-(:func:`simulate_witness`: the growth rate of the run against ``log(rho) / dt``).
+(:func:`simulate_witness`: the growth rate of the run against ``log(rho) / dt``; a witness that
+grows too slowly for that, by :func:`simulate_mode`: a run started on its growing mode).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import mujoco
 import numpy as np
 import scipy.linalg
 import scipy.optimize
@@ -66,6 +68,9 @@ __all__ = [
     "find_witness",
     "verify_witness",
     "simulate_witness",
+    "simulate_mode",
+    "start_on_state",
+    "growing_mode",
     "sampled_verdict",
     "msd_sets",
     "NPortVerdict",
@@ -423,6 +428,109 @@ def simulate_witness(
     }
 
 
+def growing_mode(lin: LinearStep, amplitude: float = 1e-6) -> tuple[complex, np.ndarray, np.ndarray]:
+    """``(z, l, s0)``: the dominant eigenvalue of ``lin``'s step, its left eigenvector and a real start
+    on its right eigenvector (phase-aligned real part, largest entry ``amplitude``; delay registers
+    zero, as a run starts them)."""
+    lam, left, right = scipy.linalg.eig(lin.matrix(), left=True, right=True)
+    i = int(np.argmax(np.abs(lam)))
+    r = right[:, i] * np.exp(-1j * np.angle(right[np.argmax(np.abs(right[:, i])), i]))
+    s0 = amplitude * r.real / np.abs(r.real).max()
+    for reg in lin.registers:
+        s0[reg] = 0.0
+    return complex(lam[i]), left[:, i], s0
+
+
+def start_on_state(sim: Simulation, lin: LinearStep, s0: np.ndarray) -> None:
+    """Start ``sim`` at the deviation ``s0`` from rest in the coordinates of ``lin``
+    (:class:`teleop.sim.linear.LinearStep` of ``sim.plan``): its law, termination and ring states
+    into the first row, each device's ``dq, qvel, act`` into its MuJoCo state (``mj_integratePos``
+    from the operating point) and the row's positions and velocities; the exogenous input zero. Delay
+    registers (older rows) start at zero, as every run does."""
+    plan, W = sim.plan, sim.history
+    s0 = np.asarray(s0, dtype=float)
+    if s0.shape != (lin.dim,):
+        raise UserError(f"start_on_state: a state of {lin.dim} entries is needed, got {s0.shape}")
+    datas = []
+    for dv, sl in zip(plan.devices, lin.devices, strict=True):
+        model, data = sim.device_data(dv.name)
+        nv = model.nv
+        q = np.array(dv.qpos, dtype=float)
+        mujoco.mj_integratePos(model, q, s0[sl.start : sl.start + nv], 1.0)
+        data.qpos[:], data.qvel[:] = q, s0[sl.start + nv : sl.start + 2 * nv]
+        if model.na:
+            data.act[:] = np.asarray(dv.act, dtype=float) + s0[sl.start + 2 * nv : sl.stop]
+        mujoco.mj_forward(model, data)
+        datas.append(data)
+    W[0] = plan.initial_row(datas)
+    W[0, : plan.columns.R] = s0[: plan.columns.R]
+    W[:, plan.columns.input] = 0.0
+
+
+def simulate_mode(
+    system: System,
+    w: SampledWitness,
+    *,
+    growth: float = 0.01,
+    amplitude: float = 1e-6,
+    min_steps: int = 200,
+    max_steps: int = 200_000,
+    samples: int = 201,
+) -> dict[str, Any]:
+    """Run the scenario variant with ``w``'s terminations started on its growing mode and fit the rate.
+
+    For a witness too slow to grow by ``1e3`` in an affordable run (:func:`simulate_witness`): the
+    variant's plan is linearized (:class:`teleop.sim.linear.LinearStep`); its dominant eigenvector
+    ``r`` (phase-aligned, real part, scaled to ``amplitude`` in its largest entry) is written into the
+    run's first row and the devices' MuJoCo state (delay registers, which a run starts at zero, are
+    left at zero), the exogenous input is zero, and MuJoCo steps the plan for as many steps as the
+    mode needs to grow by ``growth`` (``min_steps`` .. ``max_steps``). The amplitude of the mode in the
+    simulated state is read through the left eigenvector ``l`` (``|l^H s[k]|``, which the other modes
+    and the complex conjugate do not enter) at ``samples`` steps, and its logarithm fitted by a line.
+    In the linear regime the run follows the linear step to about ``1e-12`` of the amplitude, so a 1 %
+    growth measures the rate to far below 1 %.
+
+    Returns
+    -------
+    dict
+        ``predicted`` and ``measured`` (1/s), ``relative_error``, ``steps``, ``growth`` (the mode's
+        amplitude ratio over the run, simulated), ``fit_residual`` (largest deviation of
+        ``log |l^H s|`` from the line), ``detail``.
+    """
+    dt = system.scenario.dt
+    rate = w.growth_per_step
+    if not rate > 0:
+        raise UserError("simulate_mode: the witness does not grow (spectral radius <= 1)")
+    steps = int(min(max_steps, max(min_steps, math.ceil(math.log1p(growth) / rate))))
+    variant = build_system(with_overrides(system.scenario, [*w.sets, f"duration={steps * dt!r}"]))
+    sim = Simulation(variant, stream=False)
+    plan, W = sim.plan, sim.history
+    lin = LinearStep(plan)
+    z, left, s0 = growing_mode(lin, amplitude)
+    start_on_state(sim, lin, s0)
+    done = sim.advance(0, steps)
+    ks = np.unique(np.linspace(0, done, samples).astype(int))
+    amp = np.array([abs(np.conj(left) @ lin.state(W, int(k))) for k in ks])
+    logs = np.log(np.maximum(amp, 1e-300))
+    fit = np.polyfit(ks, logs, 1)
+    measured = float(fit[0])
+    resid = float(np.abs(logs - np.polyval(fit, ks)).max())
+    err = measured / rate - 1.0
+    return {
+        "predicted": rate / dt,
+        "measured": measured / dt,
+        "relative_error": err,
+        "steps": int(done),
+        "growth": float(amp[-1] / amp[0]),
+        "fit_residual": resid,
+        "detail": (
+            f"simulated {done} steps started on the growing mode (|z| = {abs(z):.12g}) with the witness "
+            f"terminations: its amplitude grew by {amp[-1] / amp[0]:.9g}, rate {measured / dt:.6g} 1/s, "
+            f"predicted log(rho)/dt = {rate / dt:.6g} 1/s ({100 * err:+.4f} %)"
+        ),
+    }
+
+
 def _running_max(x: np.ndarray, win: int) -> np.ndarray:
     """``max(x[i - win + 1 : i + 1])`` for every ``i``."""
     from numpy.lib.stride_tricks import sliding_window_view
@@ -530,6 +638,7 @@ def sampled_verdict(
     nport: NPortVerdict | None = None,
     search: bool = True,
     continuous: Witness | None = None,
+    starts: int = 3,
 ) -> SampledVerdict:
     """Discrete absolute stability of ``system`` as simulated, with a simulator witness when unstable.
 
@@ -540,6 +649,7 @@ def sampled_verdict(
     terminations found (``search``), verified on the variant's own plan, or with the scenario's
     own terminations when no such family is found. ``continuous``: the continuous basis witness, if
     any (a start of the search: at low frequency the sampled loop follows the continuous one).
+    ``starts``: how many of the search's candidates are refined (:func:`find_witness`).
     """
     nport = nport if nport is not None else nport_verdict(system)
     ana, net, hidden = nport.analysis, nport.net, nport.hidden_rho
@@ -549,7 +659,7 @@ def sampled_verdict(
     witness = None
     if search and (verdict in ("unstable", "inconclusive") or grows):
         hints = [(ana.witness, True)] + ([(continuous, False)] if continuous is not None else [])
-        witness = find_witness(system, net, hints=hints)
+        witness = find_witness(system, net, hints=hints, starts=starts)
         if witness is not None:
             witness = verify_witness(system, witness)
     extra: dict[str, Any] = {}
