@@ -3,13 +3,17 @@ Run by hand: ``python benchmarks/bench_guards.py [--duration S] [--samples N] [-
 
 For each scenario (``dual-user-peb`` stable: the guard watches and never acts; ``dual-user-peb-b``
 non-passive: the guard acts in about 80 % of steps; ``two-handed-3dof-b`` unstable: active in about
-80 %) and each guard (``none``, ``tdpa``, ``tank``), the CPU seconds of this process (best of
-``--repeats``) of
+80 %) and each guard (``none``, ``tdpa``, ``tank``, ``tank-port``: per-port tanks), the CPU seconds
+of this process (best of ``--repeats``) of
 
 * ``single``: :meth:`teleop.sim.Simulation.run` over ``--duration`` seconds (the build excluded),
   reported as steps per second and as a multiple of real time;
 * ``batch``: :meth:`teleop.sim.batch.BatchSimulation.run` of ``--samples`` copies of the design
   with the operator's input amplitude spread over 0.5 .. 1.5 (sample-steps per second).
+
+Then the delayed PEB beyond its critical delay (``T = 0.08 s > T* = 0.05 s``) with ``none``, the
+per-channel TDPA (``tdpa``), the network TDPA (``tdpa-net``), the per-port tanks and the wave
+channels (``wave``): single run only (the batch refuses delayed laws).
 
 A step in which the guard acts costs a second device step (the re-step of the correction) and the
 guard's arithmetic; a step in which it only watches costs the observation.
@@ -28,7 +32,25 @@ from teleop.sim.batch import BatchSimulation
 from teleop.system import build_system
 
 SCENARIOS = ("dual-user-peb", "dual-user-peb-b", "two-handed-3dof-b")
-GUARDS = ("none", "tdpa", "tank")
+GUARDS = {
+    "none": {"type": "none"},
+    "tdpa": {"type": "tdpa"},
+    "tank": {"type": "tank"},
+    "tank-port": {"type": "tank", "tanks": "port"},
+}
+DELAYED = [
+    "controller.Kp=[100.0,100.0,100.0]",
+    "controller.Kv=[1.0,1.0,1.0]",
+    "controller.Bd=[1.0,1.0,1.0]",
+    "controller.delay=0.08",
+]
+DELAYED_GUARDS = {
+    "none": {"type": "none"},
+    "tdpa": {"type": "tdpa"},
+    "tdpa-net": {"type": "tdpa", "form": "network"},
+    "tank-port": {"type": "tank", "tanks": "port"},
+    "wave": {"type": "wave"},
+}
 
 
 def _cpu() -> float:
@@ -64,14 +86,14 @@ def main() -> None:
         f"CPU seconds, best of {args.repeats}"
     )
     print(
-        f"{'scenario':<20}{'guard':<6}{'active':>8}{'single steps/s':>16}{'x real time':>12}"
+        f"{'scenario':<20}{'guard':<10}{'active':>8}{'single steps/s':>16}{'x real time':>12}"
         f"{'batch sample-steps/s':>22}{'batch vs none':>14}"
     )
     cache: dict = {}  # each device linearized once
     for name in SCENARIOS:
         base_batch = None
-        for g in GUARDS:
-            ov = [("duration", args.duration), ("guard", {"type": g})]
+        for g, table in GUARDS.items():
+            ov = [("duration", args.duration), ("guard", table)]
             sim = Simulation(build_system(load_scenario(name, ov), cache))
             res = sim.run()
             active = 0.0 if res.guard is None else float(res.guard.active.mean())
@@ -83,9 +105,19 @@ def main() -> None:
             rate = args.samples * n / tb
             base_batch = rate if g == "none" else base_batch
             print(
-                f"{name:<20}{g:<6}{100 * active:>7.1f}%{n / single:>16.0f}{args.duration / single:>12.1f}"
+                f"{name:<20}{g:<10}{100 * active:>7.1f}%{n / single:>16.0f}{args.duration / single:>12.1f}"
                 f"{rate:>22.0f}{rate / base_batch:>14.2f}"
             )
+    for g, table in DELAYED_GUARDS.items():
+        ov = [*DELAYED, ("duration", args.duration), ("guard", table)]
+        sim = Simulation(build_system(load_scenario("dual-user-peb", ov), cache))
+        res = sim.run()
+        active = 1.0 if g == "wave" else 0.0 if res.guard is None else float(res.guard.active.mean())
+        single = _best(sim.run, args.repeats)
+        print(
+            f"{'delayed-peb':<20}{g:<10}{100 * active:>7.1f}%{n / single:>16.0f}"
+            f"{args.duration / single:>12.1f}{'(not batched)':>22}"
+        )
 
 
 if __name__ == "__main__":

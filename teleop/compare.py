@@ -2,7 +2,8 @@
 
 For every case (an unstable design and the corrected design the gate passes) each variant is
 simulated over the same duration: the design without a guard, with each guard
-(:mod:`teleop.sim.guard`), and the corrected design without a guard, which is also the *ideal*
+(:mod:`teleop.sim.guard`; on the delayed case also the per-port tanks and the wave channels of
+:mod:`teleop.sim.wave`), and the corrected design without a guard, which is also the *ideal*
 reference of the transparency cost. Reported per variant:
 
 * ``bounded``: the run completed (no divergence bound crossed);
@@ -128,7 +129,20 @@ CASES: tuple[Case, ...] = (
 000's sampled-unstable virtual object at 1 kHz (as scripted, and driven at the frequency where the gate
 finds it unstable), and a PEB delayed beyond its critical delay."""
 
-VARIANTS = ("none", "tdpa", "tank", "corrected")
+VARIANTS = ("none", "tdpa", "tank", "tank-port", "wave", "corrected")
+"""Every variant; ``tank-port`` and ``wave`` only on the delayed cases (:data:`DELAYED_ONLY`)."""
+
+GUARD_TABLES = {
+    "none": '{type="none"}',
+    "tdpa": '{type="tdpa"}',  # on a delayed law: the per-channel form (teleop.sim.guard)
+    "tank": '{type="tank"}',
+    "tank-port": '{type="tank",tanks="port"}',
+    "wave": '{type="wave"}',
+}
+"""The ``[guard]`` table of each guarded variant."""
+
+DELAYED_ONLY = ("tank-port", "wave")
+"""Variants for the delayed designs only (the wave channel needs a delayed law)."""
 
 ACTIVE_HIDES = 0.05
 """A guard active in more than this fraction of steps does the work of missing damping: the design
@@ -161,7 +175,7 @@ def _rms_peak(x: np.ndarray) -> dict[str, float]:
 
 
 def _simulate(scenario: str, overrides: Sequence[str], guard: str, duration: float) -> tuple[SimResult, Any]:
-    scn = load_scenario(scenario, [*overrides, f'guard={{type="{guard}"}}', f"duration={duration!r}"])
+    scn = load_scenario(scenario, [*overrides, f"guard={GUARD_TABLES[guard]}", f"duration={duration!r}"])
     system = build_system(scn)
     return Simulation(system).run(), system.law
 
@@ -200,6 +214,14 @@ def _variant(res: SimResult, law: Any, ideal: SimResult | None) -> dict[str, Any
         )
         if g.level is not None:
             out["level_min"] = float(g.level.min())
+    w = res.wave
+    if w is not None:
+        out["wave"] = {
+            "impedance": w.impedance,
+            "stored_max": float(w.stored.sum(axis=1).max()),
+            "balance": float(np.abs(w.balance).max()),
+        }
+        out["active_fraction"] = 1.0  # the channels replace the delayed coupling at every step
     return out
 
 
@@ -214,6 +236,14 @@ def _assess(v: str, r: dict[str, Any]) -> str:
         if r["law_energy_min"] < -1e-9 or r["port_energy_min"] < -1e-9:
             return "bounded over this run, but the energy goes negative: not passive"
         return "bounded and passive over this run: the instability does not show in it"
+    if v == "wave":
+        if not r["bounded"]:
+            return "diverges despite the wave channels"
+        return (
+            "bounded: the wave channels make the delayed coupling lossless (sent - received - stored = "
+            f"{r['wave']['balance']:.1g} J); they change the coupling itself (a wave line between the "
+            "robots), not a guard that acts only when needed"
+        )
     if not r["bounded"]:
         return (
             "passive but not bounded: the guard withholds the coupling and positions drift away"
@@ -262,7 +292,9 @@ def compare(
     if not duration > 0:
         raise UserError("compare: --duration must be > 0")
     tell = progress or (lambda done, total, what: None)
-    total, done = len(names) * len(VARIANTS), 0
+    delayed = {n: any("delay" in o for o in known[n].overrides) for n in names}
+    plan = {n: [v for v in VARIANTS if delayed[n] or v not in DELAYED_ONLY] for n in names}
+    total, done = sum(len(p) for p in plan.values()), 0
     out: dict[str, Any] = {"duration": duration, "cases": {}}
     for n in names:
         c = known[n]
@@ -270,7 +302,7 @@ def compare(
         ideal, ideal_law = _simulate(c.fixed, c.fixed_overrides, "none", duration)
         done += 1
         rows: dict[str, Any] = {}
-        for v in VARIANTS:
+        for v in plan[n]:
             if v == "corrected":
                 res, law = ideal, ideal_law
             else:

@@ -16,7 +16,10 @@ Everything is logged in columns (``send_columns``), one call per entity, after t
 * with a run-time guard (:mod:`teleop.sim.guard`): ``/guard/energy`` (the law's observed energy per
   port, then ``total``), ``/guard/dissipated`` (per port, then ``total``), ``/guard/damping`` (the
   added damping per port, TDPA; the refused fraction of the force, tank), ``/guard/refused`` (the
-  force the guard added or withheld, per DOF) and, for a tank, ``/guard/level`` (J);
+  force the guard added or withheld, per DOF) and, for a tank, ``/guard/level`` (J; with per-port
+  budgets — the per-channel TDPA, per-port tanks — one column per port, then ``total``);
+  with wave channels, ``/guard/wave/energy`` and ``/guard/wave/stored`` (per robot pair, the
+  energy the couplings put into the channel and the energy in transit, J);
 * with hardware effects (:mod:`teleop.sim.hardware`): ``/actuators/demand`` and
   ``/actuators/torque`` (per motor joint, N m or N) and ``/actuators/time_saturated`` (the running
   time spent saturated, s; its last value is the summary's);
@@ -217,8 +220,15 @@ def write_recording(out: Output, result: SimResult, digest: str) -> None:
                 _series(rec, "/guard/dissipated", t, dis, ports + ["total"])
                 _series(rec, "/guard/damping", t[:-1], g.damping, ports)
                 _series(rec, "/guard/refused", t[:-1], g.refused, labels)
-                if g.level is not None:
+                if g.levels is not None:  # per-port budgets or tanks, and their sum
+                    _series(rec, "/guard/level", t, np.column_stack([g.levels, g.level]), ports + ["total"])
+                elif g.level is not None:
                     _series(rec, "/guard/level", t, g.level[:, None], ["level"])
+            w = result.wave
+            if w is not None and len(w.energy) == len(t):
+                chans = list(w.channels)
+                _series(rec, "/guard/wave/energy", t, w.energy, chans)
+                _series(rec, "/guard/wave/stored", t, w.stored, chans)
             if result.actuators:  # hardware effects (teleop.sim.hardware)
                 acts = list(result.actuators)
                 _series(rec, "/actuators/demand", t[:-1], result.actuator_demand, acts)

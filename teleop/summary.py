@@ -91,7 +91,43 @@ def summarize(result: SimResult, law: LinearLaw, gate: Any = None) -> dict[str, 
         out["gate"] = {"decision": gate.decision, "verdict": gate.verdict, "reason": gate.reason}
     if result.guard is not None:
         out["guard"] = guard_summary(result.guard, result.port_names)
+    if result.wave is not None:
+        out["guard"] = wave_summary(result)
     return jsonable(out)
+
+
+def wave_summary(result: SimResult) -> dict[str, Any]:
+    """What the wave channels did (:class:`teleop.sim.wave.WaveLog`): per robot pair the channel
+    energy (what the couplings put into the line), the energy stored in transit at the end and its
+    minimum, the waves' sent and received energies and ``sent - received - stored``; and the law's
+    observed energy ``-sum U . dx`` (the other guards' observer; the waves do not act on it)."""
+    w = result.wave
+    law = np.zeros(0)
+    if result.stride == 1:  # every step kept (a streamed run keeps one sample in ``stride``)
+        dx = np.diff(result.position, axis=0)
+        law = np.concatenate([[0.0], np.cumsum(-(result.control * dx).sum(axis=1))])
+    return {
+        "type": "wave",
+        "form": "wave",
+        "impedance": w.impedance,
+        "observed_energy_min": float(law.min()) if law.size else None,
+        "observed_energy_final": float(law[-1]) if law.size else None,
+        "dissipated": 0.0,
+        "active_fraction": 1.0,
+        "damping_peak": 0.0,
+        "zeroed_steps": 0,
+        "channels": {
+            name: {
+                "energy": float(w.energy[-1, c]),
+                "stored": float(w.stored[-1, c]),
+                "stored_min": float(w.stored[:, c].min()),
+                "sent": float(w.sent[c]),
+                "received": float(w.received[c]),
+                "balance": float(w.balance[c]),
+            }
+            for c, name in enumerate(w.channels)
+        },
+    }
 
 
 def guard_summary(log: GuardLog, port_names: Sequence[str]) -> dict[str, Any]:
@@ -109,8 +145,13 @@ def guard_summary(log: GuardLog, port_names: Sequence[str]) -> dict[str, Any]:
         }
         for i, name in enumerate(port_names)
     }
+    if log.levels is not None:
+        for i, name in enumerate(port_names):
+            ports[name]["level_min"] = float(log.levels[:, i].min())
+            ports[name]["level_final"] = float(log.levels[-1, i])
     out: dict[str, Any] = {
         "type": log.type,
+        "form": log.form,
         "observed_energy_min": float(tot.min()),
         "observed_energy_final": float(tot[-1]),
         "dissipated": float(log.dissipated[-1].sum()),
@@ -123,6 +164,11 @@ def guard_summary(log: GuardLog, port_names: Sequence[str]) -> dict[str, Any]:
     if log.level is not None:
         out["level_min"] = float(log.level.min())
         out["level_final"] = float(log.level[-1])
+    if log.channel_names:
+        out["channels"] = {
+            name: {"sent": float(log.sent[c]), "received": float(log.received[c])}
+            for c, name in enumerate(log.channel_names)
+        }
     return out
 
 
@@ -167,12 +213,25 @@ def format_summary(s: dict[str, Any]) -> str:
                 f"{format_value(a['limit']):>10}{format_value(a['time_saturated']):>12}"
             )
     g = s.get("guard")
-    if g:
+    if g and g["type"] == "wave":
+        ch = g["channels"]
+        lines.append(
+            f"guard     wave (b = {format_value(g['impedance'])}): {len(ch)} channels, stored at the end "
+            f"{format_value(sum(c['stored'] for c in ch.values()))} J, balance sent - received - stored "
+            f"{format_value(max(abs(c['balance']) for c in ch.values()), '.2g')} J, law's observed energy "
+            f"min {format_value(g['observed_energy_min'])} J"
+        )
+    elif g:
         what = "peak damping" if g["type"] == "tdpa" else "largest refused fraction"
         lines.append(
             f"guard     {g['type']}: active in {100 * g['active_fraction']:.3g} % of steps, "
             f"dissipated {format_value(g['dissipated'])} J, law's observed energy min "
             f"{format_value(g['observed_energy_min'])} J, {what} {format_value(g['damping_peak'])}"
-            + (f", tank min {format_value(g['level_min'])} J" if "level_min" in g else "")
+            + (
+                f", {'budget' if g['type'] == 'tdpa' else 'tank'} min {format_value(g['level_min'])} J"
+                if "level_min" in g
+                else ""
+            )
+            + (f"; {g['form']} form" if g.get("form") else "")
         )
     return "\n".join(lines)

@@ -62,3 +62,15 @@ def test_cli(tmp_path: Path, capsys) -> None:
     assert "| tdpa |" in capsys.readouterr().out
     assert main(["compare", "nosuch", "--no-gate"]) == 2
     assert "unknown case 'nosuch'" in capsys.readouterr().err
+
+
+def test_delayed_case_has_the_per_port_tanks_and_the_wave_channels() -> None:
+    """The delayed PEB: the per-channel TDPA (auto), the per-port tanks and the wave channels, each
+    bounded and passive over the run; the wave's channel balance is exact; the undelayed cases do
+    not get the wave variant (it needs a delay)."""
+    c = compare(["delayed-peb"], duration=3.0, gate=False)["cases"]["delayed-peb"]["variants"]
+    assert set(c) == {"none", "tdpa", "tank", "tank-port", "wave", "corrected"}
+    for v in ("tdpa", "tank-port", "wave"):
+        assert c[v]["bounded"] and c[v]["law_energy_min"] >= -1e-9 and c[v]["port_energy_min"] >= -1e-9
+    assert c["wave"]["wave"]["balance"] <= 1e-12 and "lossless" in c["wave"]["assessment"]
+    # (unguarded, its law's energy first goes negative at 9.3 s: tests/test_guards.py runs the 20 s)

@@ -214,13 +214,25 @@ UNSTABLE = {
 }
 
 
+GUARDS = {
+    "tdpa": {"type": "tdpa"},  # on the delayed PEB: the per-channel form (auto)
+    "tank": {"type": "tank"},
+    "tank-port": {"type": "tank", "tanks": "port"},
+    "wave": {"type": "wave"},
+}
+DELAYED_ONLY = ("tank-port", "wave")
+
+
 @pytest.fixture(scope="module")
 def unstable_runs():
-    """Each design over its scenario's whole duration (20 s), without the gate (it refuses them all)."""
+    """Each design over its scenario's whole duration (20 s), without the gate (it refuses them all);
+    the per-port tanks and the wave channels on the delayed design."""
     out = {}
     for name, ov in UNSTABLE.items():
-        for g in ("none", "tdpa", "tank"):
-            scn = load_scenario(name, [*ov, f'guard={{type="{g}"}}'])
+        for g in ("none", *GUARDS):
+            if g in DELAYED_ONLY and name != "dual-user-peb":
+                continue
+            scn = load_scenario(name, [*ov, ("guard", GUARDS.get(g, {"type": "none"}))])
             out[name, g] = Simulation(build_system(scn)).run()
     return out
 
@@ -235,16 +247,21 @@ TANK_DRIFTS = {"two-handed-3dof-b"}
 """Where the tank keeps the energy but not the positions (see the test below)."""
 
 
-@pytest.mark.parametrize("guard", ["tdpa", "tank"])
+@pytest.mark.parametrize("guard", list(GUARDS))
 @pytest.mark.parametrize("name", list(UNSTABLE))
 def test_a_guard_keeps_unstable_designs_bounded_and_passive(unstable_runs, name, guard) -> None:
     if guard == "tank" and name in TANK_DRIFTS:
         pytest.skip("the tank runs dry and lets the masters drift: test_tank_hides_an_instability")
+    if guard in DELAYED_ONLY and name != "dual-user-peb":
+        pytest.skip("per-port tanks and wave channels: the delayed design")
     res = unstable_runs[name, guard]
     assert res.status == "completed" and res.steps == res.n_steps  # the whole duration
-    assert res.guard.total_energy.min() >= -1e-9  # the guard's observer
+    observed = res.guard.total_energy if res.guard is not None else _law_energy(res)
+    assert observed.min() >= -1e-9  # the guard's observer (the wave: -sum U . dx by hand)
     assert res.total_energy.min() >= -1e-9  # the physical port energy
     assert np.abs(res.position).max() < 5.0
+    if name == "dual-user-peb" and guard == "tdpa":
+        assert res.guard.form == "channel"  # a delayed law: the time-delay variant
 
 
 def test_tank_hides_an_instability(unstable_runs) -> None:
@@ -267,9 +284,16 @@ def test_energy_guards_do_not_see_the_sampled_instability_of_triple_user_ve() ->
 
 @pytest.mark.parametrize("name", ["dual-user-peb", "two-handed-3dof-fixed"])
 def test_guards_are_inactive_on_stable_designs(name) -> None:
+    """Every guard that applies to an undelayed design, the per-port forms included (forced: the
+    per-channel TDPA and per-port tanks); the wave channels need a delay (refused here)."""
     base = run(name, ["duration=10.0"]).summary()
-    for g in ("tdpa", "tank"):
-        s = run(name, ["duration=10.0", f'guard={{type="{g}"}}']).summary()
+    for g in (
+        {"type": "tdpa"},
+        {"type": "tank"},
+        {"type": "tdpa", "form": "channel"},
+        {"type": "tank", "tanks": "port"},
+    ):
+        s = run(name, ["duration=10.0", ("guard", g)]).summary()
         assert s["guard"]["active_fraction"] < 0.01
         err, ref = s["max_position_error"], base["max_position_error"]
         assert abs(err - ref) <= 0.01 * ref
@@ -283,6 +307,11 @@ def test_guard_table_is_validated() -> None:
         ({"type": "tank", "rule": "output"}, "guard.rule: unknown key"),
         ({"type": "tank", "capacity": -1.0}, "guard.capacity: must be >= 0"),
         ({"type": "tank", "initial": 2.0, "capacity": 1.0}, "guard.initial: exceeds the capacity"),
+        ({"type": "tdpa", "form": "delayed"}, "guard.form: must be one of auto, network, channel"),
+        ({"type": "tank", "tanks": "each"}, "guard.tanks: must be one of shared, port"),
+        ({"type": "tank", "forward": -1.0}, "guard.forward: must be >= 0"),
+        ({"type": "wave", "impedance": 0.0}, "guard.impedance: must be > 0"),
+        ({"type": "wave", "rule": "output"}, "guard.rule: unknown key"),
     ]:
         with pytest.raises(UserError, match=msg):
             load_scenario("dual-user-peb", [("guard", bad)])
@@ -413,3 +442,159 @@ def test_a_guard_keeps_the_resonant_triple_user_ve_passive(resonant_runs, guard)
     assert res.guard.active.any()
     assert res.guard.total_energy.min() >= -1e-9 and res.total_energy.min() >= -1e-9
     np.testing.assert_allclose(res.guard.total_energy, _law_energy(res), rtol=0, atol=1e-9)
+
+
+# ------------------------------------------------------------------ the per-channel TDPA, by hand
+def test_channel_shares_of_the_delayed_peb_by_hand() -> None:
+    """PEB, alpha = 1/2: port h1's force reads h1 with [-Kp, -(Kv + Bd)] = [-100, -2], and h2's and
+    e's forces read h1 with alpha [Kp, Kv] = [50, 0.5]; so h1 keeps 100.02 / 200.03 of its input and
+    sends 50.0025 / 200.03 to each (the same for every port by symmetry). Lags: 0.08 s = 80 steps."""
+    from teleop.sim.guard import channels
+    from teleop.sim.plan import compile_plan
+
+    ch = channels(compile_plan(build_system(load_scenario("dual-user-peb", DELAYED))))
+    own, other = np.hypot(100.0, 2.0), 0.5 * np.hypot(100.0, 1.0)
+    tot = own + 2 * other
+    expect = np.full((3, 3), other / tot)
+    np.fill_diagonal(expect, own / tot)
+    np.testing.assert_allclose(ch.share, expect, rtol=1e-12)
+    assert set(ch.names) == {"h1 -> h2", "h1 -> e", "h2 -> h1", "h2 -> e", "e -> h1", "e -> h2"}
+    assert set(ch.lag.tolist()) == {80}
+
+
+def _budgets_by_hand(works: np.ndarray, share: np.ndarray, lag: int, forward: float) -> np.ndarray:
+    """The per-port budgets from the per-step port works, written out as plain loops: a port draws
+    its output from its budget, a fraction ``forward`` of its budget and its input are shared by
+    ``share`` (its own part kept), and what it sends to ``r`` arrives there ``lag`` steps later."""
+    K, P = works.shape
+    H = np.zeros(P)
+    transit = [np.zeros((P, P)) for _ in range(lag)]  # [q, r] sent from q to r, newest first
+    out = [H.copy()]
+    for k in range(K):
+        w = works[k]
+        H = H + np.minimum(w, 0.0)
+        give = np.maximum(w, 0.0) + forward * np.maximum(H, 0.0)
+        H = H - forward * np.maximum(H, 0.0)
+        H = H + give * np.diag(share)
+        sent = give[:, None] * share
+        np.fill_diagonal(sent, 0.0)
+        transit.insert(0, sent)
+        arrived = transit.pop()  # sent lag steps ago (this step's when lag = 0)
+        H = H + arrived.sum(axis=0)
+        out.append(H.copy())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("guard", ["tdpa", "tank-port"])
+def test_per_port_budgets_follow_the_channels_by_hand(unstable_runs, guard) -> None:
+    """The delayed PEB under the per-channel TDPA and the per-port tanks: the budgets the guard kept
+    equal the ones recomputed by hand from its per-port works (shares, 80-step channels, forwarding);
+    no budget ever goes below zero (a port emits only what it kept or received); the law's observed
+    energy is the budgets plus the energy in transit (and, for tanks, the overflow dissipated)."""
+    res = unstable_runs["dual-user-peb", guard]
+    log = res.guard
+    assert log.form == ("channel" if guard == "tdpa" else "port") and log.active.mean() > 0.05
+    works = np.diff(log.energy, axis=0)
+    own, other = np.hypot(100.0, 2.0), 0.5 * np.hypot(100.0, 1.0)
+    share = np.full((3, 3), other) / (own + 2 * other)
+    np.fill_diagonal(share, own / (own + 2 * other))
+    hand = _budgets_by_hand(works, share, 80, DT / 0.02)
+    if guard == "tank-port":  # the tanks cap at 1 J (not reached here: nothing overflowed)
+        assert log.dissipated[-1].sum() == 0.0
+    else:  # the TDPA's dampers dissipated the deficits at the receiving ports
+        assert log.dissipated[-1].sum() > 0.1
+    np.testing.assert_allclose(log.levels, hand, rtol=0, atol=1e-9)
+    assert log.levels.min() >= -1e-12
+    transit = log.sent - log.received
+    assert transit.min() >= 0.0 and transit.sum() > 0.0
+    lhs = log.total_energy[-1]
+    rhs = log.levels[-1].sum() + transit.sum() + (log.dissipated[-1].sum() if guard == "tank-port" else 0.0)
+    assert lhs == pytest.approx(rhs, abs=1e-9)
+
+
+def test_channel_and_network_tdpa_on_the_delayed_peb(unstable_runs) -> None:
+    """The network observer sums every port's energy at once, which a delayed rig cannot know; the
+    per-channel form uses only what has arrived, so it is the more conservative (more active)."""
+    net = Simulation(
+        build_system(
+            load_scenario("dual-user-peb", [*DELAYED, ("guard", {"type": "tdpa", "form": "network"})])
+        )
+    ).run()
+    ch = unstable_runs["dual-user-peb", "tdpa"]
+    assert net.guard.form == "network" and net.status == "completed"
+    assert net.guard.total_energy.min() >= -1e-9
+    assert ch.guard.active.mean() > net.guard.active.mean()
+
+
+def test_batch_per_port_tanks_equal_the_single_run() -> None:
+    scn = [
+        build_system(
+            load_scenario(
+                "dual-user-peb-b",
+                [
+                    ("duration", 1.0),
+                    ("guard", {"type": "tank", "tanks": "port"}),
+                    f"ports.h1.input.amplitude={a}",
+                ],
+            )
+        )
+        for a in (1.0, 2.0)
+    ]
+    out = BatchSimulation(scn).run()
+    for system, rec in zip(scn, out, strict=True):
+        one = Simulation(system).run()
+        g = rec["guard"]
+        assert g["form"] == "port" and one.guard.form == "port"
+        assert g["observed_energy_min"] == float(one.guard.total_energy.min())
+        assert g["level_min"] == float(one.guard.level.min())
+        assert g["active_fraction"] == float(one.guard.active.mean()) and g["active_fraction"] > 0.0
+        for c, name in enumerate(one.guard.channel_names):
+            assert g["channels"][name]["sent"] == float(one.guard.sent[c])
+
+
+# ------------------------------------------------------------------ wave variables
+def test_wave_channels_keep_the_delayed_peb_bounded_and_lossless(unstable_runs) -> None:
+    """The delayed PEB (T = 0.08 s > T* = 0.05 s) diverges in energy without a guard; with its three
+    delayed robot pairs carried by wave channels it stays bounded and passive, and every channel's
+    balance is exact: sent - received - stored = 0, and the energy the couplings put in (computed
+    from the ends' forces and velocities, F . v) equals sent - received, to 1e-12 J."""
+    res = unstable_runs["dual-user-peb", "wave"]
+    w = res.wave
+    assert res.guard is None and w is not None
+    assert set(w.channels) == {"h1 <-> h2", "h1 <-> e", "h2 <-> e"}
+    assert np.abs(w.balance).max() <= 1e-12
+    np.testing.assert_allclose(w.energy[-1], w.sent - w.received, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(w.energy, w.stored, rtol=0, atol=1e-12)  # lossless at every step
+    assert w.stored.min() >= 0.0 and w.stored.max() > 1e-4
+    assert _law_energy(unstable_runs["dual-user-peb", "none"]).min() < -1e3
+    from teleop.summary import format_summary, summarize
+
+    s = summarize(res, build_system(load_scenario("dual-user-peb", DELAYED)).law)
+    assert s["guard"]["type"] == "wave" and s["guard"]["observed_energy_min"] >= -1e-9
+    assert abs(s["guard"]["channels"]["h1 <-> e"]["balance"]) <= 1e-12
+    assert "guard     wave (b = 1): 3 channels" in format_summary(s)
+
+
+def test_wave_needs_delayed_passive_pairs() -> None:
+    with pytest.raises(UserError, match="wave variables need a law with delayed channels"):
+        Simulation(build_system(load_scenario("dual-user-peb", [("guard", {"type": "wave"})])))
+    scn = load_scenario("two-handed-3dof", ["controller.delay=0.01", ("guard", {"type": "wave"})])
+    with pytest.raises(UserError, match="joins ports of different sizes"):
+        Simulation(build_system(scn))
+
+
+def test_wave_step_allocates_nothing() -> None:
+    sim = Simulation(
+        build_system(load_scenario("dual-user-peb", [*DELAYED, "duration=0.5", ("guard", {"type": "wave"})]))
+    )
+    sim.wave.reset(sim.history[0:1])
+    sim.advance(0, 100)
+    tracemalloc.start()
+    try:
+        sim.advance(100, 200)
+        before = tracemalloc.get_traced_memory()[0]
+        sim.advance(200, 400)
+        after = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    assert after - before == 0

@@ -178,3 +178,31 @@ def test_the_recording_id_carries_the_scenario_digest_and_the_status(tmp_path: P
     status = columns(tmp_path / "d.rrd", "/status")
     text = str(status)
     assert "diverged" in text and r.message in text
+
+
+DELAYED_PEB = (
+    "controller.Kp=[100.0,100.0,100.0]",
+    "controller.Kv=[1.0,1.0,1.0]",
+    "controller.Bd=[1.0,1.0,1.0]",
+    "controller.delay=0.08",
+    "duration=1.0",
+)
+
+
+def test_guard_series_read_back(tmp_path: Path) -> None:
+    """Per-port tanks: /guard/level has one column per port and the total; wave channels:
+    /guard/wave/energy and /guard/wave/stored per robot pair, equal to the run's log."""
+    _, r = run("dual-user-peb", *DELAYED_PEB, 'guard={type="tank",tanks="port"}')
+    out = tmp_path / "tank.rrd"
+    write_recording(out, r)
+    lv = columns(out, "/guard/level")
+    assert lv["SeriesLines:names"] == [["h1", "h2", "e", "total"]]
+    np.testing.assert_array_equal(lv["Scalars:scalars"][:, :3], r.guard.levels)
+    np.testing.assert_allclose(lv["Scalars:scalars"][:, 3], r.guard.levels.sum(axis=1), rtol=0, atol=1e-15)
+    _, r = run("dual-user-peb", *DELAYED_PEB, 'guard={type="wave"}')
+    out = tmp_path / "wave.rrd"
+    write_recording(out, r)
+    for entity, attr in (("/guard/wave/energy", "energy"), ("/guard/wave/stored", "stored")):
+        c = columns(out, entity)
+        assert c["SeriesLines:names"] == [list(r.wave.channels)]
+        np.testing.assert_array_equal(c["Scalars:scalars"], getattr(r.wave, attr))

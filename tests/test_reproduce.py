@@ -254,9 +254,10 @@ def test_guards_section(out: Path, results: dict) -> None:
         "triple-user-ve-resonant",
         "delayed-peb",
     }
-    for case in g["cases"].values():
-        assert set(case["variants"]) == {"none", "tdpa", "tank", "corrected"}
+    for name, case in g["cases"].items():
+        extra = {"tank-port", "wave"} if name == "delayed-peb" else set()
+        assert set(case["variants"]) == {"none", "tdpa", "tank", "corrected"} | extra
         assert case["variants"]["corrected"]["bounded"]
-        for v in ("tdpa", "tank"):
+        for v in ("tdpa", "tank", *extra):
             assert case["variants"][v]["law_energy_min"] >= -1e-9
     assert "Run-time guards beside the gate's corrected design" in (out / "report.md").read_text()

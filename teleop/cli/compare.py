@@ -19,14 +19,14 @@ __all__ = ["register"]
 def register(sub: Any) -> None:
     """Add the ``compare`` subcommand."""
     p = sub.add_parser(
-        "compare", help="run-time guards (TDPA, energy tank) vs the gate's corrected design, side by side"
+        "compare", help="run-time guards (TDPA, energy tanks, wave channels) vs the gate's corrected design"
     )
     p.add_argument(
         "cases",
         nargs="*",
         metavar="CASE",
-        help="cases: dual-user-peb-b, two-handed-3dof, two-handed-3dof-b, triple-user-ve, delayed-peb "
-        "(default: all)",
+        help="cases: dual-user-peb-b, two-handed-3dof, two-handed-3dof-b, triple-user-ve, "
+        "triple-user-ve-resonant, delayed-peb (default: all)",
     )
     p.add_argument(
         "--duration", type=float, default=20.0, metavar="S", help="simulated time of every run (s)"

@@ -49,7 +49,8 @@ def add_guard(parser: argparse.ArgumentParser) -> None:
         choices=GUARDS,
         metavar="NAME",
         help="run-time passivity guard: " + ", ".join(GUARDS) + " (replaces the scenario's [guard] table; "
-        "tdpa = time-domain passivity observer/controller, tank = energy tank)",
+        "tdpa = time-domain passivity observer/controller, per channel on a delayed law; tank = energy "
+        "tank; wave = wave variables on the law's delayed channels)",
     )
 
 

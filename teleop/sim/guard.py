@@ -1,5 +1,6 @@
-"""Run-time guards in the loop: the TDPA passivity observer and controller (network form) and the energy
-tank (two-layer approach), one definition stepped by the single run and the batch alike.
+"""Run-time guards in the loop: the TDPA passivity observer and controller (network form, and the
+per-channel form of delayed laws) and the energy tank (two-layer approach; shared or per port), one
+definition stepped by the single run and the batch alike (the wave channels: :mod:`teleop.sim.wave`).
 
 What is observed
 ----------------
@@ -57,15 +58,59 @@ transparency of the input side (this is the output-side placement of the two-por
 n ports as in the multilateral schemes of Panzirsch et al.). When no port outputs energy in the step
 (a deficit carried from before), or with rule ``"equal"``, the same ``alpha`` acts at every port.
 
+The time-delay variant: per channel (Artigas, Ryu and Preusche 2010; Panzirsch et al.)
+-------------------------------------------------------------------------------------
+The network observer sums every port's energy in the same step, which a rig whose ports are joined
+by delayed channels cannot do: a port learns what happened at another only when that port's signals
+arrive. On a delayed law (``form = "auto"`` picks it, or ``form = "channel"``) the TDPA therefore
+keeps a *budget* ``H_p`` per port, the energy port ``p`` may still emit, booked only from what is
+known there:
+
+* the port's own works: its output ``max(0, -w_p)`` is drawn from ``H_p``; of its input
+  ``max(0, w_p)`` it keeps the share ``s_pp`` and *sends* the share ``s_pr`` into the channel to
+  every port ``r`` whose force reads ``p``'s signals (:func:`channels`);
+* what it *receives*: the energy sent to it, which arrives after the channel's delay, the same
+  ``lag`` samples as the signals (the energy of step ``j`` travels with the measurement of
+  ``t_{j+1}``, so it is usable from step ``j + 1 + lag``; an undelayed channel delivers at once);
+* the budget it does not use moves on: a fraction ``dt / forward`` of ``max(0, H_p)`` per step is
+  sent like its input (``forward``, default 20 ms; ``0``: never), so that energy does not stay
+  stranded at a port that received it but has no use for it.
+
+The passivity controller acts at the *receiver*: a port whose step would leave ``H_p < 0`` gets the
+series damper ``-alpha_p v_p`` at that port alone, ``alpha_p`` from the same closed-form quadratic
+(per port, with that port's block of the mobility), so that ``H_p = 0``. Since every joule sent
+leaves a budget and arrives in another (or is still in transit), the law's observed energy is
+``E = sum_p H_p + (sent - received) >= 0`` at every step (tested by hand, with the shares, the
+80-step channels and the forwarding written out as loops).
+
+Distribution rule, and why. The input of port ``p`` is shared in proportion to the Frobenius norm
+of the law's static position and velocity gains with which each receiver's force reads ``p``'s
+signals (the local terms for ``p`` itself), equally where there is none (terms with internal
+states only). Energy put in through port ``p`` is stored in the couplings that read ``p``'s motion,
+in proportion to their stiffness, and those couplings give it back at their own ports: the shares
+send the energy where the law will emit it. For the PEB with ``alpha = 1/2`` a master keeps half of
+its input (its local spring reads it with ``Kp``) and sends a quarter to each of the other two robots
+(they read it with ``alpha Kp``). A sender cannot know the receivers' future outputs, so any fixed
+rule is a guess; the forwarding corrects a poor guess over ``forward``. The price of a rule that
+uses only what has arrived is conservatism: on the delayed PEB the per-channel form acts in more
+steps than the (unimplementable) network form.
+
+Per-port tanks (``tanks = "port"``) book the same budgets, shares, channels and forwarding, each
+tank capped at ``capacity`` (the overflow dissipated at its port), and grant a port only the
+fraction of its force that keeps its own tank non-negative (the receiving port's force is scaled,
+as in the shared tank). On a one-DOF port the damper and the scaled force are the same correction
+(the force along the port's only axis that leaves its budget at zero), so the two agree to rounding
+until a tank overflows.
+
 Energy tank (Franken, Stramigioli et al. 2011)
 -----------------------------------------------
 The transparency layer is the law (``U_k`` nominal). The passivity layer holds one tank ``H``
 (shared by the ports: the law is one network with one energy budget; without delay this is the
-least conservative choice). Energy the law absorbs fills it (up to ``capacity``; the excess is
-dissipated), energy it emits is drawn from it, and a step that would take ``H`` below zero is
-granted only the fraction ``1 - lambda`` of the requested force, ``lambda`` the smallest value that
-leaves ``H = 0`` (``d = U``: ``W(1) = 0``, so the root lies in ``(0, 1]``). The refused force
-``lambda U`` is recorded.
+least conservative choice; ``tanks = "port"`` gives each port its own, see above). Energy the
+law absorbs fills it (up to ``capacity``; the excess is dissipated), energy it emits is drawn
+from it, and a step that would take ``H`` below zero is granted only the fraction ``1 - lambda``
+of the requested force, ``lambda`` the smallest value that leaves ``H = 0`` (``d = U``:
+``W(1) = 0``, so the root lies in ``(0, 1]``). The refused force ``lambda U`` is recorded.
 
 Saturation
 ----------
@@ -86,7 +131,8 @@ refused.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -96,7 +142,16 @@ from teleop.sim.hardware import HardwareStage
 from teleop.sim.linear import device_transition
 from teleop.sim.plan import StepPlan
 
-__all__ = ["CAUSALITY", "GuardLog", "Guard", "make_guard", "mobility", "port_causality"]
+__all__ = [
+    "CAUSALITY",
+    "Channels",
+    "GuardLog",
+    "Guard",
+    "channels",
+    "make_guard",
+    "mobility",
+    "port_causality",
+]
 
 CAUSALITY: dict[str, str] = {
     "force_source": "impedance",
@@ -143,6 +198,15 @@ class GuardLog:
         ``(K,)``: whether the guard acted in the step.
     zeroed
         Steps in which the last resort withheld the law's whole force (see the module docstring).
+    form
+        ``"network"`` or ``"channel"`` (TDPA), ``"shared"`` or ``"port"`` (tank).
+    levels
+        ``(K + 1, P)``: per port, the energy the port may still emit (the per-channel TDPA's
+        budget, or the port's tank), J; ``None`` for the network TDPA and the shared tank (then
+        ``level`` is their sum, for TDPA too).
+    channel_names, sent, received
+        Per channel (``"q -> r"``), the energy sent by ``q`` into it and received from it by ``r``
+        over the run (J; the difference is in transit); empty without per-port budgets.
     """
 
     type: str
@@ -153,6 +217,11 @@ class GuardLog:
     refused: np.ndarray
     active: np.ndarray
     zeroed: int = 0
+    form: str = "network"
+    levels: np.ndarray | None = None
+    channel_names: tuple[str, ...] = ()
+    sent: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    received: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def total_energy(self) -> np.ndarray:
@@ -179,6 +248,76 @@ def port_causality(plan: StepPlan) -> tuple[str, ...]:
             )
         out.append(c)
     return tuple(out)
+
+
+@dataclass(frozen=True)
+class Channels:
+    """The law's inter-port channels and how a port's input energy is shared among its receivers.
+
+    Attributes
+    ----------
+    src, dst, lag
+        ``(C,)``: per channel (a port whose signals another port's force reads), the sending port,
+        the receiving port and the delay in samples of those signals (the largest when several
+        terms of the law read the same pair).
+    share
+        ``(P, P)``: ``share[q, r]``, the fraction of port ``q``'s input energy that port ``r`` may
+        emit (``share[q, q]``: the part ``q`` keeps); every row sums to 1.
+    names
+        ``"q -> r"`` per channel (the scenario's port names).
+    """
+
+    src: np.ndarray
+    dst: np.ndarray
+    lag: np.ndarray
+    share: np.ndarray
+    names: tuple[str, ...]
+
+
+def channels(plan: StepPlan) -> Channels:
+    """The channels of ``plan``'s law and the shares of the distribution rule.
+
+    Rule: port ``q``'s input energy is shared among the ports whose force reads ``q``'s signals
+    (``q`` itself through its local terms, and every receiver of a channel from ``q``), in
+    proportion to the size of that dependence, the Frobenius norm of the law's static position and
+    velocity gains from ``q`` to the receiver (summed over the terms); equally among them where no
+    such gain exists (terms with internal states only). See the module docstring for why.
+
+    Raises
+    ------
+    UserError
+        A law whose robots are not the scenario's ports one to one.
+    """
+    law, sizes, dt = plan.system.law, tuple(plan.port_sizes), plan.dt
+    P = len(sizes)
+    if tuple(law.ports) != sizes:
+        raise UserError("guard: the per-channel form needs one law robot per port, of the port's size")
+    gain, lag, reads = np.zeros((P, P)), np.full((P, P), -1), np.zeros((P, P), dtype=bool)
+    for t in law.terms:
+        doff = np.concatenate([[0], np.cumsum([sizes[r] for r in t.dst])]).astype(int)
+        soff = np.concatenate([[0], np.cumsum([sizes[q] for q in t.src])]).astype(int)
+        m = int(soff[-1])
+        for i, r in enumerate(t.dst):
+            for j, q in enumerate(t.src):
+                rows = slice(int(doff[i]), int(doff[i + 1]))
+                xv = np.r_[soff[j] : soff[j + 1], m + soff[j] : m + soff[j + 1]]
+                gain[q, r] += float(np.linalg.norm(t.d[rows][:, xv]))
+                reads[q, r] = True
+                lag[q, r] = max(lag[q, r], int(round(t.delay / dt)))
+    reads[np.arange(P), np.arange(P)] = True  # a port keeps a share of its own input in any case
+    share = np.zeros((P, P))
+    for q in range(P):
+        g = np.where(reads[q], gain[q], 0.0)
+        share[q] = g / g.sum() if g.sum() > 0 else reads[q] / reads[q].sum()
+    pairs = [(q, r) for q in range(P) for r in range(P) if q != r and reads[q, r]]
+    names = plan.port_names
+    return Channels(
+        src=np.array([q for q, _ in pairs], dtype=np.intp),
+        dst=np.array([r for _, r in pairs], dtype=np.intp),
+        lag=np.array([max(lag[q, r], 0) for q, r in pairs], dtype=np.intp),
+        share=share,
+        names=tuple(f"{names[q]} -> {names[r]}" for q, r in pairs),
+    )
 
 
 def mobility(plan: StepPlan) -> np.ndarray:
@@ -275,12 +414,53 @@ class Guard:
         self._over = np.zeros((S, m), dtype=bool)
         self.H = np.full(S, spec.initial)
         self.alpha = z((S, P))
+        # per-port budgets: the per-channel TDPA (delayed laws) and the per-port tanks
+        if spec.type == "tdpa":
+            form = spec.form if spec.form != "auto" else ("channel" if first.delays else "network")
+        else:
+            form = spec.tanks
+        self.form, self.per_port = form, form in ("channel", "port")
+        if self.per_port:
+            ch = channels(first)
+            for p in plans[1:]:
+                other = channels(p)
+                if not (np.array_equal(other.lag, ch.lag) and np.array_equal(other.share, ch.share)):
+                    raise UserError("guard: every sample of a batch must have the same channels")
+            self.channels = ch
+            Cn = len(ch.src)
+            self._keep = np.ascontiguousarray(np.diag(ch.share))  # (P,)
+            self._Sm = z((P, Cn))  # input energy of each port -> sent into each channel
+            self._Dm = z((Cn, P))  # arrivals of each channel -> its receiver
+            for c, (q, r) in enumerate(zip(ch.src, ch.dst, strict=True)):
+                self._Sm[q, c], self._Dm[c, r] = ch.share[q, r], 1.0
+            M = int(ch.lag.max(initial=0)) + 1
+            self._M, self._ptr = M, np.zeros(1, dtype=np.intp)
+            self._ring = z((M * Cn, S))  # sent energy in transit, row (slot * C + channel)
+            self._chan = np.arange(Cn, dtype=np.intp)
+            self._fidx = np.zeros(Cn, dtype=np.intp)
+            self._arr, self._sent = z((Cn, S)), z((S, Cn))
+            self._arrP, self._inP, self._outP = z((S, P)), z((S, P)), z((S, P))
+            self.sent_total, self.received_total = z((S, Cn)), z((S, Cn))
+            # the budget a port does not use moves on: a fraction dt / forward per step
+            self._forward = min(1.0, first.dt / spec.forward) if spec.forward > 0 else 0.0
+            self.Hp = np.full((S, P), spec.initial if spec.type == "tank" else 0.0)
+            self.levels_min = self.Hp.copy()
+            same = first.ports.T @ first.ports  # (n, n): DOFs of one port
+            self._Ybd = self._Y * same[None]  # a port's correction moves that port only (as predicted)
+            self._preP, self._bP, self._cP, self._lamP = z((S, P)), z((S, P)), z((S, P)), z((S, P))
+            self._tP, self._bbP = z((S, P)), z((S, P))
+            self._needP, self._need2P = np.zeros((S, P), dtype=bool), np.zeros((S, P), dtype=bool)
+            self._needD = np.zeros((S, n), dtype=bool)
+            self._lamD = z((S, n))
         # running statistics (the batch's summary)
         self.energy_min, self.level_min = z(S), np.full(S, spec.initial)
         self.active_steps = np.zeros(S, dtype=np.int64)
         self.zeroed_steps = np.zeros(S, dtype=np.int64)
         self.damping_peak = z(S)
         self._steps = np.zeros(1, dtype=np.int64)
+        if self.per_port:
+            self.H[:] = self.Hp.sum(axis=1)
+            self.level_min[:] = self.H
         self.record = int(record)
         K = self.record
         if K:
@@ -288,6 +468,9 @@ class Guard:
             self._damping, self._refused = z((K, S, P)), z((K, S, n))
             self._active = np.zeros((K, S), dtype=bool)
             self._level = np.full((K + 1, S), spec.initial)
+            if self.per_port:
+                self._levels = np.repeat(self.Hp[None], K + 1, axis=0)
+                self._level[0] = self.Hp.sum(axis=1)
 
     def reset(self) -> None:
         """Back to the start: energies zero, the tank at its initial level."""
@@ -298,6 +481,14 @@ class Guard:
         self.active_steps[:] = 0
         self.zeroed_steps[:] = 0
         self._steps[0] = 0
+        if self.per_port:
+            self.Hp[:] = self.spec.initial if self.kind == "tank" else 0.0
+            self.levels_min[:] = self.Hp
+            self.H[:] = self.Hp.sum(axis=1)
+            self.level_min[:] = self.H
+            for a in (self._ring, self.sent_total, self.received_total):
+                a[:] = 0.0
+            self._ptr[0] = 0
 
     # ------------------------------------------------------------------ the per-step path
     def step(self, prev: np.ndarray, nxt: np.ndarray, k: int, restep: Callable[[int], None]) -> None:
@@ -305,15 +496,18 @@ class Guard:
         (the devices already stepped with the law's ``U_k``). When a correction is needed it is added
         to the row's forces and ``restep(k)`` steps the devices again from ``prev``; then the step's
         exact works are booked. Allocates nothing."""
-        corrected = self._propose(prev, nxt, True)
+        propose, zero = (
+            (self._propose_ports, self._zero_ports) if self.per_port else (self._propose, self._zero)
+        )
+        corrected = propose(prev, nxt, True)
         if corrected:
             restep(k)
             for _ in range(_REFINE):  # a mobility that is not constant: correct the residual
-                if not self._propose(prev, nxt, False):
+                if not propose(prev, nxt, False):
                     break
                 restep(k)
             else:
-                if self._zero(prev, nxt):
+                if zero(prev, nxt):
                     restep(k)
         self._commit(prev, nxt, k, corrected)
 
@@ -456,6 +650,125 @@ class Guard:
         self._saturate(nxt)
         return True
 
+    # ------------------------------------------------------------------ per-port budgets
+    def _check_ports(self, prev: np.ndarray, nxt: np.ndarray) -> bool:
+        """Per port, whether its budget would be left below ``-``:data:`_RESIDUAL` (into ``_need2P``)."""
+        self._works(prev, nxt)
+        np.add(self.Hp, self._wp, out=self._preP)
+        np.less(self._preP, _NEG_RESIDUAL, out=self._need2P)
+        return bool(self._need2P.any())
+
+    def _propose_ports(self, prev: np.ndarray, nxt: np.ndarray, first: bool) -> bool:
+        """:meth:`_propose` with a budget per port: each port that would emit more than its budget
+        holds is corrected at that port alone (the receiver), by its own quadratic."""
+        self._check_ports(prev, nxt)
+        pre, need = self._preP, self._need2P
+        if first:
+            np.less(pre, 0.0, out=need)
+            self._dU.fill(0.0)
+            self.alpha.fill(0.0)
+            np.copyto(self._needP, need)
+            need.any(axis=1, out=self._need)
+            np.copyto(self._U0, self._U)
+        if not need.any():
+            return False
+        d, dt, needD = self._d, self.dt, self._needD
+        if self.kind == "tdpa":
+            np.multiply(self._dx, 1.0 / dt, out=d)  # the damper's direction: v_{k+1} at the port
+        else:
+            np.copyto(d, self._U)  # the tank scales the port's force
+        need.take(self._port_of, axis=1, out=needD)
+        np.multiply(d, needD, out=d)
+        np.matmul(self._Ybd, d[:, :, None], out=self._Yd)
+        Yd, tn = self._Yd[:, :, 0], self._tn
+        b, c, tmp, lam = self._bP, self._cP, self._tP, self._lamP
+        np.multiply(self._U, Yd, out=tn)
+        np.dot(tn, self._portsT, out=b)
+        np.multiply(b, dt, out=b)
+        np.multiply(d, self._dx, out=tn)
+        np.dot(tn, self._portsT, out=tmp)
+        np.add(b, tmp, out=b)
+        np.multiply(d, Yd, out=tn)
+        np.dot(tn, self._portsT, out=c)
+        np.multiply(c, -dt, out=c)
+        np.multiply(c, pre, out=tmp)  # the smallest root, as in _propose, per port
+        np.multiply(tmp, -4.0, out=tmp)
+        np.multiply(b, b, out=self._bbP)
+        np.add(tmp, self._bbP, out=tmp)
+        noroot = tmp < 0.0
+        np.maximum(tmp, 0.0, out=tmp)
+        np.sqrt(tmp, out=tmp)
+        np.add(tmp, b, out=tmp)
+        np.multiply(pre, -2.0, out=lam)
+        np.divide(lam, tmp, out=lam, where=tmp > 0.0)
+        if noroot.any():
+            np.divide(b, -2.0 * c, out=lam, where=noroot & (c < 0.0))
+        lam[~need | (tmp <= 0.0) | (lam < 0.0)] = 0.0
+        if self.kind == "tank":
+            np.minimum(lam, 1.0, out=lam)
+            np.subtract(1.0, self.alpha, out=tmp)  # the refused fraction of the requested force
+            np.subtract(1.0, lam, out=self._bbP)
+            np.multiply(tmp, self._bbP, out=tmp)
+            np.subtract(1.0, tmp, out=self.alpha)
+        else:
+            np.add(self.alpha, lam, out=self.alpha)  # the damping added at each port
+        du = self._du
+        lam.take(self._port_of, axis=1, out=self._lamD)
+        np.multiply(d, self._lamD, out=du)
+        np.negative(du, out=du)
+        np.add(self._dU, du, out=self._dU)
+        nxt[:, self._ucol] += du
+        nxt[:, self._qcol] += du
+        self._saturate(nxt)
+        return True
+
+    def _zero_ports(self, prev: np.ndarray, nxt: np.ndarray) -> bool:
+        """:meth:`_zero` per port: the ports still beyond their budget get no force from the law."""
+        if not self._check_ports(prev, nxt):
+            return False
+        needD, du = self._needD, self._du
+        self._need2P.take(self._port_of, axis=1, out=needD)
+        np.negative(self._U, out=du)
+        np.multiply(du, needD, out=du)
+        np.add(self._dU, du, out=self._dU)
+        self.zeroed_steps += self._need2P.any(axis=1)
+        nxt[:, self._ucol] += du
+        nxt[:, self._qcol] += du
+        return True
+
+    def _route(self) -> None:
+        """Book the step's works into the per-port budgets: a port draws what it emits from its own
+        budget, keeps its share of what it takes in, and sends the other shares into its channels,
+        where they arrive after the channel's delay (a ring of sent energies)."""
+        wp, inP, outP, Hp = self._wp, self._inP, self._outP, self.Hp
+        np.maximum(wp, 0.0, out=inP)
+        np.minimum(wp, 0.0, out=outP)
+        np.add(Hp, outP, out=Hp)
+        Cn = self._chan.size
+        if not Cn:
+            np.add(Hp, inP, out=Hp)
+            return
+        if self._forward:  # a fraction of the budget not used moves on, shared as the input is
+            np.maximum(Hp, 0.0, out=outP)
+            np.multiply(outP, self._forward, out=outP)
+            np.subtract(Hp, outP, out=Hp)
+            np.add(inP, outP, out=inP)
+        np.multiply(inP, self._keep, out=outP)
+        np.add(Hp, outP, out=Hp)
+        np.dot(inP, self._Sm, out=self._sent)
+        M, ptr = self._M, int(self._ptr[0])
+        self._ring[ptr * Cn : (ptr + 1) * Cn] = self._sent.T
+        np.add(self.sent_total, self._sent, out=self.sent_total)
+        np.subtract(ptr, self.channels.lag, out=self._fidx)  # sent lag steps ago (lag 0: now)
+        np.mod(self._fidx, M, out=self._fidx)
+        np.multiply(self._fidx, Cn, out=self._fidx)
+        np.add(self._fidx, self._chan, out=self._fidx)
+        self._ring.take(self._fidx, axis=0, out=self._arr)
+        np.dot(self._arr.T, self._Dm, out=self._arrP)
+        np.add(Hp, self._arrP, out=Hp)
+        np.add(self.received_total, self._arr.T, out=self.received_total)
+        self._ptr[0] = (ptr + 1) % M
+
     def _commit(self, prev: np.ndarray, nxt: np.ndarray, k: int, corrected: bool) -> None:
         if corrected:  # else the works of the nominal step, read by _propose, are the step's
             self._works(prev, nxt)  # the exact works of the forces applied over the actual motion
@@ -468,7 +781,19 @@ class Guard:
         np.add(self.E, self._wp, out=self.E)
         tot = self._tot
         self._wp.sum(axis=1, out=tot)
-        if self.kind == "tank":
+        if self.per_port:
+            self._route()
+            if self.kind == "tank":  # overflow of a full tank: dissipated at its port
+                np.subtract(self.Hp, self.spec.capacity, out=self._outP)
+                np.maximum(self._outP, 0.0, out=self._outP)
+                np.subtract(self.Hp, self._outP, out=self.Hp)
+                np.add(self.D, self._outP, out=self.D)
+            else:
+                np.add(self.D, self._wpc, out=self.D)
+            self.Hp.sum(axis=1, out=self.H)
+            np.minimum(self.levels_min, self.Hp, out=self.levels_min)
+            np.minimum(self.level_min, self.H, out=self.level_min)
+        elif self.kind == "tank":
             np.add(self.H, tot, out=self.H)
             np.subtract(self.H, self.spec.capacity, out=tot)
             np.maximum(tot, 0.0, out=tot)  # overflow of a full tank: dissipated
@@ -496,6 +821,8 @@ class Guard:
             self._refused[k] = self._dU
             self._active[k] = self._need
             self._level[k + 1] = self.H
+            if self.per_port:
+                self._levels[k + 1] = self.Hp
 
     # ------------------------------------------------------------------ results
     def log(self, K: int, sample: int = 0) -> GuardLog:
@@ -507,17 +834,23 @@ class Guard:
             energy=self._energy[: K + 1, sample].copy(),
             dissipated=self._dissipated[: K + 1, sample].copy(),
             damping=self._damping[:K, sample].copy(),
-            level=self._level[: K + 1, sample].copy() if self.kind == "tank" else None,
+            level=self._level[: K + 1, sample].copy() if self.kind == "tank" or self.per_port else None,
             refused=self._refused[:K, sample].copy(),
             active=self._active[:K, sample].copy(),
             zeroed=int(self.zeroed_steps[sample]),
+            form=self.form,
+            levels=self._levels[: K + 1, sample].copy() if self.per_port else None,
+            channel_names=self.channels.names if self.per_port else (),
+            sent=self.sent_total[sample].copy() if self.per_port else np.zeros(0),
+            received=self.received_total[sample].copy() if self.per_port else np.zeros(0),
         )
 
-    def stats(self, sample: int) -> dict[str, float | int | str]:
+    def stats(self, sample: int) -> dict[str, Any]:
         """Running statistics of ``sample`` (the batch's guard summary)."""
         steps = max(int(self._steps[0]), 1)
-        out: dict[str, float | int | str] = {
+        out: dict[str, Any] = {
             "type": self.kind,
+            "form": self.form,
             "observed_energy_min": float(self.energy_min[sample]),
             "observed_energy_final": float(self.E[sample].sum()),
             "dissipated": float(self.D[sample].sum()),
@@ -525,9 +858,18 @@ class Guard:
             "damping_peak": float(self.damping_peak[sample]),
             "zeroed_steps": int(self.zeroed_steps[sample]),
         }
-        if self.kind == "tank":
+        if self.kind == "tank" or self.per_port:
             out["level_min"] = float(self.level_min[sample])
             out["level_final"] = float(self.H[sample])
+        if self.per_port:
+            names = self.channels.names
+            out["channels"] = {
+                name: {
+                    "sent": float(self.sent_total[sample, c]),
+                    "received": float(self.received_total[sample, c]),
+                }
+                for c, name in enumerate(names)
+            }
         return out
 
 
@@ -545,4 +887,4 @@ def make_guard(
     spec = plans[0].system.scenario.guard
     if any(p.system.scenario.guard != spec for p in plans):
         raise UserError("guard: every sample of a batch must use the same guard")
-    return Guard(plans, spec, record, hardware) if spec.active else None
+    return Guard(plans, spec, record, hardware) if spec.type in ("tdpa", "tank") else None

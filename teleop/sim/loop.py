@@ -60,6 +60,7 @@ from teleop.sim.hardware import HardwareStage
 from teleop.sim.plan import DevicePlan, StepPlan, compile_plan
 from teleop.sim.result import SimResult
 from teleop.sim.stream import KEEP_BYTES, Kept, Layout, RunStats, layout
+from teleop.sim.wave import make_wave
 from teleop.system import System
 
 __all__ = ["Operator", "Simulation", "simulate", "check_memory"]
@@ -142,6 +143,7 @@ class Simulation:
         if self._hw is not None:
             self._hw.reset(self.history[0:1])
         self.guard = make_guard([plan], self.n_steps, self._hw)  # [guard]: teleop.sim.guard
+        self.wave = make_wave([plan], self.n_steps)  # [guard] type = "wave": teleop.sim.wave
 
     def device_data(self, name: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """The simulated model and data of device ``name`` (for an operator that reads contacts)."""
@@ -167,7 +169,7 @@ class Simulation:
         ox, ov, of = self._op
         before = bool(delays) or operator is not None
         hw = self._hw  # hardware stages (teleop.sim.hardware): sensing before the law, actuation after
-        guard, restep = self.guard, self._restep
+        guard, restep, wave = self.guard, self._restep, self.wave
         step = mujoco.mj_step
         k, row = start, W[start]
         try:
@@ -185,6 +187,8 @@ class Simulation:
                         row[cin] = of
                 if hw is not None:
                     hw.sense(W[k : k + 1], k)
+                if wave is not None:  # the delayed lines read from the wave channels' ends
+                    wave.step(W[k, None], k)
                 gdot(row, out=nxt[:R])
                 if hw is not None:
                     hw.actuate(W[k : k + 1], W[k + 1 : k + 2], k)
@@ -305,6 +309,8 @@ class Simulation:
             self._hw.reset(self.history[0:1])
         if self.guard is not None:
             self.guard.reset()
+        if self.wave is not None:
+            self.wave.reset(self.history[0:1])
         N = self.n_steps
         x, v, e = W[0, plan.xcol] + plan.xoff, W[0, plan.vcol].copy(), np.zeros(len(plan.port_sizes))
         kept = Kept(plan, lay.kept, lay.stride)
@@ -378,6 +384,7 @@ class Simulation:
             stats=stats,
             **self._actuator_fields(done),
             guard=None if self.guard is None else self.guard.log(done),
+            wave=None if self.wave is None else self.wave.log(done),
         )
 
     def _actuator_fields(self, K: int) -> dict:

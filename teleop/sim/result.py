@@ -10,6 +10,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from teleop.sim.guard import GuardLog
+    from teleop.sim.wave import WaveLog
 
 __all__ = ["SimResult"]
 
@@ -77,6 +78,8 @@ class SimResult:
         ``(a,)``: steps in which ``|demand|`` exceeded the limit in force.
     guard
         What the run-time guard did (:class:`teleop.sim.guard.GuardLog`), ``None`` without one.
+    wave
+        The wave channels' energies (:class:`teleop.sim.wave.WaveLog`), ``None`` without them.
     """
 
     scenario: str
@@ -111,6 +114,7 @@ class SimResult:
     actuator_continuous: np.ndarray = field(default_factory=lambda: np.zeros(0))
     saturated_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     guard: GuardLog | None = None
+    wave: WaveLog | None = None
 
     @property
     def steps(self) -> int:
