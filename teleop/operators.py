@@ -32,12 +32,15 @@ only when the peg jams; the back-off then re-aligns phi (``phi_hold = 0``) and r
 The nominal ``crosstalk = 0.4 rad/m`` is 0.23 degree per 10 mm, about 1 degree over the 40 mm
 insertion: the size of the slot's wedging angle (``~ 0.6 mm / depth``) half-way in.
 
-Jam (an event, :class:`JamDetector`, in ``align`` and ``insert``). A wedge is *sustained* contact
-without progress: the contact force on the slave exceeded ``jam_force`` at every step of the last
-``jam_window`` seconds, and over that window the tip went less than ``jam_progress`` deeper and the
-peg turned less than ``jam_turn`` towards the hole's axis. One event per such stretch (it ends when
-the force drops or progress resumes). A one-step impulse, however large, cannot make one. In
-``insert`` the operator reacts by backing off; in ``align`` the event is counted and the hand goes on.
+Jam (an event, :class:`JamDetector`, in every phase). A wedge is *sustained* contact without
+progress: the contact force on the slave exceeded ``jam_force`` at every step of the last
+``jam_window`` seconds, and over that window the tip went less than ``jam_progress`` in the hand's
+direction (deeper; out of the hole in ``backoff``) and the peg turned less than ``jam_turn`` towards
+the hole's axis. A peg resting on the hole's bottom is not wedged (its force does not count). One
+event per such stretch (it ends when the force drops or progress resumes), counted in the phase it
+starts in (:attr:`PegOperator.jams_by_phase`). A one-step impulse, however large, cannot make one. In
+``insert`` the operator reacts by backing off; in the other phases the event is counted and the hand
+goes on.
 
 Set points move at most ``max_rate`` (``max_rate_phi``) per second; after a jam the hand pushes
 more gently (the z lead ``max_lead`` is halved, down to ``min_lead``).
@@ -71,8 +74,8 @@ PHASES: tuple[str, ...] = ("pre", "approach", "align", "insert", "backoff", "don
 
 MODES: tuple[str, ...] = ("two-handed", "single")
 
-JAM_PHASES: tuple[str, ...] = ("align", "insert")
-"""The phases in which :class:`JamDetector` runs (the peg is in contact and the hand pushes)."""
+JAM_PHASES: tuple[str, ...] = PHASES
+"""The phases in which :class:`JamDetector` runs: every one (a wedge counts wherever it happens)."""
 
 _PRE, _APPROACH, _ALIGN, _INSERT, _BACKOFF, _DONE = range(6)
 _T, _ZC, _Z0, _PH, _PA, _LEAD = range(6)  # slots of the scalar state: phase start, contact z, drift
@@ -256,6 +259,7 @@ class PegOperator:
         self.tip_log = np.zeros((self.n_steps, 2))
         self.phi_log = np.zeros(self.n_steps)
         self.jam_log = np.zeros(self.n_steps, dtype=bool)
+        self.jams_by_phase = np.zeros(len(PHASES), dtype=np.int64)  # events by the phase they start in
         self.detector = JamDetector(
             self._window, procedure.jam_force, procedure.jam_progress, procedure.jam_turn
         )
@@ -284,6 +288,7 @@ class PegOperator:
         self.tip_log[:] = 0.0
         self.phi_log[:] = 0.0
         self.jam_log[:] = False
+        self.jams_by_phase[:] = 0
         self.detector.reset()
         self._step[0] = 0
 
@@ -316,20 +321,20 @@ class PegOperator:
         touching = self._data.ncon > 0
         follow_y = follow_phi = False
         tau = t - self._f[_T]
-        jam = False
-        if self.phase == _ALIGN or self.phase == _INSERT:
-            w = self._window
-            if k >= w and k < self.n_steps:
-                gain = self.tip_log[k - w, 1] - tip_z
-                turn = abs(self.phi_log[k - w]) - abs(phi)
-            else:
-                gain = turn = math.inf
-            jam = self.detector.update(force, gain, turn)
-            if jam and k < self.n_steps:
-                self.jams += 1
-                self.jam_log[k] = True
+        w = self._window
+        if k >= w and k < self.n_steps:  # progress over the window in the hand's direction
+            gain = self.tip_log[k - w, 1] - tip_z
+            if self.phase == _BACKOFF:
+                gain = -gain
+            turn = abs(self.phi_log[k - w]) - abs(phi)
         else:
-            self.detector.reset()
+            gain = turn = math.inf
+        resting = tip_z <= -(p.depth - p.tolerance)  # on the bottom: not a wedge
+        jam = self.detector.update(0.0 if resting else force, gain, turn)
+        if jam and k < self.n_steps:
+            self.jams += 1
+            self.jam_log[k] = True
+            self.jams_by_phase[self.phase] += 1
         if self.phase == _PRE:
             s = min(tau / p.pre_time, 1.0)
             w = 0.5 - 0.5 * math.cos(math.pi * s)

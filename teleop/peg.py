@@ -13,8 +13,8 @@ Metrics of a run (:meth:`PegTask.metrics`)
     (N, ``|(F_y, F_z)|`` of the contacts' generalized force on the slave's y and z joints),
     ``contact_force_p99`` (its 99th percentile over the steps in contact: the peak is a one-step
     impulse at an impact or a wedging), ``peak_contact_moment`` (N m, on its phi joint, about the
-    wrist), ``jams`` (events, defined in
-    :mod:`teleop.operators`), ``energy`` (J, per port, at the end).
+    wrist), ``jams`` (events in every phase, defined in :mod:`teleop.operators`) and
+    ``jams_by_phase`` (the events by the phase they started in), ``energy`` (J, per port, at the end).
 
 Gate in contact (:func:`contact_gate`)
     The scenario's gate (:func:`teleop.gate.evaluate_gate`) sees the slave in free space, linearized at
@@ -43,7 +43,7 @@ import numpy as np
 
 from teleop.errors import UserError
 from teleop.gate import GateReport, evaluate_gate
-from teleop.operators import MODES, HandImpedance, PegGeometry, PegOperator, Procedure
+from teleop.operators import MODES, PHASES, HandImpedance, PegGeometry, PegOperator, Procedure
 from teleop.scenario import Scenario, load_scenario, validate
 from teleop.sim import SimResult, Simulation, StepPlan
 from teleop.system import System, build_system
@@ -179,6 +179,7 @@ class PegTask:
             "contact_force_p99": float(np.percentile(fmag[fmag > 0], 99)) if np.any(fmag > 0) else 0.0,
             "peak_contact_moment": float(np.abs(c[:, 0]).max(initial=0.0)),
             "jams": int(op.jam_log[:K].sum()),
+            "jams_by_phase": {name: int(op.jams_by_phase[i]) for i, name in enumerate(PHASES)},
             "energy": {n: float(result.energy[-1, i]) for i, n in enumerate(result.port_names)},
         }
 
@@ -199,7 +200,12 @@ def format_metrics(m: dict[str, Any]) -> str:
             f"contact   peak force {m['peak_contact_force']:.4g} N "
             f"(99th percentile in contact {m['contact_force_p99']:.4g} N), "
             f"peak moment {m['peak_contact_moment']:.4g} N m, "
-            f"jams {m['jams']}",
+            f"jams {m['jams']}"
+            + (
+                " (" + ", ".join(f"{n} {c}" for n, c in m["jams_by_phase"].items() if c) + ")"
+                if m["jams"]
+                else ""
+            ),
             f"energy    {energy}",
         ]
     )

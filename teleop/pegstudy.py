@@ -21,7 +21,7 @@ machinery: in this process or on Dask workers), so each is re-runnable alone wit
 Statistics (per factor, level and mode)
 ---------------------------------------
 Success rate with its Wilson 95 % interval; completion time (``time_to_bottom`` of the successes),
-jams per run and peak contact moment with Student-t 95 % intervals of the mean; the paired difference
+jams per run (in all, and by the phase they start in) and peak contact moment with Student-t 95 % intervals of the mean; the paired difference
 of completion time (single minus two-handed, seeds where both succeed) with its t interval.
 :func:`verdict` turns them into the report's row: ``agree`` only if the paper's effect (two hands
 faster or more successful) is outside the uncertainty at the nominal point.
@@ -38,7 +38,7 @@ import numpy as np
 from scipy import stats
 
 from teleop.errors import UserError
-from teleop.operators import MODES, Procedure
+from teleop.operators import MODES, PHASES, Procedure
 from teleop.peg import run_peg, task_procedure
 from teleop.scenario import load_scenario
 from teleop.study import run_sweep
@@ -162,6 +162,7 @@ def _cell(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "success_ci": [lo, hi],
         "time": t_interval([r["time_to_bottom"] for r in ok]),
         "jams": t_interval([r["jams"] for r in runs]),
+        "jams_by_phase": {ph: t_interval([r["jams_by_phase"][ph] for r in runs]) for ph in PHASES},
         "peak_moment": t_interval([r["peak_contact_moment"] for r in runs]),
     }
 

@@ -20,7 +20,7 @@ import pytest
 from teleop.cli import main
 from teleop.errors import UserError
 from teleop.gate import sampled_step_matrix
-from teleop.operators import JAM_PHASES, PHASES, JamDetector, PegGeometry, Procedure
+from teleop.operators import PHASES, JamDetector, PegGeometry, PegOperator, Procedure
 from teleop.peg import (
     PegTask,
     contact_configuration,
@@ -86,23 +86,19 @@ def test_nominal_operator_inserts_the_peg_in_both_modes(mode: str) -> None:
     assert np.isclose(met["energy"]["m2"], result.energy[-1, 1])
 
 
-def _recount(force: np.ndarray, depth: np.ndarray, tilt: np.ndarray, on: np.ndarray, p: Procedure, w: int):
+def _recount(force: np.ndarray, depth: np.ndarray, tilt: np.ndarray, sign: np.ndarray, p: Procedure, w: int):
     """Jam events by the definition, vectorized: ``force > jam_force`` at each of the last ``w`` steps
-    (a run-length by cumulative sums), gain ``depth[k] - depth[k - w] < jam_progress``, turn
-    ``|tilt[k - w]| - |tilt[k]| < jam_turn``, inside the detector's phases (``on``); an event is the
-    first step of each stretch where that holds."""
+    (a run-length by cumulative sums), progress ``sign[k] (depth[k] - depth[k - w]) < jam_progress``
+    (``sign`` -1 where the hand withdraws, in ``backoff``), turn ``|tilt[k - w]| - |tilt[k]| < jam_turn``;
+    an event is the first step of each stretch where that holds."""
     above = force > p.jam_force
     last_false = np.maximum.accumulate(np.where(~above, np.arange(above.size), -1))
     run = np.arange(above.size) - last_false
-    k = np.arange(above.size)
     gain = np.full(above.size, np.inf)
     turn = np.full(above.size, np.inf)
-    gain[w:] = depth[w:] - depth[:-w]
+    gain[w:] = sign[w:] * (depth[w:] - depth[:-w])
     turn[w:] = np.abs(tilt[:-w]) - np.abs(tilt[w:])
-    # the detector's run counter restarts when its phases are left
-    seg = np.maximum.accumulate(np.where(~on, k, -1))
-    run = np.minimum(run, k - seg)
-    jammed = on & (run >= w) & (gain < p.jam_progress) & (turn < p.jam_turn)
+    jammed = (run >= w) & (gain < p.jam_progress) & (turn < p.jam_turn)
     prev = np.r_[False, jammed[:-1]]
     return np.flatnonzero(jammed & ~prev)
 
@@ -122,7 +118,7 @@ def test_jam_detector_ignores_impulses_and_counts_sustained_wedges() -> None:
     split = np.r_[np.zeros(100), np.full(300, 2.0), [0.0], np.full(300, 2.0), np.zeros(n - 701)]
     sliding = np.arange(n) * (0.001 / w)
     cases = [(impulses, flat, 0), (held, flat, 1), (split, flat, 2), (held, sliding, 0)]
-    on = np.ones(n, dtype=bool)
+    on = np.ones(n)
     for force, depth, expected in cases:
         det = JamDetector(w, p.jam_force, p.jam_progress, p.jam_turn)
         events = []
@@ -139,21 +135,80 @@ def test_jam_detector_ignores_impulses_and_counts_sustained_wedges() -> None:
 @pytest.mark.parametrize("mode", ["two-handed", "single"])
 def test_jams_recounted_from_the_logs(mode: str) -> None:
     """The run's jam log against the vectorized re-count of the definition on its own logs (force,
-    tip depth, tilt, phases), and every jam in ``insert`` is followed by a back-off."""
+    tip depth, tilt, phases) in every phase (a peg on the bottom is not wedged); every jam in
+    ``insert`` is followed by a back-off, and the per-phase counts add up to the events by phase."""
     result, task, met = peg_run(mode)
     op, p = task.operator, task.procedure
     K, w = result.steps, int(round(p.jam_window / result.dt))
     phase = op.phase_log[:K]
-    on = np.isin(phase, [PHASES.index(x) for x in JAM_PHASES])
-    # the detector decides before the step's phase is logged: it ran at k if phase k - 1 was one of its
-    on = np.r_[False, on[:-1]]
+    # the detector decides before the step's phase is logged: at k it runs in phase k - 1
+    before = np.r_[0, phase[:-1]]
+    sign = np.where(before == PHASES.index("backoff"), -1.0, 1.0)
     force = np.hypot(op.contact_log[:K, 1], op.contact_log[:K, 2])
-    events = _recount(force, -op.tip_log[:K, 1], op.phi_log[:K], on, p, w)
+    force[op.tip_log[:K, 1] <= -(p.depth - p.tolerance)] = 0.0
+    events = _recount(force, -op.tip_log[:K, 1], op.phi_log[:K], sign, p, w)
     np.testing.assert_array_equal(np.flatnonzero(op.jam_log[:K]), events)
-    assert met["jams"] == events.size
+    assert met["jams"] == events.size == sum(met["jams_by_phase"].values())
+    assert met["jams_by_phase"] == {ph: int(np.sum(before[events] == i)) for i, ph in enumerate(PHASES)}
     for k in events:
-        if phase[k - 1] == PHASES.index("insert"):
+        if before[k] == PHASES.index("insert"):
             assert phase[k] == PHASES.index("backoff")
+
+
+class _Contacts:
+    """What the operator reads of the slave's MuJoCo data (``qfrc_constraint`` on the slave's DOFs
+    ``(phi, y, z)`` = indices 0, 1, 2, and ``ncon``), written by the test."""
+
+    def __init__(self) -> None:
+        self.qfrc_constraint = np.zeros(3)
+        self.ncon = 1
+
+
+def _operator_in(phase: str, force: np.ndarray, depth: np.ndarray) -> tuple[PegOperator, list[int]]:
+    """A two-handed operator put in ``phase`` with the peg 20 mm deep (tip z = -20 mm + ``depth``
+    change), fed a contact force ``force[k]`` (N, on z) per step; returns the operator and the steps
+    of its jam events."""
+    p = Procedure(backoff_time=100.0)  # stay in backoff for the whole series
+    n = force.size
+    data = _Contacts()
+    hand = hand_impedance(build_system(load_scenario("peg-in-hole")))
+    op = PegOperator("two-handed", p, hand, (0, 1, 2), (3, 4, 5), data, (0, 1, 2), 0.001, n)
+    op.reset()
+    op.phase = PHASES.index(phase)
+    g = op.geometry
+    x, v, out = np.zeros(6), np.zeros(6), np.zeros(6)
+    events = []
+    for k in range(n):
+        # z joint such that the tip is at -20 mm - depth[k] (phi = y = 0)
+        x[5] = -0.02 - depth[k] - (g.wrist_height - g.length)
+        data.qfrc_constraint[2] = force[k]
+        op.step(k * 0.001, x, v, out)
+        if op.jam_log[k]:
+            events.append(k)
+    return op, events
+
+
+def test_wedges_count_in_every_phase_and_impulses_never() -> None:
+    """Through the operator itself: a wedge (2 N held for 0.4 s, the peg not moving) counts in
+    ``backoff`` and in ``insert`` (one event each, booked to that phase, at the first step with a full
+    window above the force: step 100 + w - 1); one-step impulses of 19 N every 15 steps do not; the
+    same held force while the peg withdraws 1 mm per window in ``backoff`` is progress (no jam), and
+    on the bottom (tip at -40 mm) it is a peg at rest, not a wedge."""
+    w = int(round(Procedure().jam_window / 0.001))
+    n = 600
+    held = np.r_[np.zeros(100), np.full(400, 2.0), np.zeros(100)]
+    impulses = np.where(np.arange(n) % 15 == 0, 19.0, 0.0)
+    still = np.zeros(n)
+    for phase in ("backoff", "insert"):
+        op, events = _operator_in(phase, held, still)
+        assert events == [100 + w - 1]  # in insert the hand backs off, the same wedge is no new event
+        assert op.jams == 1 and op.jams_by_phase[PHASES.index(phase)] == 1
+        assert op.jams_by_phase.sum() == 1 and op.phase == PHASES.index("backoff")
+    assert _operator_in("backoff", impulses, still)[1] == []
+    withdrawing = -np.arange(n) * (0.001 / w)  # out of the hole, 1 mm per window
+    assert _operator_in("backoff", held, withdrawing)[1] == []
+    assert _operator_in("insert", held, withdrawing)[1] == [100 + w - 1]  # backwards is no progress there
+    assert _operator_in("backoff", held, np.full(n, 0.02))[1] == []  # resting on the bottom
 
 
 # ---------------------------------------------------------------------- geometry and hands
