@@ -21,8 +21,9 @@ machinery: in this process or on Dask workers), so each is re-runnable alone wit
 Statistics (per factor, level and mode)
 ---------------------------------------
 Success rate with its Wilson 95 % interval; completion time (``time_to_bottom`` of the successes),
-jams per run (in all, and by the phase they start in) and peak contact moment with Student-t 95 % intervals of the mean; the paired difference
-of completion time (single minus two-handed, seeds where both succeed) with its t interval.
+jams per run (in all, and by the phase they start in) and peak contact moment with Student-t 95 %
+intervals of the mean; the paired difference of completion time (single minus two-handed, seeds
+where both succeed) with its t interval.
 :func:`verdict` turns them into the report's row: ``agree`` only if the paper's effect (two hands
 faster or more successful) is outside the uncertainty at the nominal point.
 """
