@@ -12,6 +12,8 @@ A real device is more than its inertia. The effects a scenario can switch, each 
     friction = true              # Coulomb (dry) joint friction, MuJoCo ``frictionloss``
     force_noise = 0.0            # force sensors (where the law uses force): noise std (N or N m)
     force_bias = 0.0             # and a constant bias (N or N m)
+    electrical = false           # the motors' electrical time constant: a first-order lag of the
+                                 # applied torque (off by default, below)
 
 Defaults: *as the real device*. A device model is a real device when it carries hardware data:
 ``<custom><text name="hardware:JOINT" data="counts C ratio R continuous T thermal S"/></custom>``
@@ -19,11 +21,20 @@ per motor joint (encoder counts per motor revolution ``C``, gear or capstan rati
 joint torque ``T`` in N m, thermal time constant ``S`` in s); a linear axis (or any joint whose
 resolution is published directly) writes ``resolution D`` (m or rad) in place of ``counts`` and
 ``ratio``. The peak limit is the joint's motor ``ctrlrange`` times its gear; the dry friction its
-``frictionloss``. For a real device every switch defaults
+``frictionloss``. A joint whose motor winding's electrical time constant ``L / R`` is known adds
+``electrical E`` (s) to its text. For a real device every switch but ``electrical`` defaults
 to ``true``; for the papers' idealized mass devices (no hardware data) to ``false``, except
 ``gravity``, which then defaults to the model's own setting. Switching an effect on for a device that
 lacks its data is an error naming the key. Joint viscous damping is part of the model (and of the
 linear analysis) either way; ``friction`` switches the dry part only.
+
+``electrical`` defaults to ``false`` for every device: the lag ``L / R`` (about 0.1 ms for the
+Phantom's motors, a tenth of the 1 ms step) is that of a winding driven by a voltage; the current
+amplifiers of haptic devices close a current loop around it that is faster still, so the torque
+follows the command within the step. Switched on, the lag acts in the simulation and in the linear
+analysis alike (:func:`teleop.sim.hardware.electrical_lag`), on the real devices (the idealized ones
+have no motors to lag); it needs ``electrical`` data on every motor joint of such a device, and joint
+ports (a site port's Cartesian force is not put through it).
 
 What each effect does in the loop, and how the analysis sees it, is in :mod:`teleop.sim.hardware`.
 """
@@ -52,7 +63,7 @@ __all__ = [
     "device_hardware",
 ]
 
-SWITCHES = ("saturation", "gravity", "gravity_compensation", "quantization", "friction")
+SWITCHES = ("saturation", "gravity", "gravity_compensation", "quantization", "friction", "electrical")
 """The ``true | false`` keys of ``[hardware]``."""
 HARDWARE_KEYS = SWITCHES + ("gravity_model_error", "force_noise", "force_bias")
 _JOINT_FIELDS = ("counts", "ratio", "continuous", "thermal")
@@ -68,6 +79,7 @@ class HardwareSpec:
     gravity_compensation: bool | None = None
     quantization: bool | None = None
     friction: bool | None = None
+    electrical: bool | None = None
     gravity_model_error: float = 0.0
     force_noise: float = 0.0
     force_bias: float = 0.0
@@ -115,6 +127,10 @@ class JointHardware:
         Continuous (thermal) joint torque (N m or N).
     thermal
         Thermal time constant of the winding (s).
+    step
+        The encoder's resolution when the model gives it directly, else ``None``.
+    electrical
+        The winding's electrical time constant ``L / R`` (s) when the model gives it, else ``None``.
     """
 
     joint: str
@@ -123,6 +139,7 @@ class JointHardware:
     continuous: float
     thermal: float
     step: float | None = None
+    electrical: float | None = None
 
     @property
     def resolution(self) -> float:
@@ -150,10 +167,10 @@ def joint_hardware(model: mujoco.MjModel) -> dict[str, JointHardware]:
         if len(words) % 2 or len(words) == 0:
             raise UserError(f"model text {name!r}: expected pairs 'counts C ratio R continuous T thermal S'")
         vals = dict(zip(words[::2], words[1::2], strict=True))
-        if set(vals) not in (set(_JOINT_FIELDS), set(_LINEAR_FIELDS)):
+        if set(vals) - {"electrical"} not in (set(_JOINT_FIELDS), set(_LINEAR_FIELDS)):
             raise UserError(
                 f"model text {name!r}: needs exactly the fields {', '.join(_JOINT_FIELDS)} "
-                f"or {', '.join(_LINEAR_FIELDS)}"
+                f"or {', '.join(_LINEAR_FIELDS)} (and optionally electrical)"
             )
         try:
             nums = {k: float(v) for k, v in vals.items()}
@@ -162,8 +179,9 @@ def joint_hardware(model: mujoco.MjModel) -> dict[str, JointHardware]:
         if not all(math.isfinite(v) and v > 0 for v in nums.values()):
             raise UserError(f"model text {name!r}: every field must be a positive number")
         step = nums.pop("resolution", None)
+        electrical = nums.pop("electrical", None)
         counts, ratio = nums.pop("counts", 1.0), nums.pop("ratio", 1.0)
-        out[joint] = JointHardware(joint, counts, ratio, step=step, **nums)
+        out[joint] = JointHardware(joint, counts, ratio, step=step, electrical=electrical, **nums)
     return out
 
 
@@ -179,7 +197,7 @@ class DeviceHardware:
         Whether the model carries hardware data (a real device).
     joints
         Its motor joints' figures (those still in the simulated model).
-    saturation, gravity, compensation, quantization, friction
+    saturation, gravity, compensation, quantization, friction, electrical
         The effects that act.
     model_error
         Relative error of the gravity model (``compensation = (1 + e) g(q)``).
@@ -198,6 +216,7 @@ class DeviceHardware:
     model_error: float
     force_noise: float
     force_bias: float
+    electrical: bool = False
 
     @property
     def residual_gravity_scale(self) -> float:
@@ -209,9 +228,11 @@ class DeviceHardware:
 
     @property
     def any_effect(self) -> bool:
-        """Whether anything acts in the loop (saturation, compensation, quantization, force sensing)."""
+        """Whether anything acts in the loop (saturation, compensation, quantization, force sensing,
+        the electrical lag)."""
         return bool(
-            self.saturation
+            self.electrical
+            or self.saturation
             or (self.gravity and self.compensation)
             or self.quantization
             or self.force_noise
@@ -257,6 +278,16 @@ def device_hardware(
         )
     if friction and not real:
         raise SchemaError("hardware.friction", f"device {name!r} has no friction data (an idealized model)")
+    electrical = pick("electrical", False) and real  # the idealized devices have no motors to lag
+    if electrical:
+        motors = {model.joint(j).name for j in range(model.njnt) if _motor_joint(model, j)} & present
+        lacking = sorted(j for j in motors if j not in joints or joints[j].electrical is None)
+        if not joints or lacking:
+            raise SchemaError(
+                "hardware.electrical",
+                f"device {name!r} has no electrical time constant (an 'electrical' field in the "
+                f"hardware:JOINT texts) for {', '.join(lacking) or 'its motors'}",
+            )
     if gravity and not model_gravity:
         raise SchemaError("hardware.gravity", f"device {name!r}: its model has no gravity to switch on")
     return DeviceHardware(
@@ -271,6 +302,16 @@ def device_hardware(
         model_error=spec.gravity_model_error,
         force_noise=spec.force_noise,
         force_bias=spec.force_bias,
+        electrical=electrical,
+    )
+
+
+def _motor_joint(model: mujoco.MjModel, jid: int) -> bool:
+    """Whether a motor drives joint ``jid``."""
+    trn = (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))
+    return any(
+        int(model.actuator_trntype[i]) in trn and int(model.actuator_trnid[i, 0]) == jid
+        for i in range(model.nu)
     )
 
 

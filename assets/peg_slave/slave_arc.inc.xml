@@ -53,8 +53,8 @@
     <text name="port:slave" data="joint slave_phi slave_y slave_z"/>
     <text name="port:phi" data="joint slave_phi"/>
     <text name="port:yz" data="joint slave_y slave_z"/>
-    <text name="hardware:slave_phi" data="counts 4096 ratio 50 continuous 1.5 thermal 30"/>
-    <text name="hardware:slave_y" data="counts 4096 ratio 1256.6370614359173 continuous 30 thermal 30"/>
-    <text name="hardware:slave_z" data="counts 4096 ratio 1256.6370614359173 continuous 200 thermal 30"/>
+    <text name="hardware:slave_phi" data="counts 4096 ratio 50 continuous 1.5 thermal 30 electrical 0.0003"/>
+    <text name="hardware:slave_y" data="counts 4096 ratio 1256.6370614359173 continuous 30 thermal 30 electrical 0.0003"/>
+    <text name="hardware:slave_z" data="counts 4096 ratio 1256.6370614359173 continuous 200 thermal 30 electrical 0.0003"/>
   </custom>
 </mujoco>

@@ -50,8 +50,8 @@
     <text name="port:yaw" data="joint q1"/>
     <!-- hardware (teleop.hardware): encoder counts per motor turn (1024 lines, quadrature), capstan
          ratio, continuous joint torque (N m) and winding thermal time constant (s); README.md -->
-    <text name="hardware:q1" data="counts 4096 ratio 13.3 continuous 0.380 thermal 12.4"/>
-    <text name="hardware:q2" data="counts 4096 ratio 11.2 continuous 0.320 thermal 12.4"/>
-    <text name="hardware:q3" data="counts 4096 ratio 11.2 continuous 0.320 thermal 12.4"/>
+    <text name="hardware:q1" data="counts 4096 ratio 13.3 continuous 0.380 thermal 12.4 electrical 0.0001"/>
+    <text name="hardware:q2" data="counts 4096 ratio 11.2 continuous 0.320 thermal 12.4 electrical 0.0001"/>
+    <text name="hardware:q3" data="counts 4096 ratio 11.2 continuous 0.320 thermal 12.4 electrical 0.0001"/>
   </custom>
 </mujoco>

@@ -45,7 +45,7 @@
     <text name="port:base" data="joint q1"/>
     <!-- hardware (teleop.hardware), every figure an estimate (README.md): encoder counts per motor
          turn, gear ratio, continuous joint torque (N m), thermal time constant (s) -->
-    <text name="hardware:q1" data="counts 4096 ratio 5 continuous 6.0 thermal 30"/>
-    <text name="hardware:q2" data="counts 4096 ratio 5 continuous 6.0 thermal 30"/>
+    <text name="hardware:q1" data="counts 4096 ratio 5 continuous 6.0 thermal 30 electrical 0.0003"/>
+    <text name="hardware:q2" data="counts 4096 ratio 5 continuous 6.0 thermal 30 electrical 0.0003"/>
   </custom>
 </mujoco>

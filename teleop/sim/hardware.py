@@ -26,16 +26,24 @@ same vectorized over samples in :mod:`teleop.sim.batch`):
    A site port's Cartesian force ``U`` enters the demand as the motor torques ``T^T J^T U`` (``J`` the
    site's Jacobian at the current state) and is clipped with the rest; the site then carries the
    port's own force only.
+4. **electrical lag** (``[hardware] electrical``, after the clip): the motor torque ``tau`` follows
+   the applied torque ``m`` (held over the step) with the winding's time constant ``t_e = L / R``,
+   ``t_e tau' = m - tau``. Over a step, exactly, ``tau(t) = m_k + (tau_k - m_k) exp(-(t - t_k) / t_e)``:
+   the next value is ``tau_{k+1} = a tau_k + (1 - a) m_k`` with ``a = exp(-dt / t_e)``, and MuJoCo,
+   which holds a generalized force over its step, gets the one of the same impulse, the mean
+   ``m_k + beta (tau_k - m_k)`` with ``beta = (t_e / dt) (1 - a)`` (:func:`electrical_lag`). The
+   motor starts in steady state (``tau_0 = m_0``). The linear step of the gate
+   (:class:`teleop.sim.linear.LinearStep`) carries the same recursion as a state per motor.
 
 The recorded history keeps the law's demand in its ``control`` columns and the applied generalized
 forces in ``qfrc``; :class:`HardwareStage` keeps per actuator the demand, the applied torque and the
 steps spent saturated (``|demand| > limit``). Nothing is allocated per step.
 
-How the analysis sees it: gravity compensation exactly (the linearization and the gate's sampled
-step are of the compensated dynamics, gravity scaled by ``-e``, so a model error's residual gravity
-stiffness appears in ``Z``); the velocity filter exactly; viscous friction exactly. Saturation, dry
-(Coulomb) friction, quantization and sensor noise are nonlinear or exogenous: outside the linear
-guarantee (the gate says so).
+How the analysis sees it: the electrical lag exactly (the same coefficients); gravity compensation
+exactly (the linearization and the gate's sampled step are of the compensated dynamics, gravity
+scaled by ``-e``, so a model error's residual gravity stiffness appears in ``Z``); the velocity
+filter exactly; viscous friction exactly. Saturation, dry (Coulomb) friction, quantization and
+sensor noise are nonlinear or exogenous: outside the linear guarantee (the gate says so).
 """
 
 from __future__ import annotations
@@ -47,11 +55,13 @@ import mujoco
 import numpy as np
 
 from analysis.hardware import dither_condition
+from teleop.errors import UserError
 from teleop.sim.plan import StepPlan
 from teleop.system import System
 
 __all__ = [
     "Actuator",
+    "electrical_lag",
     "HardwareStage",
     "actuators",
     "actuator_summary",
@@ -79,6 +89,8 @@ class Actuator:
         Peak and continuous torque limits (``inf``: none, or saturation off).
     thermal
         Thermal time constant (s), ``inf`` without a thermal model.
+    electrical
+        The winding's electrical time constant (s) when the lag acts, else 0.
     """
 
     label: str
@@ -89,6 +101,18 @@ class Actuator:
     peak: float
     continuous: float
     thermal: float
+    electrical: float = 0.0
+
+
+def electrical_lag(tau: float, dt: float) -> tuple[float, float]:
+    """The exact step of the first-order lag ``tau x' = m - x`` with ``m`` held over a step ``dt``:
+    ``(a, beta)`` with ``x_{k+1} = a x_k + (1 - a) m_k``, ``a = exp(-dt / tau)``, and the mean of ``x``
+    over the step ``m_k + beta (x_k - m_k)``, ``beta = (tau / dt) (1 - a)``; ``(0, 0)`` for ``tau = 0``
+    (no lag)."""
+    if tau <= 0.0:
+        return 0.0, 0.0
+    a = float(np.exp(-dt / tau))
+    return a, float(tau / dt * -np.expm1(-dt / tau))
 
 
 def _motor_limit(model: mujoco.MjModel, jid: int) -> float:
@@ -106,12 +130,24 @@ def _motor_limit(model: mujoco.MjModel, jid: int) -> float:
 
 
 def actuators(plan: StepPlan) -> tuple[Actuator, ...]:
-    """The motor joints of every device with saturation or gravity compensation, in device order."""
+    """The motor joints of every device with saturation, gravity compensation or the electrical lag, in
+    device order.
+
+    Raises
+    ------
+    UserError
+        The electrical lag on a device with site ports (their Cartesian force is not put through it).
+    """
     out: list[Actuator] = []
     for d, (dv, dev) in enumerate(zip(plan.devices, plan.system.devices, strict=True)):
         hw = dv.hardware
-        if hw is None or not (hw.saturation or hw.compensation):
+        if hw is None or not (hw.saturation or hw.compensation or hw.electrical):
             continue
+        if hw.electrical and dv.sites:
+            raise UserError(
+                f"hardware.electrical: device {dv.name!r} has site ports; the lag acts on motor joints, "
+                "use its joint ports"
+            )
         m = dv.model
         names = list(dev.lin.dofs)
         for name in dev.lin.coordinates:
@@ -127,7 +163,10 @@ def actuators(plan: StepPlan) -> tuple[Actuator, ...]:
             jh = hw.joints.get(jname)
             cont = jh.continuous if (hw.saturation and jh is not None) else np.inf
             tau = jh.thermal if (hw.saturation and jh is not None) else np.inf
-            out.append(Actuator(f"{dv.name}.{jname}", d, dof, dv.qfrc.start + dof, port, peak, cont, tau))
+            lag = float(jh.electrical) if (hw.electrical and jh is not None and jh.electrical) else 0.0
+            out.append(
+                Actuator(f"{dv.name}.{jname}", d, dof, dv.qfrc.start + dof, port, peak, cont, tau, lag)
+            )
     return tuple(out)
 
 
@@ -237,6 +276,9 @@ class HardwareStage:
         ``(samples, a)``: steps with ``|demand| > limit``.
     peak_demand, peak_torque
         ``(samples, a)``: the largest ``|demand|`` and ``|applied|``.
+    current, current_log
+        With the electrical lag: ``(samples, a)`` the motor torque state ``tau_k`` (module docstring)
+        and ``(record, a)`` its value at the start of every step (sample 0).
     """
 
     def __init__(
@@ -297,6 +339,13 @@ class HardwareStage:
         self.peak_demand, self.peak_torque = np.zeros((N, a)), np.zeros((N, a))
         self.demand, self.torque = np.zeros((record, a)), np.zeros((record, a))
         self.limit = np.zeros((record, a))
+        lags = [electrical_lag(x.electrical, dt) for x in acts]
+        self._lag_a = np.array([1.0 - la for la, _ in lags])  # 1 - a
+        self._lag_b = np.array([b for _, b in lags])
+        self.lagged = bool(np.any(self._lag_b))
+        self.current = np.zeros((N, a))
+        self.current_log = np.zeros((record if self.lagged else 0, a))
+        self._dev = np.zeros((N, a))
         # gravity compensation: per device, its own data per sample and the map onto the actuators
         self._comp = []
         for d, (dv, dev) in enumerate(zip(plan.devices, plan.system.devices, strict=True)):
@@ -432,6 +481,17 @@ class HardwareStage:
         np.negative(lim, out=app)
         np.maximum(dem, app, out=app)
         np.minimum(app, lim, out=app)
+        if self.lagged:  # the winding's lag: mean over the step, then the next state (exact)
+            cur, dev = self.current, self._dev
+            if k == 0:
+                cur[:] = app  # steady state at the first step
+            if k < self.current_log.shape[0]:
+                self.current_log[k] = cur[0]
+            np.subtract(cur, app, out=dev)  # tau_k - m_k
+            np.multiply(dev, self._lag_a, out=self._abs)
+            np.subtract(cur, self._abs, out=cur)  # tau_{k+1} = tau_k - (1 - a) (tau_k - m_k)
+            np.multiply(dev, self._lag_b, out=dev)
+            np.add(app, dev, out=app)  # m_k + beta (tau_k - m_k)
         np.abs(dem, out=self._abs)
         np.maximum(self.peak_demand, self._abs, out=self.peak_demand)
         np.greater(self._abs, lim, out=self._hot)

@@ -30,7 +30,13 @@ a force ``-P^T b P qvel'`` on the *new* velocity, solved for in closed form.
 
 Hardware (:mod:`teleop.sim.hardware`): gravity compensation is in ``A_i`` (the device's model with
 gravity scaled by ``-e``), encoders are read as the identity, saturation, dry friction and sensor
-noise are left out (non-smooth or exogenous).
+noise are left out (non-smooth or exogenous). With the motors' electrical lag, ``s`` gains per
+lagged device its motor torque states ``c`` (one per motor joint, :class:`teleop.sim.hardware.Actuator`
+order), and the motor demand ``m = u + K_c dq`` (the law's output on the joint, ``u`` from ``r'``,
+plus the gravity compensation linearized at the operating point, ``K_c = (1 + e) T^T dg/dq``; the
+device's own gravity is then kept in ``A_i``) goes through the lag of
+:func:`teleop.sim.hardware.electrical_lag`: the joint gets ``(1 - beta) m + beta c`` in place of
+``u``, and ``c' = a c + (1 - a) m``.
 
 ``mjd_transitionFD`` refuses the RK4 integrator and delayed actuators; such a model has no linear
 step here (:class:`teleop.errors.UserError`).
@@ -45,6 +51,7 @@ import mujoco
 import numpy as np
 
 from teleop.errors import UserError
+from teleop.sim.hardware import actuators, electrical_lag
 from teleop.sim.plan import DevicePlan, StepPlan
 
 __all__ = ["DeviceTransition", "LinearStep", "device_transition"]
@@ -75,12 +82,16 @@ class DeviceTransition:
         ``(nq, nv)``: ``d qpos / d dq`` at the operating point.
     site_jacobians
         ``(3, nv)`` per site port: the site's translational Jacobian at the operating point.
+    compensation
+        ``(r, nv)``: with the electrical lag on a compensated device, ``K_c`` (module docstring) on
+        the device's independent coordinates, else ``None`` (the compensation is in ``A``).
     """
 
     A: np.ndarray
     B: np.ndarray
     Q: np.ndarray
     site_jacobians: tuple[np.ndarray, ...]
+    compensation: np.ndarray | None = None
 
 
 def _state(model: mujoco.MjModel, q0: np.ndarray, data: mujoco.MjData) -> np.ndarray:
@@ -89,8 +100,15 @@ def _state(model: mujoco.MjModel, q0: np.ndarray, data: mujoco.MjData) -> np.nda
     return np.concatenate([dq, data.qvel, data.act])
 
 
-def device_transition(dv: DevicePlan) -> DeviceTransition:
-    """The linearized step of device ``dv`` (see the module docstring).
+def device_transition(
+    dv: DevicePlan, basis: np.ndarray | None = None, coordinates: tuple[int, ...] = ()
+) -> DeviceTransition:
+    """The linearized step of device ``dv`` (see the module docstring); ``basis`` (``(nv, r)``, the
+    device's independent coordinates ``T``, on the DOFs ``coordinates``) with the electrical lag on
+    a compensated device, whose compensation is then returned as ``K_c`` instead of being folded
+    into ``A``; the step is then linearized at rest under its compensation's torques (the motors
+    hold the device: with gravity and no holding force the configuration-dependent inertia would
+    enter the derivative).
 
     Raises
     ------
@@ -105,13 +123,22 @@ def device_transition(dv: DevicePlan) -> DeviceTransition:
         )
     model = copy.copy(model)
     model.opt.disableflags |= _NONSMOOTH
-    if dv.hardware is not None and dv.hardware.compensation:
+    lagged = basis is not None and dv.hardware is not None and dv.hardware.compensation
+    if dv.hardware is not None and dv.hardware.compensation and not lagged:
         # the law's gravity compensation (1 + e) g(q) at the state of the step: the compensated
         # dynamics are the model's with gravity scaled by -e (teleop.sim.hardware)
         model.opt.gravity[:] = model.opt.gravity * dv.hardware.residual_gravity_scale
     nv, nx = model.nv, 2 * model.nv + model.na
     data = mujoco.MjData(model)
     data.qpos[:], data.ctrl[:], data.act[:] = dv.qpos, dv.ctrl, dv.act
+    if lagged:
+        hold = np.zeros(nv)
+        d0 = mujoco.MjData(model)
+        d0.qpos[:] = dv.qpos
+        mujoco.mj_kinematics(model, d0)
+        mujoco.mj_comPos(model, d0)
+        mujoco.mj_rne(model, d0, 0, hold)
+        data.qfrc_applied[list(coordinates)] = (1.0 + dv.hardware.model_error) * np.asarray(basis).T @ hold
     mujoco.mj_forward(model, data)
     A = np.zeros((nx, nx))
     mujoco.mjd_transitionFD(model, data, _EPS_STATE, True, A, None, None, None)
@@ -145,7 +172,24 @@ def device_transition(dv: DevicePlan) -> DeviceTransition:
         jac = np.zeros((3, nv))
         mujoco.mj_jacSite(model, data, jac, None, s.site)
         jacs.append(jac)
-    return DeviceTransition(A, B, Q, tuple(jacs))
+    comp = None
+    if lagged:  # K_c = (1 + e) T^T dg/dq by centred differences of MuJoCo's bias at rest
+        grad = np.zeros((nv, nv))
+        rne = np.zeros(nv)
+        d = mujoco.MjData(model)  # at rest: no velocity terms in the bias
+        for j in range(nv):
+            for sign in (1.0, -1.0):
+                q = q0.copy()
+                step = np.zeros(nv)
+                step[j] = sign * _EPS_STATE
+                mujoco.mj_integratePos(model, q, step, 1.0)
+                d.qpos[:], d.qvel[:] = q, 0.0
+                mujoco.mj_kinematics(model, d)
+                mujoco.mj_comPos(model, d)
+                mujoco.mj_rne(model, d, 0, rne)
+                grad[:, j] += sign * rne / (2 * _EPS_STATE)
+        comp = (1.0 + dv.hardware.model_error) * np.asarray(basis).T @ grad
+    return DeviceTransition(A, B, Q, tuple(jacs), comp)
 
 
 class LinearStep:
@@ -166,13 +210,30 @@ class LinearStep:
         Per device, its slice of the state ``s``.
     registers
         Per delayed group, its slice of ``S`` in ``s`` (empty for ``lag = 1``).
+    motors
+        Per device with the electrical lag, ``(device, slice of c in s, actuator indices)`` (the
+        indices into :func:`teleop.sim.hardware.actuators`' list, i.e. the columns of
+        :attr:`teleop.sim.hardware.HardwareStage.current_log`).
     dim
         Length of ``s``.
     """
 
     def __init__(self, plan: StepPlan) -> None:
         self.plan = plan
-        self.transitions = tuple(device_transition(dv) for dv in plan.devices)
+        acts = (
+            actuators(plan)
+            if any(dv.hardware is not None and dv.hardware.electrical for dv in plan.devices)
+            else ()
+        )
+        lag_dev = {x.device for x in acts if x.electrical > 0.0}
+        self.transitions = tuple(
+            device_transition(
+                dv,
+                dev.lin.basis if i in lag_dev else None,
+                tuple(list(dev.lin.dofs).index(c) for c in dev.lin.coordinates),
+            )
+            for i, (dv, dev) in enumerate(zip(plan.devices, plan.system.devices, strict=True))
+        )
         cols, R = plan.columns, plan.columns.R
         off = R
         devices = []
@@ -186,6 +247,22 @@ class LinearStep:
             registers.append(slice(off, off + (d.lag - 1) * plan.n))
             off += (d.lag - 1) * plan.n
         self.registers = tuple(registers)
+        motors, self._lag = [], []
+        for i in sorted(lag_dev):
+            rows = [j for j, x in enumerate(acts) if x.device == i]
+            motors.append((i, slice(off, off + len(rows)), tuple(rows)))
+            nv = plan.devices[i].model.nv
+            P = np.zeros((nv, len(rows)))  # motor j drives DOF dof_j
+            Cu = np.zeros((len(rows), R))  # the law's output on it (control column of r')
+            for c, j in enumerate(rows):
+                P[acts[j].dof, c] = 1.0
+                if acts[j].port_dof >= 0:
+                    Cu[c, cols.control.start + acts[j].port_dof] = 1.0
+            a, beta = np.array([electrical_lag(acts[j].electrical, plan.dt) for j in rows]).T
+            Kc = self.transitions[i].compensation
+            self._lag.append((P, Cu, a, beta, np.zeros((len(rows), nv)) if Kc is None else Kc))
+            off += len(rows)
+        self.motors = tuple(motors)
         self.dim = off
         # E: the row of a state (input and `one` zero)
         E = np.zeros((cols.width, off))
@@ -229,6 +306,7 @@ class LinearStep:
         G = plan.G if gain_scale == 1.0 else plan.G + (gain_scale - 1.0) * plan.law_part
         A = np.zeros((self.dim, self.dim))
         A[:R] = G @ self.E
+        self._motor_rows(A[:R], A)
         for dv, tr, sl, F, pv in zip(
             plan.devices, self.transitions, self.devices, self._force, self._pv, strict=True
         ):
@@ -246,6 +324,23 @@ class LinearStep:
             A[reg.start : reg.start + n, d.ring] = np.eye(n)
             A[reg.start + n : reg.stop, reg.start : reg.stop - n] = np.eye((d.lag - 2) * n)
         return A
+
+    def _motor_rows(self, rnew: np.ndarray, out: np.ndarray, state: bool = True) -> None:
+        """The electrical lag (module docstring) on new rows ``rnew`` (``(R, cols)``, a view into
+        ``out``: of the state, or of the input): the generalized forces of the lagged joints become
+        the applied ones (``+ P ((1 - beta) m + beta c - u)``, as the simulation records them) and the
+        motor states' rows ``c'`` are written into ``out``. ``state``: the columns are the state's
+        (``c`` and ``dq`` enter); else the input's (only ``u``)."""
+        for (i, msl, _), (P, Cu, a, beta, Kc) in zip(self.motors, self._lag, strict=True):
+            u = Cu @ rnew
+            m = u.copy()
+            c = np.zeros_like(u)
+            if state:
+                sl = self.devices[i]
+                m[:, sl.start : sl.start + Kc.shape[1]] += Kc
+                c[:, msl] = np.eye(msl.stop - msl.start)
+            out[msl] = a[:, None] * c + (1.0 - a)[:, None] * m
+            rnew[self.plan.devices[i].qfrc] += P @ ((1.0 - beta)[:, None] * m + beta[:, None] * c - u)
 
     def port_admittance(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The plan's sampled port admittance: ``s[k + 1] = A s[k] + B F*[k]``, ``v[k] = C s[k] + D F*[k]``.
@@ -266,14 +361,16 @@ class LinearStep:
         A = self.matrix()
         B = np.zeros((self.dim, plan.n))
         B[:R] = plan.G[:, plan.columns.input]
+        self._motor_rows(B[:R], B, state=False)
         for tr, sl, F in zip(self.transitions, self.devices, self._force, strict=True):
             B[sl] = tr.B @ F @ B[:R]
         out = plan.V @ self.E
         return A, B, out @ A, out @ B
 
-    def state(self, history: np.ndarray, k: int) -> np.ndarray:
+    def state(self, history: np.ndarray, k: int, currents: np.ndarray | None = None) -> np.ndarray:
         """The state ``s`` at step ``k`` of a run's ``history`` of rows (activations zero; rows before
-        the first count as zero)."""
+        the first count as zero); the motor states from ``currents`` (the run's
+        :attr:`teleop.sim.hardware.HardwareStage.current_log`) where the electrical lag acts."""
         plan, R, n = self.plan, self.plan.columns.R, self.plan.n
         s = np.zeros(self.dim)
         s[:R] = history[k, :R]
@@ -287,4 +384,7 @@ class LinearStep:
             for j in range(1, d.lag):
                 if k - j >= 0:
                     s[reg.start + (j - 1) * n : reg.start + j * n] = history[k - j, d.ring]
+        if currents is not None:
+            for _, msl, rows in self.motors:
+                s[msl] = currents[k, list(rows)]
         return s

@@ -150,6 +150,12 @@ class Simulation:
                 return dv.model, data
         raise KeyError(name)
 
+    @property
+    def hardware(self) -> HardwareStage | None:
+        """The run's hardware stages (:class:`teleop.sim.hardware.HardwareStage`: its actuators'
+        records, the electrical lag's motor states), or ``None`` without hardware effects in the loop."""
+        return self._hw
+
     # ------------------------------------------------------------------ the per-step path
     def advance(self, start: int, stop: int, operator: Operator | None = None) -> int:
         """Run steps ``start .. stop - 1`` (the per-step path; allocates nothing).
