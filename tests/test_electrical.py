@@ -72,7 +72,11 @@ def test_applied_torque_is_the_winding_integrated() -> None:
         x, means = m[0], []
         for mk in m:
             sol = solve_ivp(
-                lambda t, y, mk=mk: [(mk - y[0]) / tau, y[0]], (0.0, dt), [x, 0.0], rtol=1e-11, atol=1e-14
+                lambda t, y, mk=mk, tau=tau: [(mk - y[0]) / tau, y[0]],
+                (0.0, dt),
+                [x, 0.0],
+                rtol=1e-11,
+                atol=1e-14,
             )
             x, means = sol.y[0, -1], [*means, sol.y[1, -1] / dt]
         scale = np.abs(m).max()
