@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -229,6 +230,10 @@ class PegOperator:
         relative to it; the masters' are relative to theirs and map 1:1 onto the slave's).
     geometry
         The slave's tip kinematics (default :class:`PegGeometry`).
+    friction
+        The slave's contact friction schedule (:class:`teleop.peg.StickSlip`: an object with
+        ``reset()`` and ``update()``), stepped here first every step (the operator is the task's
+        per-step hook; the schedule is the contact model's, not the hand's), or ``None``.
     """
 
     def __init__(
@@ -244,11 +249,13 @@ class PegOperator:
         n_steps: int,
         home: tuple[float, float, float] = (0.0, 0.0, 0.0),
         geometry: PegGeometry | None = None,
+        friction: Any = None,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)} (got {mode!r})")
         self.mode, self.p, self.dt, self.n_steps = mode, procedure, float(dt), int(n_steps)
         self.geometry = geometry or PegGeometry()
+        self._friction = friction
         self._k = np.asarray(hand.k, dtype=float).copy()
         self._b = np.asarray(hand.b, dtype=float).copy()
         self._m, self._s = master, slave
@@ -291,6 +298,8 @@ class PegOperator:
         self.jams_by_phase[:] = 0
         self.detector.reset()
         self._step[0] = 0
+        if self._friction is not None:
+            self._friction.reset()
 
     def finished(self, hold: float = 0.5) -> bool:
         """True once the peg has rested at the bottom (phase ``done``) for ``hold`` seconds (the landing
@@ -304,6 +313,8 @@ class PegOperator:
 
     def step(self, t: float, x: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
         """Write the hands' ``F*`` on the master DOFs into ``out`` (the slave's entries untouched)."""
+        if self._friction is not None:
+            self._friction.update()
         p, g, ref = self.p, self.geometry, self._tgt
         sp, sy, sz = self._s
         h = self._home

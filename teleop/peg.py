@@ -49,6 +49,7 @@ from teleop.sim import SimResult, Simulation, StepPlan
 from teleop.system import System, build_system
 
 __all__ = [
+    "StickSlip",
     "contact_stiffness",
     "PegTask",
     "task_procedure",
@@ -76,6 +77,71 @@ EDGE_RADIUS = 0.0015
 _MASTER_PORTS = (("m1", 0), ("m2", 0), ("m2", 1))  # phi, y, z
 _SLAVE_PORT = "slave"
 _SLAVE_JOINTS = ("slave_phi", "slave_y", "slave_z")
+
+
+class StickSlip:
+    """The slave's contact friction by slip: MuJoCo's friction reference while every contact sticks,
+    another while one slides (the model's ``contact:stick`` numeric, ``assets/peg_slave/README.md``).
+
+    MuJoCo's friction follows a reference ``a_t = -b v_t`` (``b = 2 / (d_max tau_f)``, ``solreffriction
+    = (tau_f, zeta)``). A soft reference (the pairs' own, ``tau_f = 1.2 s``) keeps a sliding press in
+    contact, but lets a stuck contact creep: its slip decays only at ``b``, so a wedge under a
+    sustained push slides on at ~60 um/s. A stiff one (``0.02 s``) holds a wedge, but a sliding contact
+    then turns ``b v_t`` into normal force and hops (the convex model's coupling). So the pairs take
+    the stiff reference ``(tau_s, zeta_s)`` while the slip speed ``|v_t|`` of every contact (MuJoCo's
+    ``efc_vel`` of its tangential rows, of the previous step) is below ``v_s``, and their own otherwise
+    (and without contact). ``contact:stick`` holds ``tau_s zeta_s v_s``.
+
+    Parameters
+    ----------
+    model, data
+        The slave's simulated model (its pairs' ``solreffriction`` are switched in place) and data.
+
+    Raises
+    ------
+    UserError
+        The model has no ``contact:stick`` numeric, or its pairs are not elliptic with ``condim = 3``.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "contact:stick")
+        if i < 0 or int(model.numeric_size[i]) != 3:
+            raise UserError("task: the slave model needs a numeric contact:stick = tau zeta speed")
+        if model.opt.cone != mujoco.mjtCone.mjCONE_ELLIPTIC or np.any(model.pair_dim != 3):
+            raise UserError("task: contact:stick needs elliptic cones and condim 3 pairs")
+        adr = int(model.numeric_adr[i])
+        vals = np.array(model.numeric_data[adr : adr + 3], dtype=float)
+        self._model, self._data = model, data
+        self._slide = np.array(model.pair_solreffriction, dtype=float)
+        self._stick = np.tile(vals[:2], (model.npair, 1))
+        self.speed = float(vals[2])
+        self._elliptic = int(mujoco.mjtConstraint.mjCNSTR_CONTACT_ELLIPTIC)
+        self._state = np.zeros(1, dtype=bool)  # True: the stiff reference is in force
+
+    def reset(self) -> None:
+        """The pairs' own reference (no contact)."""
+        self._model.pair_solreffriction[:] = self._slide
+        self._state[0] = False
+
+    @property
+    def sticking(self) -> bool:
+        """Whether the stiff reference is in force."""
+        return bool(self._state[0])
+
+    def update(self) -> None:
+        """Choose the reference for the next step (allocates nothing)."""
+        d = self._data
+        stuck = d.ncon > 0
+        typ, vel, n, r = d.efc_type, d.efc_vel, d.nefc, 0
+        while stuck and r < n:
+            if typ[r] == self._elliptic:  # normal, then the two tangential rows
+                stuck = math.hypot(vel[r + 1], vel[r + 2]) < self.speed
+                r += 3
+            else:
+                r += 1
+        if stuck != self._state[0]:
+            self._model.pair_solreffriction[:] = self._stick if stuck else self._slide
+            self._state[0] = stuck
 
 
 def task_procedure(scn: Scenario) -> tuple[str, Procedure]:
@@ -146,8 +212,23 @@ class PegTask:
             float(q[model.jnt_qposadr[ids[1]]]),
             float(q[model.jnt_qposadr[ids[2]]]),
         )
+        friction = (
+            StickSlip(model, data)
+            if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "contact:stick") >= 0
+            else None
+        )
         op = PegOperator(
-            mode, proc, hand_impedance(system), master, slave, data, dofs, sim.dt, sim.n_steps, home
+            mode,
+            proc,
+            hand_impedance(system),
+            master,
+            slave,
+            data,
+            dofs,
+            sim.dt,
+            sim.n_steps,
+            home,
+            friction=friction,
         )
         return cls(system, op, mode, proc)
 

@@ -11,6 +11,8 @@ import mujoco
 import numpy as np
 import pytest
 
+from teleop.peg import StickSlip
+
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 DT = 0.001
 
@@ -296,12 +298,17 @@ def _push_peg(
     wrist_y: float, phi: float, kp_phi: float = 200.0, kd_phi: float = 4.0, seconds: float = 4.0
 ) -> dict[str, float]:
     """Hold y softly (200 N/m) and phi stiffly (200 N m/rad on 0.147 kg m^2), drive z down at 20 mm/s
-    with at most 20 N.
+    with at most 20 N; the contact friction scheduled by slip as in the task (teleop.peg.StickSlip).
 
-    Returns the final tip position, phi, the largest penetration and the number of MuJoCo warnings."""
+    Returns the final tip position, phi, the largest penetration, the number of MuJoCo warnings and
+    the tip's and phi's motion over the last 2 s."""
     model = load(PEG_HOLE)
     model.opt.gravity[:] = 0.0  # compensated, as in the loop (hardware.gravity_compensation)
     data = mujoco.MjData(model)
+    friction = StickSlip(model, data)
+    friction.reset()
+    last = int((seconds - 2.0) / DT)
+    tip_z, phis = [], []
     jphi, jy, jz = (int(model.joint(n).qposadr[0]) for n in ("slave_phi", "slave_y", "slave_z"))
     cos_tilt = np.sqrt(120.0) / 11.0  # the y slide moves the wrist along (cos, sin) of 5.2 deg
     data.qpos[jy], data.qpos[jphi] = wrist_y / cos_tilt, phi
@@ -313,7 +320,11 @@ def _push_peg(
         data.ctrl[0] = kp_phi * (phi - data.qpos[jphi]) - kd_phi * data.qvel[jphi]
         data.ctrl[1] = 200.0 * (y_ref - data.qpos[jy]) - 40.0 * data.qvel[jy]
         data.ctrl[2] = np.clip(2000.0 * (z_ref - data.qpos[jz]) - 200.0 * data.qvel[jz], -20.0, 20.0)
+        friction.update()
         mujoco.mj_step(model, data)
+        if _ >= last:
+            tip_z.append(float(data.site("peg_tip").xpos[2]))
+            phis.append(float(data.qpos[jphi]))
         if data.ncon:
             con = data.contact[: data.ncon]
             penetration = max(penetration, -float(con.dist.min()))
@@ -327,6 +338,8 @@ def _push_peg(
         "penetration": penetration,
         "foreign": foreign,
         "warnings": sum(int(w.number) for w in data.warning),
+        "creep": float(np.ptp(tip_z)),
+        "turn": float(np.ptp(phis)),
     }
 
 
@@ -345,10 +358,10 @@ def test_peg_misaligned_wedges_in_the_mouth() -> None:
     touches one wall (tip_y = w - a cos t) and its opposite face touches the other wall's rounded edge
     (circle centre (-(w + R), -R), radius R): n . (c - p) = R with face normal n = (-cos t, -sin t) and p
     its lower corner gives tip_z = [R (1 - cos t - sin t) - 2 cos t (w - a cos t) + a sin^2 t] / sin t,
-    far above the 40 mm bottom. The soft friction reference of the contact (README: the price of continuous
-    sliding contact) lets the wedge's moments turn the peg against the 200 N m/rad servo while it creeps in,
-    so the angle it ends at is the one the formula takes; there it is stuck (within the 1 / tan t
-    amplification of the contact penetration and creep: 1.5 mm)."""
+    far above the 40 mm bottom. While it slides in (the soft friction reference of a sliding contact)
+    the wedge's moments turn the peg against the 200 N m/rad servo, so the angle it ends at is the one
+    the formula takes; there it is stuck (within the 1 / tan t amplification of the contact penetration:
+    1.5 mm)."""
     tilt = np.radians(3.0)
     out = _push_peg(-PEG_LENGTH * np.sin(tilt), tilt)
     assert out["warnings"] == 0 and out["foreign"] == 0
@@ -360,6 +373,23 @@ def test_peg_misaligned_wedges_in_the_mouth() -> None:
     assert out["tip_y"] == pytest.approx(w - a * c, abs=5e-5)
     wedge_z = (r * (1 - c - s) - 2 * c * (w - a * c) + a * s * s) / s
     assert out["tip_z"] == pytest.approx(wedge_z, abs=1.5e-3)
+    assert out["tip_z"] > -0.75 * HOLE_DEPTH
+
+
+def test_a_wedged_peg_does_not_creep() -> None:
+    """The wedge above, pushed for 6 s: over the last 2 s the tip moves less than MuJoCo's soft friction
+    lets a stuck contact slip. With the stiff reference of a stuck contact (solreffriction tau = 0.02 s:
+    b = 2 / (d_max tau) = 101 1/s) the friction row keeps ``a_t = (R a_0 + A a_ref) / (A + R)``, so
+    the slip settles at ``v = (R / A) a_0 / b`` with ``R / A = (1 - d) / (d impratio) = 0.01 / (0.99 x
+    1000)`` and ``a_0`` at most the 20 N push on the 15 kg z axis, 1.33 m/s^2: 1.3e-7 m/s, 0.27 um in
+    2 s (bound: twice that). With the soft reference kept (no schedule), the same wedge crept 121 um
+    in those 2 s."""
+    tilt = np.radians(3.0)
+    out = _push_peg(-PEG_LENGTH * np.sin(tilt), tilt, seconds=6.0)
+    b = 2.0 / (0.99 * 0.02)
+    v = (1.0 - 0.99) / (0.99 * 1000.0) * (20.0 / 15.0) / b
+    assert out["creep"] < 2.0 * v * 2.0
+    assert out["turn"] < 2.0 * v * 2.0 / PEG_LENGTH  # nor turns (the same slip at the wrist's lever)
     assert out["tip_z"] > -0.75 * HOLE_DEPTH
 
 
@@ -396,6 +426,8 @@ def _slide_press(press: float, speed: float, seconds: float = 1.5) -> dict[str, 
     steps = int(seconds / DT)
     normal = np.zeros(steps)
     depth = 0.0
+    friction = StickSlip(model, data)
+    friction.reset()
     for k in range(steps):
         t = k * DT
         y_ref = y0 + speed * max(t - 0.3, 0.0) / cos_a
@@ -403,6 +435,7 @@ def _slide_press(press: float, speed: float, seconds: float = 1.5) -> dict[str, 
         data.qfrc_applied[jz] = -press
         data.qfrc_applied[jy] = 150.0 * (y_ref - data.qpos[jy]) + 40.0 * (v_ref - data.qvel[jy])
         data.qfrc_applied[jphi] = -1.28 * data.qpos[jphi] - 0.32 * data.qvel[jphi]
+        friction.update()
         mujoco.mj_step(model, data)
         for i in range(data.ncon):
             mujoco.mj_contactForce(model, data, i, f6)
@@ -418,14 +451,21 @@ def _slide_press(press: float, speed: float, seconds: float = 1.5) -> dict[str, 
     }
 
 
-def test_sliding_press_keeps_contact() -> None:
-    """A 2 N press sliding at 14 mm/s stays in contact (> 95 % of the steps; it was 9 % with the earlier
-    solref 0.004 and the default friction reference, with one-step impulses up to 48 N). Without
-    impulses the normal force stays near the press: its mean is 2 N (force balance on the z joint, whose
-    only other load is the contact) and its peak below 1.5 times the press."""
-    out = _slide_press(2.0, 0.014)
+@pytest.mark.parametrize(
+    "press, speed, share",
+    [(2.0, 0.014, 0.95), (2.0, 0.005, 0.99), (5.0, 0.005, 0.99), (5.0, 0.014, 0.99), (5.0, 0.02, 0.99)],
+)
+def test_sliding_press_keeps_contact(press: float, speed: float, share: float) -> None:
+    """A press sliding 14 mm along the top face stays in contact (2 N at 14 mm/s: > 95 % of the steps; it
+    was 9 % with the earlier solref 0.004 and the default friction reference, with one-step impulses up
+    to 48 N; > 99 % at 5 N up to 20 mm/s and at 2 N at 5 mm/s). Without impulses the normal force stays
+    near the press: its mean is the press (force balance on the z joint, whose only other load is the
+    contact) and its peak below 1.5 times the press. Lighter and faster presses hop more (README: 1 N at
+    14 mm/s 91 %, 0.5 N at 30 mm/s 59 %: MuJoCo's convex friction model turns sliding into normal
+    separation in proportion to the sliding speed)."""
+    out = _slide_press(press, speed, 0.4 + 0.014 / speed)
     assert out["warnings"] == 0
-    assert out["in_contact"] > 0.95
-    assert out["mean"] == pytest.approx(2.0, rel=0.05)
-    assert out["peak"] < 3.0
+    assert out["in_contact"] > share
+    assert out["mean"] == pytest.approx(press, rel=0.05)
+    assert out["peak"] < 1.5 * press
     assert out["penetration"] < 1e-4

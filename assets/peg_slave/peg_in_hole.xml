@@ -30,6 +30,12 @@
     <site name="hole_mouth" pos="0 0 0" size="0.002"/>
   </worldbody>
 
+  <!-- the friction reference while every contact sticks (slip below 1 mm/s): solreffriction 0.02 1
+       (README: a stuck wedge does not creep; a sliding contact keeps the soft reference above) -->
+  <custom>
+    <numeric name="contact:stick" data="0.02 1 0.001"/>
+  </custom>
+
   <contact>
     <pair class="peg_contact" geom1="peg" geom2="wall_left_low"/>
     <pair class="peg_contact" geom1="peg" geom2="wall_left_top"/>
