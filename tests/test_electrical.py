@@ -169,3 +169,23 @@ def test_the_switch_defaults_off_and_acts_on_the_real_devices() -> None:
     with pytest.raises(SchemaError, match="hardware.electrical.*q2"):
         device_hardware("m", spec.compile(), HardwareSpec(electrical=True))
     assert device_hardware("m", model, HardwareSpec(electrical=True)).electrical
+
+
+def test_the_dither_condition_sees_the_lag() -> None:
+    """Abbott & Okamura's need (tests/test_hardware_effects.py: 2.61 N m at each master) through the lag
+    of each output DOF's motor at the Nyquist frequency, ``L(-1) = (1 - beta) - beta (1 - a) / (1 + a)``:
+    0.8000 for the Phantoms (beta = 0.1 (1 - e^-10)), 0.3 (1 - e^(-10/3)) = beta for the Rehab."""
+    from teleop.sim.hardware import dither_friction
+
+    on = ["hardware.quantization=true", "hardware.friction=true"]
+    plain = dither_friction(build_system(load_scenario("dual-user-experiment", on)))[0]
+    lagged = dither_friction(build_system(load_scenario("dual-user-experiment", [*on, *LAG])))[0]
+
+    def at_nyquist(tau: float) -> float:
+        a = math.exp(-1e-3 / tau)
+        beta = tau / 1e-3 * (1.0 - a)
+        return (1.0 - beta) - beta * (1.0 - a) / (1.0 + a)
+
+    factor = [at_nyquist(1e-4), at_nyquist(1e-4), at_nyquist(3e-4)]
+    np.testing.assert_allclose(lagged, plain * factor, rtol=1e-9)
+    assert factor[0] == pytest.approx(0.8, abs=1e-4)

@@ -67,6 +67,7 @@ __all__ = [
     "actuator_summary",
     "hardware_notes",
     "port_hardware",
+    "port_lag",
     "dither_friction",
 ]
 
@@ -190,21 +191,42 @@ def port_hardware(system: System) -> tuple[np.ndarray, np.ndarray]:
     return np.array(res), np.array(fc)
 
 
+def port_lag(system: System) -> np.ndarray:
+    """Per port DOF: the electrical time constant of its joint's motor where ``[hardware] electrical``
+    acts on it (s), else 0."""
+    out = []
+    for dev in system.devices:
+        hw = dev.hardware
+        for port in dev.lin.ports:
+            for j in range(port.size):
+                jh = None if (hw is None or port.kind != "joint") else hw.joints.get(port.targets[j])
+                tau = jh.electrical if (hw is not None and hw.electrical and jh is not None) else None
+                out.append(float(tau or 0.0))
+    return np.array(out)
+
+
 def dither_friction(system: System) -> tuple[np.ndarray, np.ndarray] | None:
     """Abbott & Okamura's encoder-dither condition for the scenario's sampled law, per port DOF: the
-    dry friction it needs (:func:`analysis.hardware.dither_condition`, with ``H(z) = -(H_x + H_v (1 -
-    z^-1) / dt)`` the law's map from sampled positions to held forces, velocity by backward difference)
-    and the friction the device has; ``None`` without encoders."""
+    dry friction it needs (:func:`analysis.hardware.dither_condition`, with ``H(z) = -L(z) (H_x + H_v
+    (1 - z^-1) / dt)`` the map from sampled positions to held forces, velocity by backward difference,
+    ``L`` the motors' electrical lag where it acts, per output DOF ``(1 - beta) + beta (1 - a) z^-1 /
+    (1 - a z^-1)`` of :func:`electrical_lag`) and the friction the device has; ``None`` without
+    encoders."""
     res, fc = port_hardware(system)
     if not np.any(res):
         return None
     dt = system.scenario.dt
     law = system.law.discretize(dt)
     n = system.law.n
+    lags = [electrical_lag(t, dt) for t in port_lag(system)]
+    la, lb = np.array([x[0] for x in lags]), np.array([x[1] for x in lags])
 
     def h(z: np.ndarray) -> np.ndarray:
         ch = law.channel_transfer(z)
-        return -(ch[..., :n] + ch[..., n : 2 * n] * ((1.0 - 1.0 / z) / dt)[:, None, None])
+        hz = -(ch[..., :n] + ch[..., n : 2 * n] * ((1.0 - 1.0 / z) / dt)[:, None, None])
+        zi = (1.0 / z)[:, None]
+        lag = (1.0 - lb) + lb * (1.0 - la) * zi / (1.0 - la * zi)  # (nz, n), the output DOF's lag
+        return lag[:, :, None] * hz
 
     return dither_condition(h, res, n), fc
 
