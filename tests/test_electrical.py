@@ -189,3 +189,21 @@ def test_the_dither_condition_sees_the_lag() -> None:
     factor = [at_nyquist(1e-4), at_nyquist(1e-4), at_nyquist(3e-4)]
     np.testing.assert_allclose(lagged, plain * factor, rtol=1e-9)
     assert factor[0] == pytest.approx(0.8, abs=1e-4)
+
+
+def test_the_batch_lags_as_the_single_run() -> None:
+    """Two samples of the dual-user experiment with every effect and the lag, batched: the single run's
+    energy and actuator peaks (the batch's stage is the same code, vectorized over samples)."""
+    from teleop.sim.batch import BatchSimulation
+    from teleop.summary import summarize
+
+    on = ["hardware.saturation=true", "hardware.quantization=true", "hardware.friction=true"]
+    system = build_system(load_scenario("dual-user-experiment", ["duration=1.0", *on, *LAG]))
+    single = summarize(Simulation(system).run(), system.law)
+    free = build_system(load_scenario("dual-user-experiment", ["duration=1.0", *on]))
+    without = summarize(Simulation(free).run(), free.law)
+    assert single["energy"]["final"] != without["energy"]["final"]  # the lag acts
+    for s in BatchSimulation([system, system]).run():
+        assert s["energy_final"] == pytest.approx(single["energy"]["final"], rel=1e-9, abs=1e-12)
+        for lab, a in single["actuators"].items():
+            assert s["actuators"][lab]["peak_torque"] == pytest.approx(a["peak_torque"], rel=1e-12)
