@@ -398,10 +398,14 @@ def _equilibrate(a: np.ndarray, e: np.ndarray, sweeps: int = 12) -> tuple[np.nda
     for _ in range(sweeps):
         m = mag * r[..., :, None] * c[..., None, :]
         rn = np.max(m, axis=-1)
-        r = r * np.where(rn > 0, 2.0 ** -np.round(np.log2(np.sqrt(np.where(rn > 0, rn, 1.0)))), 1.0)
+        fr = np.where(rn > 0, 2.0 ** -np.round(np.log2(np.sqrt(np.where(rn > 0, rn, 1.0)))), 1.0)
+        r = r * fr
         m = mag * r[..., :, None] * c[..., None, :]
         cn = np.max(m, axis=-2)
-        c = c * np.where(cn > 0, 2.0 ** -np.round(np.log2(np.sqrt(np.where(cn > 0, cn, 1.0)))), 1.0)
+        fc = np.where(cn > 0, 2.0 ** -np.round(np.log2(np.sqrt(np.where(cn > 0, cn, 1.0)))), 1.0)
+        c = c * fc
+        if np.all(fr == 1.0) and np.all(fc == 1.0):
+            break  # a fixed point: every further sweep would leave the scaling as it is
     scale = r[..., :, None] * c[..., None, :]
     return a * scale, e * scale
 
@@ -436,27 +440,28 @@ def finite_eigenvalues_batch(a: np.ndarray, e: np.ndarray, *, tol: float = 1e-9)
     # LAPACK's QZ (what scipy.linalg.eig calls, with the workspace it queries), one call per pencil
     ggev = sla.get_lapack_funcs("ggev", (an[0], en[0]))
     lwork = int(ggev(an[0], en[0], lwork=-1)[-2][0].real)
-    out = []
-    for i in range(a.shape[0]):
-        if empty[i]:
-            out.append(np.zeros(0, complex))
-            continue
+    n_p, m = a.shape[0], a.shape[-1]
+    alphas = np.zeros((n_p, m), dtype=complex)
+    betas = np.zeros((n_p, m))
+    for i in np.flatnonzero(~empty):
         alphar, alphai, beta, _, _, _, info = ggev(an[i], en[i], 0, 0, lwork)
         if info != 0:
             raise NetworkError(f"the QZ algorithm did not converge (ggev info {info})")
-        alpha = alphar + 1j * alphai
-        vague = (np.abs(alpha) < 1e-12) & (np.abs(beta) < 1e-12)
-        if vague.any():
-            rng = np.random.default_rng(0)
-            for z in rng.normal(size=2) + 1j * rng.normal(size=2):
-                sv = np.linalg.svd(z * en[i] - an[i], compute_uv=False)
-                if sv[-1] > 1e-13 * sv[0]:
-                    break
-            else:
-                raise NetworkError("the closed loop is singular (det(sE - A) vanishes identically)")
-        fin = (np.abs(beta) > tol * np.abs(alpha)) & ~vague
-        out.append((alpha[fin] / beta[fin]) * (na[i] / ne[i]))
-    return out
+        alphas[i].real, alphas[i].imag, betas[i] = alphar, alphai, beta
+    mag_a, mag_b = np.abs(alphas), np.abs(betas)
+    vague = (mag_a < 1e-12) & (mag_b < 1e-12)
+    for i in np.flatnonzero(vague.any(axis=1) & ~empty):
+        rng = np.random.default_rng(0)
+        for z in rng.normal(size=2) + 1j * rng.normal(size=2):
+            sv = np.linalg.svd(z * en[i] - an[i], compute_uv=False)
+            if sv[-1] > 1e-13 * sv[0]:
+                break
+        else:
+            raise NetworkError("the closed loop is singular (det(sE - A) vanishes identically)")
+    fin = (mag_b > tol * mag_a) & ~vague & ~empty[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vals = (alphas / np.where(fin, betas, 1.0)) * (na / ne)[:, None]
+    return [vals[i][fin[i]] for i in range(n_p)]
 
 
 def _terms_of(net: NPort, terminations: Sequence[TerminationSpec]) -> list[tuple[Descriptor, bool]]:

@@ -311,8 +311,265 @@ class _Model:
         return lam[:, 0], g, first + second, gap
 
 
+class _Scalar3:
+    """``phi(x) = lambda_min He(D Z D^-1)`` for three scalar blocks (ports ``(1, 1, 1)``), in closed form.
+
+    The same objective, gradient, Hessian and ceiling as :class:`_Model` with ``kind="eps"``,
+    computed entry by entry on ``(N,)`` arrays (no batched ``3 x 3`` LAPACK calls): the smallest
+    eigenvalue by :func:`lambda_min_herm3`'s trigonometric formula; its eigenvector as the column
+    of ``adj(H - lambda I)`` with the largest diagonal entry (for a rank-2 Hermitian ``B``,
+    ``adj B = kappa v v^H``: the cross product of two rows, as :func:`_min_eigenpair`); and the
+    second-order term ``-2 Re u_k^H (H - lambda I)^+ u_l`` of the Hessian (``u_k`` the derivative
+    ``H_k v0`` projected off ``v0``) from the Cayley-Hamilton identity of ``B = H - lambda I`` on
+    ``v0``'s complement, where its eigenvalues ``mu_1, mu_2`` have the sum ``tr B`` and the
+    product ``sigma_2`` (the sum of its principal ``2 x 2`` minors):
+    ``B^+ u = (tr B u - B u) / sigma_2``. Points where a closed form is not accurate (the two
+    smallest eigenvalues within ``1e-2`` of coalescing in :func:`lambda_min_herm3`'s sense, an
+    eigenvector residual above ``1e-14 ||H||_F``, non-finite values) are handed to :class:`_Model`.
+    """
+
+    kind = "eps"
+    ports = (1, 1, 1)
+
+    def __init__(self, m: np.ndarray) -> None:
+        self.m = m
+        self._generic: _Model | None = None
+        self._z = {(i, j): m[:, i, j] for i in range(3) for j in range(3)}
+        self._cache: tuple | None = None  # the last full-batch gradient, reused by derivatives
+
+    @property
+    def generic(self) -> _Model:
+        if self._generic is None:
+            self._generic = _Model(self.m, self.ports, "eps")
+        return self._generic
+
+    @property
+    def ind(self) -> np.ndarray:
+        return _indicators(self.ports)
+
+    def _entries(self, idx: np.ndarray) -> dict[tuple[int, int], np.ndarray]:
+        if idx.size == self.m.shape[0]:  # every point (idx is sorted and unique)
+            return self._z
+        return {k: v[idx] for k, v in self._z.items()}
+
+    def start(self) -> np.ndarray:
+        """:func:`_balance_start` for scalar blocks: ``||M_kl|| = |m_kl|``, a ``2 x 2`` solve."""
+        z = self._z
+        t, w = [], []
+        for k, ll in ((0, 1), (0, 2), (1, 2)):
+            a, b = np.abs(z[k, ll]), np.abs(z[ll, k])
+            ok = (a > 0) & (b > 0) & np.isfinite(a) & np.isfinite(b)
+            t.append(np.where(ok, 0.5 * np.log(np.where(ok, b, 1.0) / np.where(ok, a, 1.0)), 0.0))
+            w.append(ok.astype(float))
+        (t01, t02, t12), (w01, w02, w12) = t, w
+        p, r, s = w01 + w12 + 1e-13, -w12, w02 + w12 + 1e-13
+        b1, b2 = -w01 * t01 + w12 * t12, -w02 * t02 - w12 * t12
+        det = p * s - r * r
+        x = np.stack([(s * b1 - r * b2) / det, (p * b2 - r * b1) / det], axis=1)
+        return np.clip(x, -LOG_D_BOUND, LOG_D_BOUND)
+
+    def _scaled(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Entries ``a, b, c`` (real diagonal) and ``d, e, f`` (``h01, h12, h02``) of ``H`` and
+        ``k01, k12, k02`` of the skew-Hermitian part ``K`` of ``D Z D^-1``."""
+        z = self._entries(idx)
+        u1, u2 = np.exp(x[:, 0]), np.exp(x[:, 1])
+        m01, m10 = z[0, 1] / u1, z[1, 0] * u1
+        m02, m20 = z[0, 2] / u2, z[2, 0] * u2
+        u12 = u1 / u2
+        m12, m21 = z[1, 2] * u12, z[2, 1] / u12
+        c10, c20, c21 = np.conj(m10), np.conj(m20), np.conj(m21)
+        return (
+            z[0, 0].real,
+            z[1, 1].real,
+            z[2, 2].real,
+            0.5 * (m01 + c10),
+            0.5 * (m12 + c21),
+            0.5 * (m02 + c20),
+            0.5 * (m01 - c10),
+            0.5 * (m12 - c21),
+            0.5 * (m02 - c20),
+        )
+
+    @staticmethod
+    def _lam(a, b, c, d, e, f):  # noqa: ANN001, ANN205
+        """:func:`lambda_min_herm3` on entries: ``(lam, ok)``."""
+        q = (a + b + c) / 3.0
+        a, b, c = a - q, b - q, c - q
+        d2, e2, f2 = d.real**2 + d.imag**2, e.real**2 + e.imag**2, f.real**2 + f.imag**2
+        p2 = (a * a + b * b + c * c + 2.0 * (d2 + e2 + f2)) / 6.0
+        p = np.sqrt(p2)
+        det = a * b * c - a * e2 - b * f2 - c * d2 + 2.0 * (d * e * np.conj(f)).real
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = det / (2.0 * p2 * p)
+        ok = (r < 1.0 - 1e-2) & np.isfinite(r)
+        r = np.where(ok, np.maximum(r, -1.0), 0.0)
+        return q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0), ok
+
+    @staticmethod
+    def _vector(a, b, c, d, e, f, lam, ok):  # noqa: ANN001, ANN205
+        """Unit null vector of ``B = H - lam I``: the column ``i`` of ``adj B`` with the largest
+        ``|adj B_ii|`` (the cross product of rows ``j, k``, ``(i, j, k)`` cyclic); ``ok`` cleared
+        where its residual exceeds ``1e-14 ||H||_F``."""
+        ab, bb, cb = a - lam, b - lam, c - lam
+        dc, ec, fc = np.conj(d), np.conj(e), np.conj(f)
+        d2, e2, f2 = d.real**2 + d.imag**2, e.real**2 + e.imag**2, f.real**2 + f.imag**2
+        diag = (bb * cb - e2, ab * cb - f2, ab * bb - d2)
+        m0, m1, m2 = (np.abs(x) for x in diag)
+        pick = np.where((m0 >= m1) & (m0 >= m2), 0, np.where(m1 >= m2, 1, 2))
+        ent = {(0, 0): ab, (1, 1): bb, (2, 2): cb, (0, 1): d, (1, 0): dc, (1, 2): e}
+        ent.update({(2, 1): ec, (0, 2): f, (2, 0): fc})
+        n = lam.size
+        v = [np.zeros(n, dtype=complex) for _ in range(3)]
+        for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+            sel = pick == i
+            full = bool(sel.all())
+            if not (full or sel.any()):
+                continue
+            pairs = ((j, j), (k, k), (j, k), (k, i), (j, i), (k, j))
+            bjj, bkk, bjk, bki, bji, bkj = (ent[p] if full else ent[p][sel] for p in pairs)
+            col = (diag[i] if full else diag[i][sel], bjk * bki - bji * bkk, bji * bkj - bjj * bki)
+            for pos, val in zip((i, j, k), col, strict=True):
+                if full:
+                    v[pos] = val.astype(complex)
+                else:
+                    v[pos][sel] = val
+        v0, v1, v2 = v
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            scale = 1.0 / np.sqrt(v0.real**2 + v0.imag**2 + v1.real**2 + v1.imag**2 + v2.real**2 + v2.imag**2)
+            v0, v1, v2 = v0 * scale, v1 * scale, v2 * scale
+            r0 = ab * v0 + d * v1 + f * v2
+            r1 = dc * v0 + bb * v1 + e * v2
+            r2 = fc * v0 + ec * v1 + cb * v2
+            res2 = r0.real**2 + r0.imag**2 + r1.real**2 + r1.imag**2 + r2.real**2 + r2.imag**2
+            hn2 = a * a + b * b + c * c + 2.0 * (d2 + e2 + f2)
+        return v0, v1, v2, ok & (res2 <= 1e-28 * hn2)
+
+    def value(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        lam, ok = self._lam(*self._scaled(x, idx)[:6])
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            lam[bad] = self.generic.value(x[bad], idx[bad])
+        return lam
+
+    def ceiling(self, idx: np.ndarray) -> np.ndarray:
+        """``min_k Re z_kk`` (the diagonal does not change under ``D``)."""
+        z = self._entries(idx)
+        return np.minimum(np.minimum(z[0, 0].real, z[1, 1].real), z[2, 2].real)
+
+    def _gradient(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``(s, lam, ok, v0, v1, v2, g1, g2)``: the entries, the eigenpair and the gradient."""
+        s = self._scaled(x, idx)
+        a, b, c, d, e, f, k01, k12, k02 = s
+        lam, ok = self._lam(a, b, c, d, e, f)
+        v0, v1, v2, ok = self._vector(a, b, c, d, e, f, lam, ok)
+        # (K v0)_1 and (K v0)_2 without their purely imaginary diagonal terms
+        g1 = 2.0 * (np.conj(v1) * (k12 * v2 - np.conj(k01) * v0)).real
+        g2 = 2.0 * (np.conj(v2) * (-np.conj(k02) * v0 - np.conj(k12) * v1)).real
+        return s, lam, ok, v0, v1, v2, g1, g2
+
+    def supergradient(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = self._gradient(x, idx)
+        self._cache = (x.copy(), out) if idx.size == self.m.shape[0] else None
+        _, lam, ok, _, _, _, g1, g2 = out
+        lam, g = lam.copy(), np.stack([g1, g2], axis=1)
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            lam[bad], g[bad] = self.generic.supergradient(x[bad], idx[bad])
+        return lam, g
+
+    def derivatives(
+        self, x: np.ndarray, idx: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """As :meth:`_Model.derivatives` (see the class docstring for the second-order term)."""
+        cache = self._cache
+        if cache is not None and idx.size and np.array_equal(cache[0][idx], x):
+            out = tuple(y[idx] for y in cache[1][1:])
+            s = tuple(y if y.ndim == 0 else y[idx] for y in cache[1][0])
+        else:
+            s, *rest = self._gradient(x, idx)
+            out = tuple(rest)
+        lam, ok, v0, v1, v2, g1, g2 = out
+        lam = lam.copy()
+        a, b, c, d, e, f, k01, k12, k02 = s
+        k10, k21, k20 = -np.conj(k01), -np.conj(k12), -np.conj(k02)
+        # first-order term: sum_ij C_k,ij C_l,ij G_ij with G_ij = conj(v_i) h_ij v_j
+        g01 = (np.conj(v0) * d * v1).real
+        g12 = (np.conj(v1) * e * v2).real
+        g02 = (np.conj(v0) * f * v2).real
+        h11 = 2.0 * (g01 + g12)
+        h22 = 2.0 * (g02 + g12)
+        h12 = -2.0 * g12
+        # second-order term: u_k = (C_k o K) v0 - g_k v0, then -2 Re u_k^H B^+ u_l
+        u = (
+            (-k01 * v1 - g1 * v0, k10 * v0 + k12 * v2 - g1 * v1, -k21 * v1 - g1 * v2),
+            (-k02 * v2 - g2 * v0, -k12 * v2 - g2 * v1, k20 * v0 + k21 * v1 - g2 * v2),
+        )
+        ab, bb, cb = a - lam, b - lam, c - lam
+        sigma1 = ab + bb + cb
+        d2, e2, f2 = d.real**2 + d.imag**2, e.real**2 + e.imag**2, f.real**2 + f.imag**2
+        sigma2 = ab * bb - d2 + ab * cb - f2 + bb * cb - e2  # mu_1 mu_2 (> 0 off coalescence)
+        dc, ec, fc = np.conj(d), np.conj(e), np.conj(f)
+
+        def dot(p: tuple[np.ndarray, ...], r: tuple[np.ndarray, ...]) -> np.ndarray:
+            return (np.conj(p[0]) * r[0] + np.conj(p[1]) * r[1] + np.conj(p[2]) * r[2]).real
+
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            inv = 1.0 / sigma2
+            y = [
+                (
+                    (sigma1 * u0 - (ab * u0 + d * u1 + f * u2)) * inv,
+                    (sigma1 * u1 - (dc * u0 + bb * u1 + e * u2)) * inv,
+                    (sigma1 * u2 - (fc * u0 + ec * u1 + cb * u2)) * inv,
+                )
+                for u0, u1, u2 in u
+            ]
+            gap = 2.0 * sigma2 / (sigma1 + np.sqrt(np.maximum(sigma1 * sigma1 - 4.0 * sigma2, 0.0)))
+            s11, s22 = dot(u[0], y[0]), dot(u[1], y[1])
+            s12 = 0.5 * (dot(u[0], y[1]) + dot(u[1], y[0]))
+        hess = np.empty((lam.size, 2, 2))
+        hess[:, 0, 0] = h11 - 2.0 * s11
+        hess[:, 1, 1] = h22 - 2.0 * s22
+        hess[:, 0, 1] = hess[:, 1, 0] = h12 - 2.0 * s12
+        g = np.stack([g1, g2], axis=1)
+        ok = ok & np.isfinite(gap) & (sigma2 > 0)
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            lam[bad], g[bad], hess[bad], gap[bad] = self.generic.derivatives(x[bad], idx[bad])
+        return lam, g, hess, gap
+
+
+def _model(m: np.ndarray, ports: tuple[int, ...], kind: str) -> _Model | _Scalar3:
+    """The objective model: closed form for the margin of three scalar blocks, batched LAPACK otherwise."""
+    if kind == "eps" and ports == (1, 1, 1):
+        return _Scalar3(m)
+    return _Model(m, ports, kind)
+
+
+def _top_eig(h: np.ndarray) -> np.ndarray:
+    """Largest eigenvalue of symmetric ``(N, q, q)`` matrices (closed form for ``q <= 2``)."""
+    q = h.shape[-1]
+    if q == 1:
+        return h[:, 0, 0]
+    if q == 2:
+        a, b, c = h[:, 0, 0], h[:, 0, 1], h[:, 1, 1]
+        return 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
+    return np.linalg.eigvalsh(h)[:, -1]
+
+
+def _solve_small(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a^-1 b`` for ``(N, q, q)`` and ``(N, q)`` (Cramer's rule for the negative definite ``q = 2``
+    systems of the Newton step, LAPACK otherwise)."""
+    if a.shape[-1] == 2:
+        p, r, s = a[:, 0, 0], a[:, 0, 1], a[:, 1, 1]
+        det = p * s - r * a[:, 1, 0]
+        return np.stack(
+            [(s * b[:, 0] - r * b[:, 1]) / det, (p * b[:, 1] - a[:, 1, 0] * b[:, 0]) / det], axis=1
+        )
+    return np.linalg.solve(a, b[..., None])[..., 0]
+
+
 def _newton(
-    model: _Model,
+    model: _Model | _Scalar3,
     x0: np.ndarray,
     scale: np.ndarray,
     *,
@@ -345,9 +602,8 @@ def _newton(
         g = np.where(frozen, 0.0, g)
         hsym = 0.5 * (hess + np.swapaxes(hess, -1, -2))
         hsym = np.where(np.isfinite(hsym) & ~kink[:, None, None], hsym, -np.eye(q))
-        top = np.linalg.eigvalsh(hsym)[:, -1] if q > 1 else hsym[:, 0, 0]
-        shift = np.maximum(top, 0.0) + 1e-10 * (sc + np.max(np.abs(hsym), axis=(1, 2))) + 1e-300
-        p = -np.linalg.solve(hsym - shift[:, None, None] * np.eye(q), g[..., None])[..., 0]
+        shift = np.maximum(_top_eig(hsym), 0.0) + 1e-10 * (sc + np.max(np.abs(hsym), axis=(1, 2))) + 1e-300
+        p = -_solve_small(hsym - shift[:, None, None] * np.eye(q), g)
         p = np.where(frozen, 0.0, p)
         big = np.max(np.abs(p), axis=1)
         p = p * np.minimum(1.0, 8.0 / np.maximum(big, 1e-300))[:, None]
@@ -390,7 +646,9 @@ def _newton(
     return x, f, fallback
 
 
-def _golden_1d(model: _Model, x: np.ndarray, f: np.ndarray, idx: np.ndarray, iters: int = 72) -> None:
+def _golden_1d(
+    model: _Model | _Scalar3, x: np.ndarray, f: np.ndarray, idx: np.ndarray, iters: int = 72
+) -> None:
     """Golden section over the whole box for one variable (concave: unimodal); updates in place."""
     a = np.full(idx.size, -LOG_D_BOUND)
     b = np.full(idx.size, LOG_D_BOUND)
@@ -418,7 +676,7 @@ def _golden_1d(model: _Model, x: np.ndarray, f: np.ndarray, idx: np.ndarray, ite
 
 
 def _ellipsoid(
-    model: _Model, x: np.ndarray, f: np.ndarray, idx: np.ndarray, iters: int | None = None
+    model: _Model | _Scalar3, x: np.ndarray, f: np.ndarray, idx: np.ndarray, iters: int | None = None
 ) -> None:
     """Central-cut ellipsoid method on supergradients over the box (concave ``phi``); in place."""
     q = x.shape[1]
@@ -471,8 +729,11 @@ def _optimize(
     Flagged points (coalescing eigenvalues, stalls) that are within ``max(1e-12 scale, atol)`` of
     the certified ceiling are optimal; the others go to the derivative-free fallback.
     """
-    model = _Model(m, tuple(int(k) for k in ports), kind)
-    start = _balance_start(m, ports) if x0 is None else np.clip(x0, -LOG_D_BOUND, LOG_D_BOUND)
+    model = _model(m, tuple(int(k) for k in ports), kind)
+    if x0 is not None:
+        start = np.clip(x0, -LOG_D_BOUND, LOG_D_BOUND)
+    else:
+        start = model.start() if isinstance(model, _Scalar3) else _balance_start(m, ports)
     x, f, fb = _newton(model, start, scale)
     if fb.any():
         idx = np.flatnonzero(fb)
@@ -484,7 +745,7 @@ def _optimize(
         else:
             _ellipsoid(model, x, f, idx)
         # polish from the fallback point (never worse: Newton only accepts increases)
-        sub = _Model(m[idx], model.ports, kind)
+        sub = _model(m[idx], model.ports, kind)
         x2, f2, _ = _newton(sub, x[idx], scale[idx], iters=8)
         better = f2 > f[idx]
         x[idx[better]] = x2[better]
@@ -528,7 +789,7 @@ def two_port_margin(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def damping_margin_batch(
-    values: np.ndarray, ports: Sequence[int], x0: np.ndarray | None = None
+    values: np.ndarray, ports: Sequence[int], x0: np.ndarray | None = None, scale: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Frequency-wise structured damping margin ``eps(w) = sup_D lambda_min(He(D Z D^-1))``.
 
@@ -540,6 +801,9 @@ def damping_margin_batch(
         Block sizes ``[m_1, ..., m_p]``.
     x0
         Optional warm start for the log-scalings, shape ``batch + (F, p - 1)``.
+    scale
+        ``||Z(jw)||_F`` (shape ``batch + (F,)``) where the caller has it already; the optimizer's
+        stopping tolerances are relative to it.
 
     Returns
     -------
@@ -557,7 +821,7 @@ def damping_margin_batch(
     if p == (1, 1):
         eps, x = two_port_margin(z)
         return eps.reshape(lead), x.reshape(lead + (1,))
-    scale = np.linalg.norm(z, axis=(-1, -2))
+    scale = np.linalg.norm(z, axis=(-1, -2)) if scale is None else np.asarray(scale, dtype=float).reshape(-1)
     start = None if x0 is None else np.asarray(x0, dtype=float).reshape(-1, q)
     eps, x = _optimize(z, p, "eps", start, scale)
     return eps.reshape(lead), x.reshape(lead + (q,))

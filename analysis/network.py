@@ -147,10 +147,13 @@ class RationalMatrix:
     def __call__(self, s: np.ndarray) -> np.ndarray:
         """Evaluate at complex ``s`` (shape ``(F,)``); returns ``batch + (F, n, n)``."""
         s = np.atleast_1d(np.asarray(s, dtype=complex))
-        k = self.num.shape[-1]
-        powers = s[:, None] ** np.arange(k - 1, -1, -1)  # (F, K)
-        num = np.einsum("...ijk,fk->...fij", self.num, powers)
-        den = np.einsum("...ijk,fk->...fij", self.den, powers)
+        sv = s[:, None, None]
+        # Horner's scheme, highest power first: one multiply-add per coefficient
+        num = np.zeros(self.num.shape[:-3] + (s.size,) + self.num.shape[-3:-1], dtype=complex)
+        den = np.zeros_like(num)
+        for k in range(self.num.shape[-1]):
+            num = num * sv + self.num[..., None, :, :, k]
+            den = den * sv + self.den[..., None, :, :, k]
         out = num / den
         if self.has_delay:
             out = out * np.exp(-s[:, None, None] * self.delay[..., None, :, :])

@@ -40,6 +40,7 @@ __all__ = [
     "EIG_SECONDS_PER_N3",
     "BATCH_BYTES_PER_SAMPLE",
     "SWEEP_BYTES_PER_VALUE",
+    "SWEEP_BYTES_PER_CELL_FREQUENCY",
     "SWEEP_FREQUENCIES",
 ]
 
@@ -56,6 +57,10 @@ BATCH_BYTES_PER_SAMPLE = 4096
 SWEEP_BYTES_PER_VALUE = 16 * 10
 """Bytes per complex entry of a sweep's ``(cells, F, n, n)`` values, temporaries included (measured:
 1.16 GB resident for 2500 cells of 3 x 3 at 345 frequencies)."""
+SWEEP_BYTES_PER_CELL_FREQUENCY = 128
+"""Bytes per cell and frequency of a sweep (its real ``(cells, F)`` arrays, temporaries included;
+the complex values are formed a block of cells at a time). Measured: 66 MB resident for 2500
+cells at 345 frequencies, 250 MB for 10000 (about 75 bytes)."""
 SWEEP_FREQUENCIES = 400
 """Frequencies per cell a sweep's shared grid has (about 330-350 on the bundled scenarios)."""
 

@@ -54,14 +54,15 @@ from analysis.results import jsonable
 from controllers.linear import LinearLaw
 from controllers.port_impedance import close_loop
 
-__all__ = ["CellStack", "MapResult", "stability_map", "union_grid", "VERDICTS"]
+__all__ = ["CELLS_PER_BLOCK", "CellStack", "MapResult", "stability_map", "union_grid", "VERDICTS"]
 
 VERDICTS: tuple[str, str, str] = ("stable", "marginal", "unstable")
 _CLUSTER = np.log10(1.0 + np.array([-0.03, 0.0, 0.03]))
 _REFINE_ITERS = 20
 _CANDIDATES = 8  # local minima refined per cell (plus the global grid minimum)
 _ROUNDING = 1e-13
-_CELLS_PER_CALL = 100  # cells per call of the batched margin (about 35k matrices on a 345-point grid)
+CELLS_PER_BLOCK = 100
+"""Cells whose values and margins are formed at once (about 35k matrices on a 345-point grid)."""
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,19 @@ class CellStack:
             tuple(laws),
         )
 
+    def take(self, cells: np.ndarray | slice) -> CellStack:
+        """The realizations of the given cells (repeats allowed), for :meth:`closed_loop` only (without
+        the characteristic frequencies and laws)."""
+        return CellStack(
+            self.a[cells],
+            self.b[cells],
+            self.c[cells],
+            self.d[cells],
+            self.delays[cells],
+            self.force,
+            self.ports,
+        )
+
     def closed_loop(self, z_dev: np.ndarray, s: np.ndarray) -> np.ndarray:
         """``Z = (I + G)^-1 (Z_dev + C)`` at per-cell frequencies.
 
@@ -153,14 +167,19 @@ class CellStack:
         hf = np.zeros_like(z) if self.force else None
         for j in range(self.delays.shape[1]):
             t = self.delays[:, j, None]
-            e = np.exp(-s * t) if np.any(t) else np.ones(s.shape)
+            delayed = bool(np.any(t))
+            e = np.exp(-s * t)[..., None, None] if delayed else None  # (no delay: e = 1 exactly)
             d = self.d[:, j, None]
-            z -= (e / s)[..., None, None] * d[..., :n] + e[..., None, None] * d[..., n : 2 * n]
+            term = (1.0 / s if e is None else e[..., 0, 0] / s)[..., None, None] * d[..., :n]
+            term += d[..., n : 2 * n] if e is None else e * d[..., n : 2 * n]
+            z -= term
             if k:
                 cx = self.c[:, j, None] @ x
-                z -= e[..., None, None] * (cx[..., :n] / s[..., None, None] + cx[..., n : 2 * n])
+                term = cx[..., :n] / s[..., None, None] + cx[..., n : 2 * n]
+                z -= term if e is None else e * term
             if hf is not None:
-                hf += e[..., None, None] * (d[..., 2 * n :] + (cx[..., 2 * n :] if k else 0.0))
+                term = d[..., 2 * n :] + (cx[..., 2 * n :] if k else 0.0)
+                hf += term if e is None else e * term
         return z if hf is None else np.linalg.solve(np.eye(n) + hf, z)
 
 
@@ -262,8 +281,37 @@ def _pencils(dev: cl.Descriptor, stack: CellStack) -> tuple[np.ndarray, ...]:
     return damper, free, e
 
 
-def _rhp(poles: np.ndarray) -> bool:
-    return bool(poles.size and np.max(poles.real) > 1e-9 * max(1.0, float(np.max(np.abs(poles)))))
+def _padded(rows: Sequence[np.ndarray], dtype: type) -> tuple[np.ndarray, np.ndarray]:
+    """Arrays of different lengths as one ``(N, max length)`` array (zeros) and its mask."""
+    width = max((r.size for r in rows), default=0)
+    out = np.zeros((len(rows), width), dtype=dtype)
+    valid = np.zeros((len(rows), width), dtype=bool)
+    for i, r in enumerate(rows):
+        out[i, : r.size] = r
+        valid[i, : r.size] = True
+    return out, valid
+
+
+def _bands(dev_chars: np.ndarray, *cell_chars: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """:func:`analysis.frequency.base_range` of every cell's characteristic frequencies, ``(N, 2)``:
+    the device's (shared) and the masked ``(N, K)`` arrays of ``cell_chars``."""
+    dev = dev_chars[np.isfinite(dev_chars) & (dev_chars > 0)]
+    lo = np.full(cell_chars[0][0].shape[0], float(dev.min()) if dev.size else np.inf)
+    hi = np.full(lo.shape, float(dev.max()) if dev.size else -np.inf)
+    for c, valid in cell_chars:
+        ok = valid & np.isfinite(c) & (c > 0)
+        lo = np.minimum(lo, np.min(np.where(ok, c, np.inf), axis=1, initial=np.inf))
+        hi = np.maximum(hi, np.max(np.where(ok, c, -np.inf), axis=1, initial=-np.inf))
+    default = base_range(None)
+    return np.stack([np.minimum(lo / 10**4.0, default[0]), np.maximum(hi * 10**4.0, default[1])], axis=1)
+
+
+def _rhp_rows(poles: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Per row of a masked ``(N, K)`` array of poles: one lies in the open right half-plane
+    (real part above ``1e-9 max(1, max |p|)``, as the exact test decides)."""
+    re = np.max(np.where(valid, poles.real, -np.inf), axis=1, initial=-np.inf)
+    mag = np.max(np.where(valid, np.abs(poles), 0.0), axis=1, initial=0.0)
+    return valid.any(axis=1) & (re > 1e-9 * np.maximum(1.0, mag))
 
 
 def stability_map(
@@ -308,67 +356,63 @@ def stability_map(
     ports = stack.ports
     dev = cl.descriptor_of(z_dev)
     dev_chars = z_dev.characteristic_frequencies()
-    term = np.ones(N, dtype=bool)
-    rhp = np.zeros(N, dtype=bool)
-    band = np.zeros((N, 2))
-    chars = []
-    delayed = []
     damper, free, e = _pencils(dev, stack)
-    loops = cl.finite_eigenvalues_batch(damper, e)
-    nets = cl.finite_eigenvalues_batch(free, e)
-    for i in range(N):
-        p_loop, p_net = loops[i], nets[i]
-        mags = np.concatenate([np.abs(p_loop), np.abs(p_loop.imag)])
-        own = np.concatenate(
-            [
-                dev_chars,
-                stack.chars[i],
-                mags[mags > 1e-9 * max(1.0, float(np.max(mags, initial=0.0)))],
-            ]
-        )
-        chars.append(own)
-        band[i] = base_range(own)
-        rhp[i] = _rhp(p_net)
-        if np.any(stack.delays[i] > 0):
-            if stack.laws is None:
-                raise NetworkError("cells with delays need their laws (CellStack.of)")
-            delayed.append(i)
-        else:
-            term[i] = not _rhp(p_loop)
-        if progress is not None and i % 50 == 0:
-            progress(i, N + len(delayed))
-    grid = union_grid(np.concatenate(chars), points=points)
+    p_loop, v_loop = _padded(cl.finite_eigenvalues_batch(damper, e), complex)
+    p_net, v_net = _padded(cl.finite_eigenvalues_batch(free, e), complex)
+    law_chars, v_law = _padded(stack.chars, float)
+    # each cell's characteristic frequencies: the device's, the law's and the unit-damper poles'
+    # magnitudes and imaginary parts (those above 1e-9 of the largest)
+    mags = np.concatenate([np.abs(p_loop), np.abs(p_loop.imag)], axis=1)
+    v_mags = np.concatenate([v_loop, v_loop], axis=1)
+    top = np.max(np.where(v_mags, mags, 0.0), axis=1, initial=0.0)
+    v_mags &= mags > 1e-9 * np.maximum(1.0, top)[:, None]
+    band = _bands(dev_chars, (law_chars, v_law), (mags, v_mags))
+    rhp = _rhp_rows(p_net, v_net)
+    delayed = np.flatnonzero(np.any(stack.delays > 0, axis=1))
+    if delayed.size and stack.laws is None:
+        raise NetworkError("cells with delays need their laws (CellStack.of)")
+    term = ~_rhp_rows(p_loop, v_loop)
+    term[delayed] = True
+    if progress is not None:
+        progress(0, N + delayed.size)
+    grid = union_grid(np.concatenate([dev_chars, law_chars[v_law], mags[v_mags]]), points=points)
     for j, i in enumerate(delayed):  # the argument principle on det(Z + I), as the exact test
         term[i] = unit_damper_loop(close_loop(z_dev, stack.laws[i]), grid, None).stable
         if progress is not None:
-            progress(N + j, N + len(delayed))
+            progress(N + j, N + delayed.size)
     grids, pad = _cell_grids(grid, stack.delays, band)
     F = grids.shape[1]
-    zd = z_dev(1j * grids.ravel()).reshape(N, F, z_dev.n, z_dev.n)
-    z = stack.closed_loop(zd, 1j * grids)
-    # the margin cell block by cell block: the same values, with temporaries that stay in cache
-    eps = np.concatenate(
-        [
-            mumod.damping_margin_batch(z[i : i + _CELLS_PER_CALL], ports)[0]
-            for i in range(0, N, _CELLS_PER_CALL)
-        ]
-    )
-    eps = np.where(pad, np.inf, eps)
-    scale = np.linalg.norm(z, axis=(-1, -2))
-    allow = np.where(pad, 0.0, _ROUNDING * scale)
-    k = _candidates(eps + allow, _CANDIDATES)
-    e0, a0 = np.take_along_axis(eps, k, axis=1), np.take_along_axis(allow, k, axis=1)
+    if delayed.size:  # the device at every distinct frequency once
+        uw, where = np.unique(grids, return_inverse=True)
+        zu, where = z_dev(1j * uw), where.reshape(N, F)
+    else:
+        zd = z_dev(1j * grid)[None]
+    # Z, its margin, the candidate minima and the typical size of Z, a block of cells at a time
+    # (the same values; the complex temporaries stay small and in cache)
+    k = np.empty((N, _CANDIDATES + 1), dtype=int)
+    e0, a0, typical = np.empty(k.shape), np.empty(k.shape), np.empty(N)
+    for i in range(0, N, CELLS_PER_BLOCK):
+        cells = slice(i, i + CELLS_PER_BLOCK)
+        g, p = grids[cells], pad[cells]
+        z = stack.take(cells).closed_loop(zu[where[cells]] if delayed.size else zd, 1j * g)
+        scale = np.linalg.norm(z, axis=(-1, -2))
+        eps = np.where(p, np.inf, mumod.damping_margin_batch(z, ports, scale=scale)[0])
+        allow = np.where(p, 0.0, _ROUNDING * scale)
+        k[cells] = kb = _candidates(eps + allow, _CANDIDATES)
+        e0[cells], a0[cells] = np.take_along_axis(eps, kb, axis=1), np.take_along_axis(allow, kb, axis=1)
+        # the typical size of Z over each cell's own band (as the exact test's grid would see it)
+        # (over the shared log grid only, as the exact test: not weighted by the delay points)
+        inside = (g >= band[cells, :1]) & (g <= band[cells, 1:]) & ~p
+        if delayed.size:
+            inside &= np.isin(g, grid)
+        typical[cells] = np.nanmedian(np.where(inside, scale, np.nan), axis=1)
     w_min, e_min, a_min = _refine(stack, z_dev, ports, grids, k, e0, a0)
-    # the typical size of Z over each cell's own band (as the exact test's grid would see it)
-    # (over the shared log grid only, as the exact test: not weighted by the delay points)
-    inside = (grids >= band[:, :1]) & (grids <= band[:, 1:]) & ~pad & np.isin(grids, grid)
-    typical = np.nanmedian(np.where(inside, scale, np.nan), axis=1)
     thr = np.maximum(tol * typical, a_min)
     verdict = np.where(e_min > thr, "stable", "marginal").astype(object)
     verdict[(e_min < -thr) | ~term | rhp] = "unstable"
     margin = np.where(verdict == "marginal", 0.0, e_min)
     if progress is not None:
-        progress(N + len(delayed), N + len(delayed))
+        progress(N + delayed.size, N + delayed.size)
     return MapResult(
         verdict=verdict.astype(str).reshape(shape),
         margin=margin.reshape(shape),
@@ -385,9 +429,15 @@ def _cell_grids(grid: np.ndarray, delays: np.ndarray, band: np.ndarray) -> tuple
     Returns ``(grids, pad)``, both ``(N, F)``: each row sorted, padded at its end by repeating its
     last frequency (``pad`` marks those entries, which never count as minima).
     """
+    cells = delays.shape[0]
+    if not np.any(delays > 0):  # no delay: every cell on the shared grid
+        shape = (cells, grid.size)
+        return np.broadcast_to(grid, shape), np.broadcast_to(np.zeros(grid.size, dtype=bool), shape)
     rows = [
         np.unique(np.concatenate([grid, delay_grid(delays[i], (float(grid[0]), float(band[i, 1])))]))
-        for i in range(delays.shape[0])
+        if np.any(delays[i] > 0)
+        else grid
+        for i in range(cells)
     ]
     width = max(r.size for r in rows)
     grids = np.array([np.concatenate([r, np.full(width - r.size, r[-1])]) for r in rows])
@@ -402,7 +452,9 @@ def _candidates(v: np.ndarray, count: int) -> np.ndarray:
     inner = v[:, 1:-1]
     is_min = (inner <= v[:, :-2]) & (inner <= v[:, 2:])
     score = np.where(is_min, inner, np.inf)
-    order = np.argsort(score, axis=1)[:, :count]
+    count = min(count, score.shape[1])
+    part = np.argpartition(score, count - 1, axis=1)[:, :count] if count else score[:, :0].astype(int)
+    order = np.take_along_axis(part, np.argsort(np.take_along_axis(score, part, axis=1), axis=1), axis=1)
     picked = np.where(np.isfinite(np.take_along_axis(score, order, axis=1)), order + 1, glob[:, None])
     return np.concatenate([picked, glob[:, None]], axis=1)
 
@@ -418,32 +470,41 @@ def _refine(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Golden section in ``log w`` on the brackets ``[grid[k-1], grid[k+1]]`` of each cell's own grid
     (``grid`` and ``k`` of shapes ``(N, F)`` and ``(N, K)``)
-    (all cells and candidates in one batch), and the best of each cell.
+    (every distinct candidate of every cell in one batch), and the best of each cell.
 
     Returns per cell the refined ``(omega, eps, rounding allowance)`` minimizing ``eps + allowance``
     over the candidates, each candidate keeping its grid value where refinement does not improve it.
+    A candidate repeated within a cell (missing minima repeat the global one) is refined once.
     """
     last = grid.shape[1] - 1
-    lo = np.log(np.take_along_axis(grid, np.clip(k - 1, 0, last), axis=1))
-    hi = np.log(np.take_along_axis(grid, np.clip(k + 1, 0, last), axis=1))
+    order = np.argsort(k, axis=1, kind="stable")
+    ks = np.take_along_axis(k, order, axis=1)
+    first = np.ones(k.shape, dtype=bool)
+    first[:, 1:] = ks[:, 1:] != ks[:, :-1]
+    cell, col = np.nonzero(first)  # the distinct (cell, grid index) pairs
+    kk = ks[cell, col]
+    lo = np.log(grid[cell, np.clip(kk - 1, 0, last)])
+    hi = np.log(grid[cell, np.clip(kk + 1, 0, last)])
+    sub = stack.take(cell)
     n = z_dev.n
 
     def f(logw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        w = np.exp(logw)
-        z = stack.closed_loop(z_dev(1j * w.ravel()).reshape(w.shape + (n, n)), 1j * w)
-        e, _ = mumod.damping_margin_batch(z, ports)
-        return e, _ROUNDING * np.linalg.norm(z, axis=(-1, -2))
+        w = np.exp(logw)[:, None]
+        z = sub.closed_loop(z_dev(1j * w.ravel()).reshape(w.shape + (n, n)), 1j * w)
+        scale = np.linalg.norm(z, axis=(-1, -2))
+        e, _ = mumod.damping_margin_batch(z, ports, scale=scale)
+        return e[:, 0], _ROUNDING * scale[:, 0]
 
-    g = (np.sqrt(5.0) - 1.0) / 2.0
-    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    gold = (np.sqrt(5.0) - 1.0) / 2.0
+    x1, x2 = hi - gold * (hi - lo), lo + gold * (hi - lo)
     f1, f2 = f(x1)[0], f(x2)[0]
     for _ in range(_REFINE_ITERS):
         left = f1 <= f2  # the minimum lies in [lo, x2]: shrink from the right, else from the left
         hi = np.where(left, x2, hi)
         lo = np.where(left, lo, x1)
         x1, x2, f1, f2 = (
-            np.where(left, hi - g * (hi - lo), x2),
-            np.where(left, x1, lo + g * (hi - lo)),
+            np.where(left, hi - gold * (hi - lo), x2),
+            np.where(left, x1, lo + gold * (hi - lo)),
             np.where(left, f1, f2),  # placeholder where left (evaluated below)
             np.where(left, f1, f2),  # placeholder where right
         )
@@ -451,9 +512,14 @@ def _refine(
         f1 = np.where(left, fn, f1)
         f2 = np.where(left, f2, fn)
     xm = 0.5 * (lo + hi)
-    em, am = f(xm)
+    em_u, am_u = f(xm)
+    # back to every candidate of every cell (a repeated candidate takes its first copy's values)
+    slot = np.cumsum(first, axis=1) - 1 + (np.cumsum(first.sum(axis=1)) - first.sum(axis=1))[:, None]
+    inv = np.empty_like(slot)
+    np.put_along_axis(inv, order, slot, axis=1)
+    em, am, wm = em_u[inv], am_u[inv], np.exp(xm)[inv]
     better = em + am < e0 + a0
-    w = np.where(better, np.exp(xm), np.take_along_axis(grid, k, axis=1))
+    w = np.where(better, wm, np.take_along_axis(grid, k, axis=1))
     e = np.where(better, em, e0)
     a = np.where(better, am, a0)
     best = np.argmin(e + a, axis=1)[:, None]

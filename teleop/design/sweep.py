@@ -24,9 +24,14 @@ from analysis.results import jsonable
 from controllers.errors import GainError
 from controllers.linear import LinearLaw
 from controllers.registry import build_law
-from teleop.design.maps import VERDICTS, CellStack, MapResult, stability_map
+from teleop.design.maps import CELLS_PER_BLOCK, VERDICTS, CellStack, MapResult, stability_map
 from teleop.errors import UserError
-from teleop.limits import SWEEP_BYTES_PER_VALUE, SWEEP_FREQUENCIES, check_job
+from teleop.limits import (
+    SWEEP_BYTES_PER_CELL_FREQUENCY,
+    SWEEP_BYTES_PER_VALUE,
+    SWEEP_FREQUENCIES,
+    check_job,
+)
 from teleop.pipeline import build, load
 from teleop.scenario import Scenario, apply_overrides, validate, with_overrides
 
@@ -156,12 +161,13 @@ def _assembled(scn: Scenario, axes: Sequence[Axis], sizes: Sequence[int]) -> Cel
     rows = [cell_law(scn, axes, (x, w[0]), sizes) for x in v]  # (v_i, w_0)
     cols = [cell_law(scn, axes, (v[0], y), sizes) for y in w]  # (v_0, w_j)
     probes = rows + cols
-    if any(np.any(law.realization().delays != 0) for law in probes):
+    reals = [law.realization() for law in probes]
+    if any(np.any(r.delays != 0) for r in reals):
         return None  # cells with delays need their laws (the argument principle per cell)
     if len({law.has_force_channel for law in probes}) != 1:
         return None
-    per_row = [_arrays(law) for law in rows]
-    per_col = [_arrays(law) for law in cols]
+    per_row = [(r.a, r.b, r.c, r.d) for r in reals[: len(rows)]]
+    per_col = [(r.a, r.b, r.c, r.d) for r in reals[len(rows) :]]
     ref = per_row[0]
     if any(x.shape != y.shape for p in per_row + per_col for x, y in zip(p, ref, strict=True)):
         return None
@@ -363,10 +369,12 @@ def sweep(
     system = build(scn)
     n = int(sum(system.port_sizes))
     cells = int(np.prod([a.values.size for a in axes]))
+    # the real (cells, F) arrays, the complex values of one block of cells, every cell's candidates
+    per_cell = SWEEP_FREQUENCIES * SWEEP_BYTES_PER_CELL_FREQUENCY + 9 * n * n * SWEEP_BYTES_PER_VALUE
     check_job(
         f"{cells} cells of {n} x {n} values at ~{SWEEP_FREQUENCIES} frequencies",
         "--grid",
-        memory=float(cells) * SWEEP_FREQUENCIES * n * n * SWEEP_BYTES_PER_VALUE,
+        memory=float(cells) * per_cell + CELLS_PER_BLOCK * SWEEP_FREQUENCIES * n * n * SWEEP_BYTES_PER_VALUE,
         lower="use fewer grid points",
     )
     stack = sweep_stack(scn, axes, system.port_sizes)
