@@ -472,9 +472,14 @@ class _Scalar3:
         self._cache = (x.copy(), out) if idx.size == self.m.shape[0] else None
         _, lam, ok, _, _, _, g1, g2 = out
         lam, g = lam.copy(), np.stack([g1, g2], axis=1)
-        if not ok.all():
+        if not ok.all():  # LAPACK where the closed forms are not accurate (near-coalescence)
             bad = np.flatnonzero(~ok)
-            lam[bad], g[bad] = self.generic.supergradient(x[bad], idx[bad])
+            ms = self.generic._scaled(x[bad], idx[bad])
+            h = _herm(ms)
+            w, vec = np.linalg.eigh(h)
+            v0 = vec[..., 0]
+            kv0 = ((ms - h) @ v0[..., None])[..., 0]  # the skew-Hermitian part
+            lam[bad], g[bad] = w[:, 0], 2.0 * (np.conj(v0[:, 1:]) * kv0[:, 1:]).real
         return lam, g
 
     def derivatives(
@@ -701,8 +706,8 @@ def _ellipsoid(
             sel = np.flatnonzero(~inside)
             kk = np.argmax(np.abs(c[sel]) - LOG_D_BOUND, axis=1)
             g[sel, kk] = np.sign(c[sel, kk])
-        pg = np.einsum("nkl,nl->nk", pmat, g)
-        gpg = np.einsum("nk,nk->n", g, pg)
+        pg = (pmat @ g[..., None])[..., 0]
+        gpg = np.sum(g * pg, axis=1)
         ok = gpg > 1e-300
         if not ok.any():
             break
@@ -712,7 +717,7 @@ def _ellipsoid(
             pmat = np.where(ok[:, None, None], pmat / 4.0, pmat)
         else:
             c = c - gt / (q + 1.0)
-            upd = q * q / (q * q - 1.0) * (pmat - 2.0 / (q + 1.0) * np.einsum("nk,nl->nkl", gt, gt))
+            upd = q * q / (q * q - 1.0) * (pmat - 2.0 / (q + 1.0) * (gt[:, :, None] * gt[:, None, :]))
             pmat = np.where(ok[:, None, None], upd, pmat)
 
 

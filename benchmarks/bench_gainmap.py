@@ -1,8 +1,11 @@
 """Benchmark: the README's gain map as ``teleop sweep`` computes it, against ``control.ispassive``.
 
-``teleop sweep dual-user-peb --grid controller.Kp.1=0.5:100:N --grid controller.Kv.1=0.5:40:N``
-varies master 2's position and velocity gains of paper 001's dual-user PEB system; every cell gets
-the exact absolute-stability verdict and damping margin. Timed, interleaved, ``--rounds`` times:
+``teleop sweep dual-user-peb --grid controller.Kp.1=0.5:100:N --grid controller.Kv.1=0.5:40:N
+--basis continuous`` varies master 2's position and velocity gains of paper 001's dual-user PEB
+system; every cell gets the exact absolute-stability verdict and damping margin of the continuous
+teleoperator (the batched map of :func:`teleop.design.maps.stability_map`). ``--basis sampled``
+times the command's default basis instead (every cell's discrete n-port as simulated, one cell at a
+time: about a quarter of a second per cell). Timed, interleaved, ``--rounds`` times:
 
 1. **command**: the whole process (interpreter start, imports, scenario, linearization, map),
    run as a subprocess exactly as a user types it; wall time and CPU time (user + sys of the child);
@@ -16,7 +19,8 @@ the exact absolute-stability verdict and damping margin. Timed, interleaved, ``-
 Printed: medians of each, and the ratios ``ispassive / command`` and ``ispassive / passivity``
 (both with wall and CPU time), and the agreement of the passivity verdicts cell by cell.
 
-Run by hand: ``python benchmarks/bench_gainmap.py [--size 50] [--rounds 3] [--no-peer]``.
+Run by hand: ``python benchmarks/bench_gainmap.py [--size 50] [--rounds 3] [--no-peer]
+[--basis continuous|sampled]``. The machine is shared: compare the CPU-time ratios of one run.
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ MASSES = np.array([0.7, 0.9, 0.5])
 ALPHA = 0.5
 
 
-def command(size: int) -> list[str]:
+def command(size: int, basis: str = "continuous") -> list[str]:
     """The README's command line (argv after ``teleop``)."""
     return [
         "sweep",
@@ -52,6 +56,9 @@ def command(size: int) -> list[str]:
         f"controller.Kp.1=0.5:100:{size}",
         "--grid",
         f"controller.Kv.1=0.5:40:{size}",
+        "--basis",
+        basis,
+        "--no-progress",
     ]
 
 
@@ -66,12 +73,12 @@ def _children_cpu() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def run_command(size: int) -> tuple[float, float, str]:
+def run_command(size: int, basis: str = "continuous") -> tuple[float, float, str]:
     """Wall and CPU seconds of the whole ``teleop sweep`` process, and its first output line."""
     code = "import sys; from teleop.cli import main; sys.exit(main(sys.argv[1:]))"
     c0, t0 = _children_cpu(), time.perf_counter()
     out = subprocess.run(
-        [sys.executable, "-c", code, *command(size)], cwd=ROOT, capture_output=True, text=True
+        [sys.executable, "-c", code, *command(size, basis)], cwd=ROOT, capture_output=True, text=True
     )
     wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
     if out.returncode != 0:
@@ -123,11 +130,14 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=50, help="cells per axis (default 50)")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved repetitions (default 3)")
     ap.add_argument("--no-peer", action="store_true", help="skip the control.ispassive loop")
+    ap.add_argument(
+        "--basis", choices=("continuous", "sampled"), default="continuous", help="the command's basis"
+    )
     args = ap.parse_args()
     rows: dict[str, list[tuple[float, float]]] = {"command": [], "passivity": [], "ispassive": []}
     passive = verdicts = None
     for r in range(args.rounds):
-        wall, cpu, line = run_command(args.size)
+        wall, cpu, line = run_command(args.size, args.basis)
         rows["command"].append((wall, cpu))
         wall, cpu, pas = _timed(passivity_margins, args.size)
         rows["passivity"].append((wall, cpu))

@@ -11,12 +11,16 @@
 * ``witness``: for a sampled-unstable scenario, the mass/damper/spring witness search and its
   verification on the variant's own plan.
 
-The ratio column is ``sampled exact / continuous``.
+The ratio column is ``sampled exact / continuous``; the sampled verdict's margin and mu peak are
+printed beside it. ``--no-witness`` skips the witness column. Times are CPU seconds of this process
+(user + sys: the machine is shared, and wall time counts other processes); pass ``--wall`` for
+wall time.
 """
 
 from __future__ import annotations
 
 import statistics
+import sys
 import time
 
 from analysis.exact import absolute_stability
@@ -28,12 +32,15 @@ from teleop.sim.sampled import find_witness, sampled_nport, verify_witness
 REPEAT = 3
 
 
+CLOCK = time.perf_counter if "--wall" in sys.argv else time.process_time
+
+
 def _median(fn) -> tuple[float, object]:
     times, out = [], None
     for _ in range(REPEAT):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         out = fn()
-        times.append(time.perf_counter() - t0)
+        times.append(CLOCK() - t0)
     return statistics.median(times), out
 
 
@@ -56,15 +63,16 @@ def main() -> None:
         cay = form.cayley()
         t_samp, samp = _median(lambda cay=cay: absolute_stability(cay))
         t_wit = float("nan")
-        if samp.verdict != "stable" and samp.verdict != "marginal":
-            t0 = time.perf_counter()
+        if samp.verdict != "stable" and samp.verdict != "marginal" and "--no-witness" not in sys.argv:
+            t0 = CLOCK()
             w = find_witness(system, net)
             if w is not None:
                 verify_witness(system, w)
-            t_wit = time.perf_counter() - t0
+            t_wit = CLOCK() - t0
         print(
             f"{name:<24}{t_cont:>11.3f}s{t_samp:>14.3f}s{t_samp / t_cont:>8.2f}{t_der:>8.3f}s{t_wit:>8.2f}s"
-            f"  {cont.verdict} / {samp.verdict}"
+            f"  {cont.verdict} / {samp.verdict}  (sampled margin {samp.damping_margin:.9g}, "
+            f"mu peak {samp.mu_peak:.9g})"
         )
 
 

@@ -257,3 +257,57 @@ def test_closed_form_smallest_eigenvalue_of_hermitian_3x3() -> None:
     assert ok[0] and got[0] == pytest.approx(-1.0, abs=1e-14)
     _, ok = lambda_min_herm3(2.0 * np.eye(3, dtype=complex)[None])
     assert not ok[0]
+
+
+def _nearly_coalescing(rng: np.random.Generator, count: int) -> np.ndarray:
+    """Three-ports whose Hermitian part has (nearly) double smallest eigenvalues, others reciprocal."""
+    q, _ = np.linalg.qr(rng.normal(size=(count, 3, 3)) + 1j * rng.normal(size=(count, 3, 3)))
+    lam = np.stack([np.ones(count), 1.0 + 10.0 ** rng.uniform(-16, -1, count), 3.0 * np.ones(count)], 1)
+    h = q @ (lam[:, :, None] * np.conj(np.swapaxes(q, 1, 2)))
+    k = rng.normal(size=(count, 3, 3)) + 1j * rng.normal(size=(count, 3, 3))
+    return h + 0.5 * (k - np.conj(np.swapaxes(k, 1, 2)))  # Hermitian part h, any skew part
+
+
+def test_closed_form_three_scalar_port_model_equals_the_lapack_model() -> None:
+    """The closed-form objective of three scalar ports (analysis.mu._Scalar3: trigonometric
+    eigenvalue, adjugate eigenvector, Cayley-Hamilton resolvent) against the same quantities from
+    numpy.linalg.eigh (analysis.mu._Model), at random scalings: values, gradients, Hessians and the
+    eigenvalue gap, on random, reciprocal, unilateral and nearly coalescing three-ports."""
+    from analysis.mu import _balance_start, _Model, _Scalar3
+
+    rng = np.random.default_rng(41)
+    z = _random(rng, 3, 3000)
+    sym = 0.5 * (z[:500] + np.swapaxes(z[:500], 1, 2))
+    uni = z[500:1000].copy()
+    uni[:, 0, 1] = 0.0
+    mats = np.concatenate([z, sym, uni, _nearly_coalescing(rng, 1000)])
+    fast, ref = _Scalar3(mats), _Model(mats, (1, 1, 1), "eps")
+    idx = np.arange(mats.shape[0])
+    np.testing.assert_allclose(fast.start(), _balance_start(mats, (1, 1, 1)), rtol=0, atol=1e-12)
+    x = fast.start() + rng.normal(scale=0.5, size=(mats.shape[0], 2))
+    size = np.linalg.norm(mats, axis=(1, 2))
+    np.testing.assert_allclose(fast.value(x, idx) / size, ref.value(x, idx) / size, rtol=0, atol=1e-14)
+    lam_f, g_f = fast.supergradient(x, idx)
+    lam_r, g_r = ref.supergradient(x, idx)
+    np.testing.assert_allclose(lam_f / size, lam_r / size, rtol=0, atol=1e-14)
+    sub = idx[::3]  # derivatives on a subset (the model's entries gathered)
+    got, want = fast.derivatives(x[sub], sub), ref.derivatives(x[sub], sub)
+    simple = want[3] > 1e-6 * size[sub]  # gradient and Hessian exist: a simple smallest eigenvalue
+    np.testing.assert_allclose((got[0] - want[0]) / size[sub], 0, atol=1e-14)
+    np.testing.assert_allclose((got[1] - want[1])[simple] / size[sub][simple, None], 0, atol=1e-12)
+    np.testing.assert_allclose((got[2] - want[2])[simple] / size[sub][simple, None, None], 0, atol=1e-9)
+    np.testing.assert_allclose((got[3] - want[3])[simple] / size[sub][simple], 0, atol=1e-12)
+    np.testing.assert_allclose(g_f[sub][simple], got[1][simple], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose((g_f - g_r)[::3][simple] / size[sub][simple, None], 0, atol=1e-12)
+    np.testing.assert_array_equal(fast.ceiling(idx), np.min(mats.real[:, [0, 1, 2], [0, 1, 2]], axis=1))
+
+
+def test_three_scalar_port_margin_beats_dense_grid_near_coalescence() -> None:
+    """Margins of nearly coalescing three-ports (the closed forms hand over to LAPACK there) at
+    least the best of a dense grid of scalings and never above the diagonal ceiling."""
+    rng = np.random.default_rng(43)
+    mats = _nearly_coalescing(rng, 6)
+    eps, _ = damping_margin_batch(mats, (1, 1, 1))
+    for m, e in zip(mats, eps, strict=True):
+        assert e >= _brute(m, (1, 1, 1), "eps", 3.0, 121) - 1e-12
+        assert e <= np.min(m.real.diagonal()) + 1e-12

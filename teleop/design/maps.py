@@ -15,11 +15,13 @@ frequency is batched over cells:
    1/10 decade, each with a cluster at ``+-3 %``; each cell with delays adds the points of
    :func:`analysis.frequency.delay_grid` for its own delays (across every period ``2 pi / T`` up
    to its band edge, where ``exp(-j w T)`` puts a dip per period), as the exact test does.
-3. **Values.** ``Z(jw)`` of every cell from the stacked realizations of the laws,
-   shape ``(cells, F, n, n)``, delays exactly as ``exp(-s T)``.
-4. **Margin.** One call of :func:`analysis.mu.damping_margin_batch` over ``(cells, F, n, n)``;
-   per cell the eight deepest local minima and the grid minimum are refined by one batched golden
-   section in ``log w`` over ``(cells, 5)`` brackets.
+3. **Values.** ``Z(jw)`` from the stacked realizations of the laws (the device evaluated once per
+   distinct frequency), delays exactly as ``exp(-s T)``, formed :data:`CELLS_PER_BLOCK` cells at a
+   time (``(block, F, n, n)``) with their margin, candidate minima and typical size, so that only
+   ``(cells, F)`` real arrays are ever held.
+4. **Margin.** :func:`analysis.mu.damping_margin_batch` per block (closed forms for three scalar
+   ports); per cell the eight deepest local minima and the grid minimum are refined by one batched
+   golden section in ``log w``, every distinct candidate once (missing minima repeat the global one).
 5. **Terminated stability** per cell, as :func:`analysis.exact.absolute_stability` decides it:
    the unit-damper pencil (no delay) or, for cells with delays, the exact test's own argument
    principle on ``det(Z + I)`` (its ``unit_damper_loop``, on the cell's closed loop); an RHP pole of
