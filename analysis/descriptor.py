@@ -31,6 +31,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from analysis.network import NetworkError, NPort, RationalMatrix, StateSpaceMatrix
+from analysis.polymatrix import strip_leading_zeros
 
 __all__ = [
     "Descriptor",
@@ -117,8 +118,8 @@ def _minimal(a: np.ndarray, b: np.ndarray, c: np.ndarray, tol: float) -> tuple[n
 
 def _entry_parts(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split ``num/den`` into ``(poly, rem, den_monic)``: polynomial part and strictly proper remainder."""
-    nn = np.trim_zeros(np.asarray(num, dtype=float), "f")
-    dd = np.trim_zeros(np.asarray(den, dtype=float), "f")
+    nn = strip_leading_zeros(np.asarray(num, dtype=float))
+    dd = strip_leading_zeros(np.asarray(den, dtype=float))
     if nn.size == 0:
         return np.zeros(1), np.zeros(1), np.ones(1)
     lead = dd[0]

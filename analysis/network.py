@@ -54,7 +54,7 @@ def _as_coeffs(c: object, what: str) -> np.ndarray:
         raise NetworkError(f"{what}: coefficients must be a non-empty list of numbers")
     if not np.all(np.isfinite(a)):
         raise NetworkError(f"{what}: non-finite coefficient")
-    return np.trim_zeros(a, "f") if np.any(a != 0) else np.zeros(1)
+    return polymatrix.strip_leading_zeros(a) if np.any(a != 0) else np.zeros(1)
 
 
 @dataclass(frozen=True)
@@ -162,7 +162,7 @@ class RationalMatrix:
     def entry_poles(self) -> list[np.ndarray]:
         """Poles of every entry (roots of its denominator), flattened over the batch."""
         dens = self.den.reshape(-1, self.den.shape[-1])
-        return [np.roots(np.trim_zeros(d, "f")) for d in dens]
+        return [np.roots(polymatrix.strip_leading_zeros(d)) for d in dens]
 
     def poles(self) -> np.ndarray:
         """Union of the entry poles (with duplicates merged to 1e-9 relative)."""
@@ -172,7 +172,7 @@ class RationalMatrix:
     def zeros(self) -> np.ndarray:
         """Union of the entry zeros (roots of every numerator)."""
         nums = self.num.reshape(-1, self.num.shape[-1])
-        z = [np.roots(np.trim_zeros(c, "f")) for c in nums if np.any(c != 0)]
+        z = [np.roots(polymatrix.strip_leading_zeros(c)) for c in nums if np.any(c != 0)]
         return _unique_complex(np.concatenate(z + [np.zeros(0, complex)]))
 
     def relative_degree(self) -> np.ndarray:
@@ -546,8 +546,8 @@ class NPort:
             num.append([])
             den.append([])
             for j in range(rm.n):
-                a = np.trim_zeros(rm.num[i, j], "f")
-                b = np.trim_zeros(rm.den[i, j], "f")
+                a = polymatrix.strip_leading_zeros(rm.num[i, j])
+                b = polymatrix.strip_leading_zeros(rm.den[i, j])
                 a = a if a.size else np.zeros(1)
                 if rm.delay[i, j] > 0 and pade is not None:
                     pn, pd = control.pade(float(rm.delay[i, j]), int(pade))

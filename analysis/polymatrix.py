@@ -127,6 +127,12 @@ def _common_root(num: np.ndarray, den: np.ndarray, rtol: float) -> complex | Non
     return None
 
 
+def strip_leading_zeros(c: np.ndarray) -> np.ndarray:
+    """``numpy.trim_zeros(c, "f")`` for a 1-D array (the same view), without its per-call overhead."""
+    nz = np.flatnonzero(c)
+    return c[nz[0] :] if nz.size else c[:0]
+
+
 def trim(c: np.ndarray) -> np.ndarray:
     """Drop leading zeros of coefficients highest power first (and leading coefficients below 1e-100 of
     the largest: no physical meaning); a zero polynomial is ``[0]``."""

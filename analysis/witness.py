@@ -44,6 +44,7 @@ from analysis import descriptor as cl
 from analysis.immittance import dof_indices
 from analysis.mu import block_index, scaled
 from analysis.network import NetworkError, NPort, RationalMatrix
+from analysis.polymatrix import strip_leading_zeros
 from analysis.results import jsonable
 
 __all__ = [
@@ -143,8 +144,8 @@ def termination_sizes(entries: Entries) -> dict[str, float]:
     stiff = np.zeros((m, m))
     for i in range(m):
         for j in range(m):
-            num = np.trim_zeros(np.asarray(entries[i][j]["num"], dtype=float), "f")
-            den = np.trim_zeros(np.asarray(entries[i][j].get("den", [1.0]), dtype=float), "f")
+            num = strip_leading_zeros(np.asarray(entries[i][j]["num"], dtype=float))
+            den = strip_leading_zeros(np.asarray(entries[i][j].get("den", [1.0]), dtype=float))
             if num.size == 0:
                 continue
             quo, _ = np.polydiv(num, den)
@@ -200,7 +201,7 @@ def rank_key(w: Witness) -> tuple[float, float]:
 # ---------------------------------------------------------------------------- rational terminations
 def _clean(c: np.ndarray, scale: float) -> list[float]:
     c = np.where(np.abs(c) <= 1e-14 * scale, 0.0, c)
-    c = np.trim_zeros(c, "f")
+    c = strip_leading_zeros(c)
     return [float(v) for v in c] if c.size else [0.0]
 
 
