@@ -681,15 +681,31 @@ def _golden_1d(
 
 
 def _ellipsoid(
-    model: _Model | _Scalar3, x: np.ndarray, f: np.ndarray, idx: np.ndarray, iters: int | None = None
-) -> None:
-    """Central-cut ellipsoid method on supergradients over the box (concave ``phi``); in place."""
+    model: _Model | _Scalar3,
+    x: np.ndarray,
+    f: np.ndarray,
+    idx: np.ndarray,
+    iters: int | None = None,
+    radius: float | None = None,
+) -> np.ndarray | None:
+    """Central-cut ellipsoid method on supergradients over the box (concave ``phi``); in place.
+
+    The first ellipsoid is the ball around the box's centre that covers the box, or with
+    ``radius`` the ball of that radius around each point's current ``x``; the iterations (default)
+    shrink it to a resolution of ``1e-11`` either way. With ``radius`` the method returns the mask
+    of the points whose result is certified: the last ellipsoid lies inside the first ball and the
+    best point found is in it. By concavity the maximizer over the box then lies in the last
+    ellipsoid (a segment from the best point to a maximizer outside the ball keeps ``phi`` at least
+    the best value, and every cut keeps those points, so the last ellipsoid would reach the ball's
+    boundary): the same certificate as the run over the whole box. Elsewhere it must be rerun.
+    """
     q = x.shape[1]
+    r0 = LOG_D_BOUND * np.sqrt(q) if radius is None else radius
     if iters is None:
-        iters = int(np.ceil(2.0 * q * (q + 1) * np.log(2.0 * LOG_D_BOUND * np.sqrt(q) / 1e-11)))
-    c = np.zeros((idx.size, q))
-    r2 = q * LOG_D_BOUND**2
-    pmat = np.broadcast_to(r2 * np.eye(q), (idx.size, q, q)).copy()
+        iters = int(np.ceil(2.0 * q * (q + 1) * np.log(2.0 * r0 / 1e-11)))
+    start = x[idx].copy()
+    c = np.zeros((idx.size, q)) if radius is None else start.copy()
+    pmat = np.broadcast_to(r0**2 * np.eye(q), (idx.size, q, q)).copy()
     for _ in range(iters):
         outside = np.abs(c) > LOG_D_BOUND
         # feasibility cut for centres outside the box, objective cut otherwise
@@ -719,6 +735,16 @@ def _ellipsoid(
             c = c - gt / (q + 1.0)
             upd = q * q / (q * q - 1.0) * (pmat - 2.0 / (q + 1.0) * (gt[:, :, None] * gt[:, None, :]))
             pmat = np.where(ok[:, None, None], upd, pmat)
+    if radius is None:
+        return None
+    reach = np.sqrt(np.max(np.linalg.eigvalsh(pmat), axis=1, initial=0.0))  # half the longest axis
+    within = np.linalg.norm(c - start, axis=1) + reach < radius * (1.0 - 1e-9)
+    best_in = np.linalg.norm(x[idx] - start, axis=1) <= radius
+    return within & best_in
+
+
+_LOCAL_RADIUS = 1e-4
+"""Radius (log-scaling units) of the first ellipsoid around the Newton point (:func:`_ellipsoid`)."""
 
 
 def _optimize(
@@ -747,8 +773,10 @@ def _optimize(
     if fb.any() and idx.size:
         if x.shape[1] == 1:
             _golden_1d(model, x, f, idx)
-        else:
-            _ellipsoid(model, x, f, idx)
+        else:  # a small ball around the Newton point first, the whole box where it does not certify
+            certified = _ellipsoid(model, x, f, idx, radius=_LOCAL_RADIUS)
+            if not certified.all():
+                _ellipsoid(model, x, f, idx[~certified])
         # polish from the fallback point (never worse: Newton only accepts increases)
         sub = _model(m[idx], model.ports, kind)
         x2, f2, _ = _newton(sub, x[idx], scale[idx], iters=8)

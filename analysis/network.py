@@ -148,13 +148,16 @@ class RationalMatrix:
         """Evaluate at complex ``s`` (shape ``(F,)``); returns ``batch + (F, n, n)``."""
         s = np.atleast_1d(np.asarray(s, dtype=complex))
         sv = s[:, None, None]
-        # Horner's scheme, highest power first: one multiply-add per coefficient
-        num = np.zeros(self.num.shape[:-3] + (s.size,) + self.num.shape[-3:-1], dtype=complex)
-        den = np.zeros_like(num)
-        for k in range(self.num.shape[-1]):
-            num = num * sv + self.num[..., None, :, :, k]
-            den = den * sv + self.den[..., None, :, :, k]
-        out = num / den
+        shape = self.num.shape[:-3] + (s.size,) + self.num.shape[-3:-1]
+        # Horner's scheme, highest power first: one multiply-add per coefficient, in place
+        num = np.array(np.broadcast_to(self.num[..., None, :, :, 0], shape), dtype=complex)
+        den = np.array(np.broadcast_to(self.den[..., None, :, :, 0], shape), dtype=complex)
+        for k in range(1, self.num.shape[-1]):
+            num *= sv
+            num += self.num[..., None, :, :, k]
+            den *= sv
+            den += self.den[..., None, :, :, k]
+        out = np.divide(num, den, out=num)
         if self.has_delay:
             out = out * np.exp(-s[:, None, None] * self.delay[..., None, :, :])
         return out

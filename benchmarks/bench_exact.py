@@ -8,6 +8,8 @@
    about 1000 frequencies;
 2. ``eps(w)`` (:func:`analysis.mu.damping_margin_batch`) over 2500 parameter sets x 200
    frequencies of the same network (a 50 x 50 sweep of ``K_pm2`` and ``K_vm2``).
+
+Times are CPU seconds of this process (the machine is shared with other work).
 """
 
 from __future__ import annotations
@@ -43,11 +45,12 @@ def peb_coefficients(
 
 
 def best_of(fn, repeat: int) -> tuple[float, float]:
+    """Best and median CPU time of this process (user + sys: the machine is shared)."""
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return min(times), float(np.median(times))
 
 

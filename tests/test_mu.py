@@ -311,3 +311,39 @@ def test_three_scalar_port_margin_beats_dense_grid_near_coalescence() -> None:
     for m, e in zip(mats, eps, strict=True):
         assert e >= _brute(m, (1, 1, 1), "eps", 3.0, 121) - 1e-12
         assert e <= np.min(m.real.diagonal()) + 1e-12
+
+
+def _reciprocal_kink(rng: np.random.Generator, count: int) -> np.ndarray:
+    """Complex symmetric three-ports with ``Re Z`` of eigenvalues ``(1, 1, 3)``: the margin is
+    ``1`` exactly, at ``x = 0`` (``f(-x) = f(x)`` for reciprocal ``Z``, and ``f`` is concave), where
+    the two smallest eigenvalues of ``He(D Z D^-1)`` coincide (a kink: Newton hands over)."""
+    q, _ = np.linalg.qr(rng.normal(size=(count, 3, 3)))
+    re = q @ (np.array([1.0, 1.0, 3.0])[None, :, None] * np.swapaxes(q, 1, 2))
+    im = rng.normal(size=(count, 3, 3))
+    return re + 0.5j * (im + np.swapaxes(im, 1, 2))
+
+
+def test_ellipsoid_from_a_small_ball_is_certified_only_around_the_maximizer() -> None:
+    """The fallback's first ellipsoid around the Newton point (analysis.mu._ellipsoid with a
+    radius): from points near the known maximizer ``x = 0`` it certifies and reaches the known
+    margin ``1`` as the run over the whole box does; from points whose ball misses ``x = 0`` it
+    refuses to certify (the whole-box run then decides)."""
+    from analysis.mu import _ellipsoid, _Scalar3
+
+    rng = np.random.default_rng(47)
+    mats = _reciprocal_kink(rng, 8)
+    model, idx = _Scalar3(mats), np.arange(8)
+    near = rng.uniform(-3e-5, 3e-5, size=(8, 2))
+    x, f = near.copy(), model.value(near, idx)
+    certified = _ellipsoid(model, x, f, idx, radius=1e-4)
+    assert certified.all()
+    np.testing.assert_allclose(f, 1.0, rtol=0, atol=1e-10)
+    xb, fb = near.copy(), model.value(near, idx)
+    _ellipsoid(model, xb, fb, idx)  # the whole box
+    np.testing.assert_allclose(f, fb, rtol=0, atol=1e-10)
+    far = near + np.array([0.5, -0.3])
+    x, f = far.copy(), model.value(far, idx)
+    assert not _ellipsoid(model, x, f, idx, radius=1e-4).any()
+    assert np.all(f < 1.0 - 1e-6)  # the ball's best is short of the margin: it must not certify
+    eps, _ = damping_margin_batch(mats, (1, 1, 1))  # the optimizer as a whole, kinks included
+    np.testing.assert_allclose(eps, 1.0, rtol=0, atol=1e-10)
