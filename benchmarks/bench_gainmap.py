@@ -37,7 +37,7 @@ import control
 import numpy as np
 
 from analysis.criteria.passivity import hermitian_min_eig
-from teleop.design.maps import union_grid
+from teleop.design.maps import CELLS_PER_BLOCK, union_grid
 from teleop.design.sweep import Axis, sweep_stack
 from teleop.scenario import load_scenario
 from teleop.system import build_system
@@ -93,9 +93,13 @@ def passivity_margins(size: int) -> np.ndarray:
     stack = sweep_stack(scn, axes(size), system.port_sizes)
     z_dev = system.device_impedance
     grid = union_grid(np.concatenate([z_dev.characteristic_frequencies(), *stack.chars]))
-    s = np.broadcast_to(1j * grid, (stack.size, grid.size))
-    z = stack.closed_loop(z_dev(1j * grid)[None], s)
-    return hermitian_min_eig(z).min(axis=-1)
+    zd = z_dev(1j * grid)[None]
+    out = np.empty(stack.size)
+    for i in range(0, stack.size, CELLS_PER_BLOCK):  # a block of cells at a time, as the map
+        cells = slice(i, i + CELLS_PER_BLOCK)
+        s = np.broadcast_to(1j * grid, (stack.a[cells].shape[0], grid.size))
+        out[cells] = hermitian_min_eig(stack.take(cells).closed_loop(zd, s)).min(axis=-1)
+    return out
 
 
 def _weights(a: float) -> np.ndarray:

@@ -23,6 +23,7 @@ from analysis.criteria.frequency_sweep import run_sweep, tolerance
 from analysis.criteria.outcome import assemble, check_poles
 from analysis.criteria.poles import RTOL_RESIDUE, AxisPole, check_psd, limit_matrices, setup
 from analysis.immittance import hermitian_part
+from analysis.mu import lambda_min_herm3
 from analysis.network import NPort
 from analysis.results import CriterionResult
 
@@ -42,9 +43,18 @@ def hermitian_min_eig(values: np.ndarray) -> np.ndarray:
     Returns
     -------
     numpy.ndarray
-        ``(..., F)`` real: ``lambda_min((M + M^H) / 2)``.
+        ``(..., F)`` real: ``lambda_min((M + M^H) / 2)`` (for ``3 x 3`` matrices the closed form of
+        :func:`analysis.mu.lambda_min_herm3` where it is accurate, ``numpy.linalg.eigvalsh`` elsewhere).
     """
-    return np.linalg.eigvalsh(hermitian_part(np.asarray(values)))[..., 0]
+    h = hermitian_part(np.asarray(values))
+    if h.ndim < 2 or h.shape[-1] != 3 or h.size == 0:
+        return np.linalg.eigvalsh(h)[..., 0]
+    flat = h.reshape((-1, 3, 3))
+    lam, ok = lambda_min_herm3(flat)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        lam[bad] = np.linalg.eigvalsh(flat[bad])[:, 0]
+    return lam.reshape(h.shape[:-2])
 
 
 def _residue_test(pole: AxisPole) -> tuple[bool, float, float, str]:
