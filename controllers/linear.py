@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -338,6 +339,23 @@ class LinearLaw:
         return np.unique(w[np.isfinite(w) & (w > 0)])
 
     # ------------------------------------------------------------------ continuous view
+    @cached_property
+    def _channel_parts(
+        self,
+    ) -> tuple[tuple[tuple[float, np.ndarray], ...], tuple[tuple[Term, np.ndarray, np.ndarray], ...]]:
+        """The terms as :meth:`channel_transfer` evaluates them: the static ones summed into one
+        ``(n, 3n)`` matrix per delay, the dynamic ones with their row and column indices."""
+        n = self.n
+        static: dict[float, np.ndarray] = {}
+        dynamic = []
+        for t in self.terms:
+            rows, cols = self.dofs(t.dst)[:, None], self._columns(t)[None, :]
+            if t.n_states:
+                dynamic.append((t, rows, cols))
+            else:
+                static.setdefault(t.delay, np.zeros((n, 3 * n)))[rows, cols] += t.d
+        return tuple(static.items()), tuple(dynamic)
+
     def channel_transfer(self, s: np.ndarray) -> np.ndarray:
         """Transfer matrix from ``[x; v; f]`` to ``U`` at complex ``s`` (``(F,)``) -> ``(F, n, 3n)``.
 
@@ -345,12 +363,15 @@ class LinearLaw:
         """
         s = np.atleast_1d(np.asarray(s, dtype=complex))
         n = self.n
+        static, dynamic = self._channel_parts
         h = np.zeros((s.size, n, 3 * n), dtype=complex)
-        for t in self.terms:
+        for delay, d in static:  # the static terms, summed per delay: D_T exp(-s T)
+            h += d if not delay else np.exp(-s * delay)[:, None, None] * d
+        for t, rows, cols in dynamic:
             blk = t.block(s)
             if t.delay:
                 blk = blk * np.exp(-s * t.delay)[:, None, None]
-            h[:, self.dofs(t.dst)[:, None], self._columns(t)[None, :]] += blk
+            h[:, rows, cols] += blk
         if self.velocity_cutoff is not None:
             wc = self.velocity_cutoff
             h[:, :, n : 2 * n] *= (wc / (s + wc))[:, None, None]

@@ -110,6 +110,19 @@ def _controller_form(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.n
     return a, np.eye(k, 1), c
 
 
+def _rlk_entry(l: float, r: float, k: float) -> tuple[np.ndarray, np.ndarray]:  # noqa: E741
+    """``cancel([l, r, k], [1, 0])`` (:func:`analysis.polymatrix.cancel`, its :func:`trim` included) in
+    closed form, on Python floats: the only common root can be ``s = 0``, one exactly when ``k = 0``."""
+    c = [float(l), float(r), float(k)]
+    big = max(abs(x) for x in c)
+    if big == 0:
+        return np.zeros(1), np.ones(1)
+    num = c[next(i for i, x in enumerate(c) if abs(x) > 1e-100 * big) :]
+    if num[-1] == 0:
+        return np.array(num[:-1]), np.ones(1)
+    return np.array(num), np.array([1.0, 0.0])
+
+
 @dataclass(frozen=True, eq=False)
 class _Split:
     """``T(s) = L s + D + K0/s + T_r(s)`` entrywise, ``T_r`` strictly proper without a pole at 0."""
@@ -148,12 +161,25 @@ class Termination:
 
     @classmethod
     def from_rlk(cls, kind: str, r: np.ndarray, l: np.ndarray, k: np.ndarray) -> Termination:  # noqa: E741
-        """``T = R + L s + K/s`` from three ``m x m`` matrices."""
+        """``T = R + L s + K/s`` from three ``m x m`` matrices.
+
+        The same termination as :meth:`from_entries` of the entries ``(L s^2 + R s + K) / s`` (tested
+        bit for bit), built without polynomial arithmetic: the sampled witness search
+        (:func:`teleop.sim.sampled.find_witness`) builds thousands of them.
+        """
         m = r.shape[0]
-        return cls.from_entries(
-            kind,
-            [[([l[i, j], r[i, j], k[i, j]], [1.0, 0.0]) for j in range(m)] for i in range(m)],
-        )
+        rows = [[_rlk_entry(l[i, j], r[i, j], k[i, j]) for j in range(m)] for i in range(m)]
+        t = cls(kind, RationalMatrix.from_pairs(rows))
+        split = _Split(np.zeros((m, m)), np.zeros((m, m)), np.zeros((m, m)), [])
+        for i, row in enumerate(rows):
+            for j, (num, den) in enumerate(row):
+                # num / den is L s + D (den = [1]) or (L s^2 + D s + K0) / s (den = [1, 0]), the leading
+                # coefficients possibly trimmed: read them from the end
+                for part, c in zip((split.K0, split.D, split.L)[2 - den.size :], num[::-1], strict=False):
+                    part[i, j] = c
+            split.rest.append([(np.zeros(1), den if den.size == 1 else den[:-1]) for _, den in row])
+        t.__dict__["_split"] = split  # the cached property, computed in closed form
+        return t
 
     @classmethod
     def force_source(cls, dof: int) -> Termination:

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Callable
 from typing import Any
 
 import pytest
 
-from teleop.gate import evaluate_gate
-from teleop.scenario import load_scenario
-from teleop.system import build_system
+# One BLAS thread, as `teleop` itself runs (teleop.cli.main), set before numpy is first imported: every
+# product here is small, and idle OpenBLAS workers spin ~0.1 s after each threaded call, which on a
+# 2-core machine takes the CPU from the test itself (and from the subprocesses the CLI tests start).
+assert "numpy" not in sys.modules, "tests/conftest.py must set the BLAS threads before numpy is imported"
+for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from teleop.gate import evaluate_gate  # noqa: E402
+from teleop.scenario import load_scenario  # noqa: E402
+from teleop.system import build_system  # noqa: E402
 
 
 @pytest.fixture(scope="session")

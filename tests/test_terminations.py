@@ -346,3 +346,31 @@ def test_force_source_discrete_is_zero_and_reset_restarts() -> None:
 def test_malformed_termination_tables_name_their_key(spec: object, dof: int, key: str) -> None:
     with pytest.raises(UserError, match="^" + key.replace(".", r"\.").replace("(", r"\(")):
         termination_from_spec(spec, dof, KEY)
+
+
+def test_rlk_closed_form_is_the_general_construction_bit_for_bit() -> None:
+    # Termination.from_rlk builds its entries and its split without polynomial arithmetic; the general
+    # route (from_entries: cancel, then polydiv in the split) must give the very same arrays, including
+    # zero, cancelled (K = 0), trimmed (1e-130) and off-diagonal entries
+    rng = np.random.default_rng(0)
+    values = np.array([0.0, 1e-130, 3.7, 1e-12, 2e5])
+    for m in (1, 2, 3):
+        for _ in range(100):
+            r, ind, k = (
+                rng.choice(values, size=(m, m)) * rng.uniform(0.5, 2.0, size=(m, m)) for _ in range(3)
+            )
+            fast = Termination.from_rlk("msd", r, ind, k)
+            slow = Termination.from_entries(
+                "msd", [[([ind[i, j], r[i, j], k[i, j]], [1.0, 0.0]) for j in range(m)] for i in range(m)]
+            )
+            assert np.array_equal(fast.rational.num, slow.rational.num)
+            assert np.array_equal(fast.rational.den, slow.rational.den)
+            assert np.array_equal(fast.improper_part(), slow.improper_part())
+            for a, b in zip(fast.sampled_impedance(1e-3), slow.sampled_impedance(1e-3), strict=True):
+                assert np.array_equal(a, b)
+            for a, b in zip(
+                fast.sampled_impedance(1e-3, implicit=False),
+                slow.sampled_impedance(1e-3, implicit=False),
+                strict=True,
+            ):
+                assert np.array_equal(a, b)
