@@ -24,18 +24,19 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from analysis.exact import ExactResult, Witness, absolute_stability
 from analysis.verdicts import Analysis
 from teleop.errors import TeleopError, UserError
 from teleop.gate import GateReport, SampledCheck, decide, evaluate_gate, sampled_check
-from teleop.peg import PegTask, contact_gate, run_task
 from teleop.scenario import Scenario, load_scenario, with_overrides
 from teleop.sim import SimResult, Simulation, StepPlan, compile_plan
-from teleop.sim.batch import BatchSimulation
 from teleop.sim.sampled import NPortVerdict, nport_verdict, sampled_verdict
 from teleop.system import System, build_system
+
+if TYPE_CHECKING:  # imported where used: a scripted task (teleop.peg) and the batch are not every command's
+    from teleop.peg import PegTask
 
 __all__ = [
     "Check",
@@ -135,7 +136,11 @@ class Check:
     @cached_property
     def contact(self) -> GateReport | None:
         """For a scenario with a scripted ``[task]``: the gate in contact (computed when first asked)."""
-        return contact_gate(self.scenario) if self.scenario.task else None
+        if not self.scenario.task:
+            return None
+        from teleop.peg import contact_gate
+
+        return contact_gate(self.scenario)
 
     @property
     def decision(self) -> str:
@@ -296,6 +301,8 @@ def simulate(
     if not allow_unstable and not chk.passes:
         raise Refused(chk)
     if chk.scenario.task:
+        from teleop.peg import run_task
+
         result, task = run_task(chk.plan, progress)
         return Run(chk, result, task)
     return Run(chk, Simulation(chk.plan).run(progress=progress))
@@ -406,6 +413,8 @@ def run_variants(
     out = [{"overrides": list(o), **g} for o, g in zip(overrides, gates, strict=True)]
     ran = [i for i, g in enumerate(gates) if allow_unstable or g["decision"] != "refuse"]
     if ran:
+        from teleop.sim.batch import BatchSimulation
+
         run_share = 1.0 - _BUILD_SHARE - _GATE_SHARE
         results = BatchSimulation([plans[i] for i in ran], nthread).run(
             lambda done, total: tell(1.0 - run_share + run_share * done / max(total, 1))

@@ -66,6 +66,10 @@ def test_each_command_imports_only_what_it_needs(tmp_path: Path) -> None:
     assert {m for m in listed if m.startswith("analysis.")} == {"analysis.errors", "analysis.lazy"}
     for heavy in ("scipy.signal", "scipy.stats", "scipy.interpolate", "rerun", "matplotlib"):
         assert not _loaded(ran, heavy), heavy  # ran includes everything check imported
+    # a stable design needs no witness search (scipy.optimize, and the scipy.sparse it loads), no
+    # scripted task (teleop.peg) and no batch (mujoco.batch)
+    for heavy in ("scipy.optimize", "scipy.sparse", "teleop.peg", "teleop.sim.batch", "mujoco.batch"):
+        assert not _loaded(ran, heavy), heavy
     assert _loaded(checked, "analysis.exact") and _loaded(ran, "mujoco")
     assert _loaded(recorded, "rerun") and rrd.is_file()
     # one OpenBLAS thread unless the user asks for more, set before numpy was imported (by list)

@@ -185,11 +185,24 @@ def _rounding_allowance(rm: RationalMatrix, p: complex, orders: np.ndarray) -> f
     return float(np.linalg.norm(out))
 
 
+_PREPARED: list[tuple[NPort, NPort, Exact | None]] = []
+"""The last few networks :func:`prepare` was given (held, compared by identity) with its answer: the
+criteria of one analysis prepare the same network one after the other."""
+
+
 def prepare(net: NPort) -> tuple[NPort, Exact | None]:
-    """Immittance form of ``net`` (scattering is converted to impedance) and its pole information."""
-    if net.form == "scattering":
-        net = net.to("impedance")
-    return net, exact_model(net)
+    """Immittance form of ``net`` (scattering is converted to impedance) and its pole information.
+
+    Networks are immutable, so the answer for the same object is reused (the last four kept).
+    """
+    for given, conv, exact in _PREPARED:
+        if given is net:
+            return conv, exact
+    conv = net.to("impedance") if net.form == "scattering" else net
+    exact = exact_model(conv)
+    _PREPARED.insert(0, (net, conv, exact))
+    del _PREPARED[4:]
+    return conv, exact
 
 
 def evaluator(net: NPort, exact: Exact | None) -> Callable[[np.ndarray], np.ndarray]:

@@ -42,7 +42,6 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 
 from analysis.results import jsonable
 from analysis.sampled import DiscreteNPort, SampledAnalysis, sampled_analysis
@@ -327,6 +326,8 @@ def find_witness(
     # every start evaluated once; the search refines the `starts` best (distinct) of them
     r_start = np.array([fam.rho(p0) for p0 in cands])
     order = np.argsort(-r_start, kind="stable")[:starts]
+    import scipy.optimize  # here: scipy.optimize (and the scipy.sparse it loads) costs every command 0.2 s
+
     best_p, best = None, -np.inf
     for i in order:
         p0, r0 = cands[i], float(r_start[i])
