@@ -31,8 +31,9 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 
 from teleop.catalog import list_scenarios  # noqa: E402
+from teleop.outputs import check_output  # noqa: E402
 from teleop.record import write_recording  # noqa: E402
-from teleop.scenario import load_scenario  # noqa: E402
+from teleop.scenario import load_scenario, scenario_digest  # noqa: E402
 from teleop.sim import Simulation  # noqa: E402
 from teleop.system import build_system  # noqa: E402
 
@@ -73,7 +74,7 @@ def measure(name: str, duration: float, repeats: int, out: Path) -> dict[str, tu
         rows["loop"].append(_since(t0))
         sim = Simulation(system)
         t0 = _clocks()
-        write_recording(out, sim.run())
+        write_recording(check_output(out, "--record"), sim.run(), scenario_digest(system.scenario))
         rows["loop+rrd"].append(_since(t0))
     return {
         k: (statistics.median(w for w, _ in v) / steps, statistics.median(c for _, c in v) / steps)

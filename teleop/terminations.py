@@ -258,9 +258,10 @@ class Termination:
         """Why ``T`` is not positive real, or ``None`` when it is.
 
         The n-port passivity test of :meth:`nport` (:func:`analysis.criteria.passivity.nport_passivity`,
-        see the module docstring), its reason in one line.
+        see the module docstring), its reason in one line; ``L s + R + K / s`` with ``L``, ``K``
+        symmetric and ``L``, ``K``, ``R + R^T`` positive semidefinite is passive in closed form.
         """
-        if self.is_zero:
+        if self.is_zero or self._rlk_passive():
             return None
         res = nport_passivity(self.nport())
         if res.verdict == "passive":
@@ -268,6 +269,24 @@ class Termination:
         if res.failed == "C":
             return f"He T(jw) has eigenvalue {res.margin:.6g} < 0 at w = {res.omega:.6g} rad/s"
         return res.detail.rstrip(".")
+
+    def _rlk_passive(self) -> bool:
+        """Whether ``T = L s + D + K0 / s`` exactly (no other pole) with ``L`` and ``K0`` symmetric
+        positive semidefinite and ``D + D^T`` positive semidefinite: then ``He T(s) = L Re s +
+        He D + K0 Re(1/s)`` is positive semidefinite on ``Re s > 0``, so ``T`` is positive real (the
+        sufficient closed form that spares the general test on every ``msd`` and ``rlk`` variant of
+        a batch). ``False`` says nothing: the general test decides."""
+        try:
+            sp = self._split
+        except ValueError:  # a pole of higher order at infinity: the general test reports it
+            return False
+        if any(np.any(r != 0) for row in sp.rest for r, _ in row):
+            return False
+
+        def psd(a: np.ndarray) -> bool:
+            return bool(np.array_equal(a, a.T) and np.linalg.eigvalsh(a)[0] >= 0.0)
+
+        return psd(sp.L) and psd(sp.K0) and psd(sp.D + sp.D.T)
 
     # ------------------------------------------------------------------ simulation
     def discrete(self, dt: float) -> DiscreteTermination:

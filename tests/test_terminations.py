@@ -374,3 +374,36 @@ def test_rlk_closed_form_is_the_general_construction_bit_for_bit() -> None:
                 strict=True,
             ):
                 assert np.array_equal(a, b)
+
+
+def _draw_matrix(rng: np.random.Generator, m: int, kind: int) -> np.ndarray:
+    a = rng.normal(size=(m, m))
+    if kind == 0:
+        return np.diag(rng.choice([0.0, 0.3, 20.0], size=m))
+    if kind == 1:
+        return a @ a.T  # PSD, dense
+    if kind == 2:
+        return np.outer(a[0], a[0])  # singular PSD
+    return a  # anything
+
+
+def test_closed_form_passivity_agrees_with_the_general_test() -> None:
+    # L s + R + K/s with L, K symmetric PSD and R + R^T PSD is passed in closed form, without the
+    # general test: on every draw (diagonal, dense, singular, lossless, indefinite, non-symmetric) the
+    # verdict must be the general test's (analysis.criteria.passivity.nport_passivity)
+    from analysis.criteria.passivity import nport_passivity
+
+    def psd(a: np.ndarray) -> bool:
+        return bool(np.array_equal(a, a.T) and np.linalg.eigvalsh(a)[0] >= 0.0)
+
+    rng = np.random.default_rng(5)
+    closed = 0
+    for m in (1, 2, 3):
+        for trial in range(40):
+            top = 4 if trial % 3 == 0 else 3
+            r, ind, k = (_draw_matrix(rng, m, int(rng.integers(0, top))) for _ in range(3))
+            t = Termination.from_rlk("rlk", r, ind, k)
+            general = nport_passivity(t.nport()).verdict == "passive"
+            assert (t.passivity_violation() is None) == general, (r, ind, k)
+            closed += psd(ind) and psd(k) and psd(r + r.T)
+    assert 30 < closed < 120  # both routes taken
