@@ -285,8 +285,13 @@ def _field(model: mujoco.MjModel, name: str) -> np.ndarray:
 
 
 def _differs(name: str, base: mujoco.MjModel, models: Sequence[mujoco.MjModel]) -> bool:
+    """Whether field ``name`` of any of ``models`` is not equal to ``base``'s (NaN unequal), compared
+    in one operation over the stacked fields."""
     ref = _field(base, name)
-    return any(not np.array_equal(_field(m, name), ref) for m in models)
+    vals = [_field(m, name) for m in models]
+    if any(v.shape != ref.shape for v in vals):
+        return True
+    return not np.array_equal(np.stack(vals), np.broadcast_to(ref, (len(vals), *ref.shape)))
 
 
 def _farthest(fields: Sequence[str], base: mujoco.MjModel, models: Sequence[mujoco.MjModel]) -> int:
