@@ -66,7 +66,7 @@ from analysis.mjcf import compile_spec, load_spec, lock_joints
 from analysis.network import NPort, RationalMatrix, StateSpaceMatrix
 from analysis.ports import ModelError, Port, model_ports, ports_jacobian, resolve_ports
 
-__all__ = ["ROUTES", "OperatingPoint", "Linearization", "operating_point", "linearize"]
+__all__ = ["ROUTES", "OperatingPoint", "Linearization", "operating_point", "operating_model", "linearize"]
 
 ROUTES = ("structural", "transition")
 _U = np.finfo(float).eps
@@ -714,6 +714,70 @@ def _check_not_locked(full: mujoco.MjModel, ports: Sequence[str | Port], locked:
             raise ModelError(f"port {port.name!r} uses the locked joint {hit[0]!r}")
 
 
+def _locked(
+    model: str | os.PathLike[str] | mujoco.MjSpec | mujoco.MjModel, qpos: QposSpec, lock: Sequence[str]
+) -> tuple[
+    mujoco.MjSpec | None,
+    mujoco.MjModel,
+    mujoco.MjModel,
+    OperatingPoint,
+    tuple[str, ...],
+    dict[str, tuple[str, ...]],
+    np.ndarray,
+]:
+    """The first half of :func:`linearize`: ``(spec, full, model, op, locked, removed, shift)``, the
+    model compiled (``full``), its ``lock`` joints removed at the operating point (``model``, its
+    spec and operating point ``op``), what went with them and the equalities' shift of ``qpos``."""
+    if isinstance(model, mujoco.MjModel):
+        if lock:
+            raise ModelError("locking joints needs the model source (a path, XML or MjSpec)")
+        spec, full = None, model
+    else:
+        spec = load_spec(model)
+        full = compile_spec(spec)
+    op = operating_point(full, qpos)
+    held = op.held.copy()
+    for j in lock:
+        jid = mujoco.mj_name2id(full, mujoco.mjtObj.mjOBJ_JOINT, j)
+        if jid < 0:
+            raise ModelError(f"cannot lock {j!r}: no joint of that name in the model")
+        held[full.jnt_dofadr[jid]] = True
+    qfull, shift = _satisfy_equalities(full, op.qpos, held)
+    removed: dict[str, tuple[str, ...]] = {"equalities": (), "actuators": (), "sensors": ()}
+    if lock:
+        lk = lock_joints(spec, full, qfull, lock)
+        spec, mdl, locked = lk.spec, lk.model, lk.locked
+        op = OperatingPoint(qfull[lk.qpos], op.ctrl[lk.ctrl], op.act[lk.act], held[lk.dofs], np.zeros(mdl.nv))
+        removed = {
+            "equalities": lk.removed_equalities,
+            "actuators": lk.removed_actuators,
+            "sensors": lk.removed_sensors,
+        }
+    else:
+        mdl, locked = full, ()
+        op = OperatingPoint(qfull, op.ctrl, op.act, held, op.qfrc)
+    return spec, full, mdl, op, tuple(locked), removed, shift
+
+
+def operating_model(
+    model: str | os.PathLike[str] | mujoco.MjSpec, *, qpos: QposSpec = None, lock: Sequence[str] = ()
+) -> tuple[mujoco.MjModel, np.ndarray]:
+    """The compiled model that :func:`linearize` linearizes and its operating point, without the
+    linearization: ``(model, qpos)``, the ``lock`` joints removed (welded at their operating values).
+
+    The simulator compiles the devices with the terminations' armature and damping added through
+    this (:func:`teleop.sim.plan.compile_plan`): the same model as ``linearize(...).model``, the same
+    ``qpos``, at a fraction of the cost.
+
+    Raises
+    ------
+    ModelError
+        Bad model, joint or keyframe.
+    """
+    _, _, mdl, op, _, _, _ = _locked(model, qpos, lock)
+    return mdl, op.qpos
+
+
 def linearize(
     model: str | os.PathLike[str] | mujoco.MjSpec | mujoco.MjModel,
     ports: Sequence[str | Port],
@@ -760,34 +824,7 @@ def linearize(
         raise ModelError(f"unknown route {route!r} (expected {' or '.join(ROUTES)})")
     if not (np.isfinite(eps) and eps > 0):
         raise ModelError("eps must be a positive number")
-    if isinstance(model, mujoco.MjModel):
-        if lock:
-            raise ModelError("locking joints needs the model source (a path, XML or MjSpec)")
-        spec, full = None, model
-    else:
-        spec = load_spec(model)
-        full = compile_spec(spec)
-    op = operating_point(full, qpos)
-    held = op.held.copy()
-    for j in lock:
-        jid = mujoco.mj_name2id(full, mujoco.mjtObj.mjOBJ_JOINT, j)
-        if jid < 0:
-            raise ModelError(f"cannot lock {j!r}: no joint of that name in the model")
-        held[full.jnt_dofadr[jid]] = True
-    qfull, shift = _satisfy_equalities(full, op.qpos, held)
-    removed: dict[str, tuple[str, ...]] = {"equalities": (), "actuators": (), "sensors": ()}
-    if lock:
-        lk = lock_joints(spec, full, qfull, lock)
-        spec, mdl, locked = lk.spec, lk.model, lk.locked
-        op = OperatingPoint(qfull[lk.qpos], op.ctrl[lk.ctrl], op.act[lk.act], held[lk.dofs], np.zeros(mdl.nv))
-        removed = {
-            "equalities": lk.removed_equalities,
-            "actuators": lk.removed_actuators,
-            "sensors": lk.removed_sensors,
-        }
-    else:
-        mdl, locked = full, ()
-        op = OperatingPoint(qfull, op.ctrl, op.act, held, op.qfrc)
+    spec, full, mdl, op, locked, removed, shift = _locked(model, qpos, lock)
     if mdl.nv == 0:
         raise ModelError("no degree of freedom left to linearize")
     _check_not_locked(full, ports, locked)

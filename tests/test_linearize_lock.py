@@ -126,3 +126,35 @@ def test_lock_order_within_a_body_and_bad_names() -> None:
         linearize(LOCKING, ["j1"], lock=["j1"])
     with pytest.raises(ModelError, match="model source"):
         linearize(compile_spec(load_spec(LOCKING)), ["j2"], lock=["j1"])
+
+
+def test_operating_model_is_the_linearized_model() -> None:
+    # the simulator compiles its edited devices through operating_model (no linearization): the very
+    # model linearize compiles, locks and puts at the operating point, field by field, on every bundled
+    # device (locked joints included), with an armature edit as compile_plan makes
+    import mujoco.batch
+
+    from analysis.linearize import operating_model
+    from teleop.catalog import list_scenarios
+    from teleop.scenario import load_scenario
+
+    seen = set()
+    for name, _ in list_scenarios():
+        for dev in load_scenario(name).devices:
+            key = (dev.model_path, tuple(dev.ports), tuple(dev.lock), tuple(dev.qpos or ()))
+            if key in seen:
+                continue
+            seen.add(key)
+            spec = load_spec(dev.model_path)
+            spec.joint(spec.joints[-1].name).armature += 0.25
+            qpos = np.asarray(dev.qpos, dtype=float) if dev.qpos else None
+            lin = linearize(spec, list(dev.ports), qpos=qpos, lock=list(dev.lock))
+            model, at = operating_model(spec, qpos=qpos, lock=list(dev.lock))
+            assert np.array_equal(at, lin.qpos)
+            for f in mujoco.batch.MODEL_FIELDS:
+                a, b = (
+                    np.asarray(getattr(m.opt if f.startswith("opt.") else m, f.removeprefix("opt.")))
+                    for m in (model, lin.model)
+                )
+                assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), (name, f)
+    assert len(seen) >= 4

@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
-from analysis.linearize import linearize
+from analysis.linearize import operating_model
 from analysis.mjcf import load_spec
 from analysis.ports import ModelError, Port
 from controllers.discrete import DiscreteLaw
@@ -305,10 +305,10 @@ class _PortEdit:
 def _edited_model(dev: Device, edits: list[_PortEdit], dt: float) -> tuple[mujoco.MjModel, list[str]]:
     """``dev.model`` with the ports' armature and damping added, timestep ``dt``.
 
-    The edits go into a copy of the device's spec, compiled, locked and put at the operating point by
-    the same :func:`analysis.linearize.linearize` call as :func:`teleop.system.build_system` makes:
-    writing ``dof_armature`` of a compiled model is silently ignored by MuJoCo 4 for bodies whose
-    inertia it precomputes (``dof_M0``), so the compiler must see the armature.
+    The edits go into a copy of the device's spec, compiled, locked and put at the operating point as
+    :func:`teleop.system.build_system`'s linearization does (:func:`analysis.linearize.operating_model`,
+    without linearizing again): writing ``dof_armature`` of a compiled model is silently ignored by
+    MuJoCo 4 for bodies whose inertia it precomputes (``dof_M0``), so the compiler must see the armature.
     """
     notes: list[str] = []
     if not any(np.any(e.mass) or np.any(e.damping) for e in edits):
@@ -342,11 +342,10 @@ def _edited_model(dev: Device, edits: list[_PortEdit], dt: float) -> tuple[mujoc
                 notes.append(f"{dev.spec.name}: {attr} {lam:.6g} on tendon {t.name} ({u.round(6).tolist()})")
     qpos = np.asarray(dev.spec.qpos, dtype=float) if dev.spec.qpos else None
     try:
-        lin = linearize(spec, list(dev.spec.ports), qpos=qpos, lock=list(dev.spec.lock))
+        model, at = operating_model(spec, qpos=qpos, lock=list(dev.spec.lock))
     except ModelError as exc:
         raise UserError(f"devices.{dev.spec.name}: adding the terminations to the model: {exc}") from None
-    model = lin.model
-    if (model.nq, model.nv) != (dev.model.nq, dev.model.nv) or not np.allclose(lin.qpos, dev.qpos):
+    if (model.nq, model.nv) != (dev.model.nq, dev.model.nv) or not np.allclose(at, dev.qpos):
         raise RuntimeError(f"device {dev.spec.name}: the edited model does not match the analysed one")
     model.opt.timestep = dt
     return model, notes
