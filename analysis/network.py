@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -602,6 +603,12 @@ class NPort:
 
     def characteristic_frequencies(self) -> np.ndarray:
         """Magnitudes (rad/s) of known poles and zeros, for frequency-grid design."""
+        return self._characteristic_frequencies.copy()
+
+    @cached_property
+    def _characteristic_frequencies(self) -> np.ndarray:
+        """:meth:`characteristic_frequencies`, computed once (the network is immutable; every scenario
+        variant of a batch shares its teleoperator)."""
         pts: list[np.ndarray] = []
         if self.rational is not None:
             pts += [self.rational.poles(), self.rational.zeros()]

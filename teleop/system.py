@@ -9,8 +9,10 @@ law (``System.teleoperator``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -98,12 +100,14 @@ class System:
     notes: list[str] = field(default_factory=list)
 
 
-def build_system(scn: Scenario, linearized: dict[tuple, Linearization] | None = None) -> System:
+def build_system(scn: Scenario, linearized: dict[tuple, Any] | None = None) -> System:
     """Compile, lock and linearize every device, build the law, and close the loop.
 
     ``linearized`` (optional) holds linearizations already made, keyed by model file, ports,
     operating point and locked joints; a device found there is not linearized again and a new one
-    is added (so many variants of one scenario linearize each distinct device once).
+    is added (so many variants of one scenario linearize each distinct device once). It holds the
+    closed loops made as well, keyed by those devices, the port names and the controller table: the
+    variants of a batch that differ only in their terminations share one law and one teleoperator.
 
     Raises
     ------
@@ -146,6 +150,17 @@ def build_system(scn: Scenario, linearized: dict[tuple, Linearization] | None = 
             )
         )
     sizes = tuple(scn.ports[k].dof for k in names)
+    loop_key = (
+        "closed loop",
+        tuple(id(d.lin) for d in devices),
+        tuple(names),
+        sizes,
+        _table_key(scn.controller),
+    )
+    if linearized is not None and loop_key in linearized:
+        _, law, z_dev, tele = linearized[loop_key]  # the Linearizations held there keep the ids valid
+        _check_sampled_size(scn, law, devices)
+        return System(scn, tuple(devices), law, z_dev, tele, tuple(names), sizes, _lock_notes(devices))
     z_dev = block_diagonal([d.lin.network for d in devices], names=names)
     if tuple(z_dev.ports) != sizes:
         raise UserError(
@@ -163,12 +178,28 @@ def build_system(scn: Scenario, linearized: dict[tuple, Linearization] | None = 
         hints=tele.hints,
         batch_shape=tele.batch_shape,
     )
-    notes = [
+    if linearized is not None:
+        linearized[loop_key] = (tuple(d.lin for d in devices), law, z_dev, tele)
+    return System(scn, tuple(devices), law, z_dev, tele, tuple(names), sizes, _lock_notes(devices))
+
+
+def _lock_notes(devices: Sequence[Device]) -> list[str]:
+    return [
         f"{d.spec.name}: locked {', '.join(d.lin.locked)} ({d.lin.lock_method})"
         for d in devices
         if d.lin.locked
     ]
-    return System(scn, tuple(devices), law, z_dev, tele, tuple(names), sizes, notes)
+
+
+def _table_key(value: Any) -> Any:
+    """A hashable, exact key of a scenario table (nested dicts, lists and numbers)."""
+    if isinstance(value, dict):
+        return tuple(sorted((str(k), _table_key(v)) for k, v in value.items()))
+    if isinstance(value, (list, tuple)):
+        return ("list", tuple(_table_key(v) for v in value))
+    if isinstance(value, np.ndarray):
+        return ("array", value.shape, tuple(value.ravel().tolist()))
+    return (type(value).__name__, value)
 
 
 def _check_sampled_size(scn: Scenario, law: LinearLaw, devices: list[Device]) -> None:

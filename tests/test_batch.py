@@ -268,15 +268,20 @@ def test_cli_refusal_and_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_variants_share_each_distinct_device_linearization() -> None:
-    """Many variants of one scenario linearize each distinct device once; the shared linearization
-    gives the same teleoperator as building the variant alone."""
+    """Many variants of one scenario linearize each distinct device once, and variants with the same
+    controller share one closed loop; the shared parts give the same teleoperator as building the
+    variant alone."""
+    from analysis.linearize import Linearization
+
     shared: dict = {}
     sets = [["controller.Kv_s.0.0=55.0"], ["duration=2.0"], []]
     systems = [build("two-handed-3dof-fixed", s, shared) for s in sets]
-    assert len(shared) == len(systems[0].devices) == 2
+    assert len([v for v in shared.values() if isinstance(v, Linearization)]) == len(systems[0].devices) == 2
     assert all(
         a.lin is b.lin for s in systems[1:] for a, b in zip(systems[0].devices, s.devices, strict=True)
     )
+    assert systems[1].teleoperator is systems[2].teleoperator and systems[1].law is systems[2].law
+    assert systems[0].teleoperator is not systems[1].teleoperator  # another gain: its own loop
     w = np.array([0.3, 3.0, 30.0])
     for s, o in zip(systems, sets, strict=True):
         alone = build("two-handed-3dof-fixed", o)
