@@ -320,7 +320,10 @@ def stability_map(scenario: ScenarioLike, basis: str = "sampled", **axes: Sequen
         A :class:`~teleop.scenario.Scenario`, a bundled name or a TOML path.
     basis
         ``"sampled"`` (the loop as simulated at each cell's ``dt``, what the gate decides on; one cell
-        at a time) or ``"continuous"`` (the continuous-time idealization, batched over cells).
+        at a time), ``"continuous"`` (the continuous-time idealization, batched over cells) or
+        ``"hardware"`` (the continuous devices around the sampled law: ``passive``, ``not_passive``
+        or ``inconclusive`` per cell, the margin the damping to spare; what ``teleop check`` reports
+        as ``hardware``).
     **axes
         One or two dotted keys with the values to sweep, the same keys as :func:`load`'s overrides:
         ``stability_map("dual-user-peb", **{"controller.Kp.1": np.linspace(1, 100, 30)})``.

@@ -12,11 +12,11 @@ import sys
 from typing import Any
 
 from analysis.exact import ExactResult
+from analysis.hardware import HardwareResult
 from analysis.results import jsonable
 from controllers.registry import build_law
 from teleop.cli.options import add_json, add_progress, progress_wanted
 from teleop.design.bisection import bisect, sample_step, search_range
-from teleop.design.maps import VERDICTS
 from teleop.design.sweep import BASES, key_value, parse_grid, setting, sweep, unit_of
 from teleop.errors import UserError
 from teleop.outputs import IMAGE_SUFFIXES, Output, check_output
@@ -51,11 +51,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     margin, cell = res.best()
     where = ", ".join(f"{key} = {value:.6g}" for key, value in cell)
     cells, points = res.map.verdict.size, res.map.grid_points
-    print(
-        f"{res.scenario}: {cells} cells, {points} frequencies, {res.elapsed:.1f} s ({res.basis})", file=table
-    )
-    print("  " + ", ".join(f"{v}: {counts[v]}" for v in VERDICTS), file=table)
-    print(f"  largest damping margin {margin:.4g} N s/m at {where}", file=table)
+    freq = f"{points} frequencies, " if res.basis == "continuous" else ""
+    print(f"{res.scenario}: {cells} cells, {freq}{res.elapsed:.1f} s ({res.basis})", file=table)
+    print("  " + ", ".join(f"{v}: {counts[v]}" for v in res.verdicts), file=table)
+    what = "damping to spare" if res.basis == "hardware" else "damping margin"
+    print(f"  largest {what} {margin:.4g} N s/m at {where}", file=table)
     if json_out is not None:
         json_out.write_json(res.to_json())
     if png_out is not None:
@@ -117,16 +117,21 @@ def _cmd_design(args: argparse.Namespace) -> int:
         step=step,
         basis=args.basis,
     )
-    r: ExactResult | None = out["result"]
+    r: ExactResult | HardwareResult | None = out["result"]
+    hw = args.basis == "hardware"
     table = sys.stderr if _on_stdout(json_out) else sys.stdout
     goal = "largest" if args.maximize else "smallest"
-    cond = f"{args.basis}-stable with damping margin >= {margin:g} N s/m"
+    cond = (
+        f"hardware-passive with damping to spare >= {margin:g} N s/m"
+        if hw
+        else f"{args.basis}-stable with damping margin >= {margin:g} N s/m"
+    )
     grid = "" if step is None else f" (whole samples of dt = {step:g} s)"
     if not out["found"]:
         why = (
             "the scenario refuses that value"
             if r is None
-            else f"the verdict is {r.verdict} (margin {r.damping_margin:.4g} N s/m)"
+            else f"the verdict is {r.verdict} (margin {_margin(r):.4g} N s/m)"
         )
         print(
             f"{scn.name}: no {goal} {key} in [{lo:g}, {hi:g}]{grid} is {cond}: at {out['value']:.6g} {why}",
@@ -137,11 +142,18 @@ def _cmd_design(args: argparse.Namespace) -> int:
         v = out["value"]
         edge = "" if out["infeasible"] is not None else f" (the whole range is; {goal} in range)"
         print(f"{scn.name}: {goal} {key} = {v:.6g} {unit_of(key)}{grid} keeps it {cond}{edge}", file=table)
-        print(
-            f"  verdict {r.verdict}, damping margin {r.damping_margin:.4g} N s/m "
-            f"at {r.omega_margin:.4g} rad/s, mu peak {r.mu_peak:.6g} ({out['evaluations']} exact tests)",
-            file=table,
-        )
+        if isinstance(r, HardwareResult):
+            print(
+                f"  {r.summary()}, damping to spare {r.margin:.4g} N s/m at {r.omega_peak:.4g} rad/s "
+                f"({out['evaluations']} hardware tests)",
+                file=table,
+            )
+        else:
+            print(
+                f"  verdict {r.verdict}, damping margin {r.damping_margin:.4g} N s/m "
+                f"at {r.omega_margin:.4g} rad/s, mu peak {r.mu_peak:.6g} ({out['evaluations']} exact tests)",
+                file=table,
+            )
         print("  --set " + " --set ".join([*args.set, setting(key, v)]), file=table)
         code = 0
     if json_out is not None:
@@ -150,10 +162,17 @@ def _cmd_design(args: argparse.Namespace) -> int:
             "basis": args.basis,
             "margin_required": margin,
             "range": [lo, hi],
-            "exact": None if r is None else r.to_json(),
+            "exact": None if r is None or hw else r.to_json(),
         }
+        if hw:
+            doc["hardware"] = None if r is None else r.to_json()
         json_out.write_json(jsonable(doc))
     return code
+
+
+def _margin(r: ExactResult | HardwareResult) -> float:
+    """The damping margin of an exact result, the damping to spare of a hardware one (N s/m)."""
+    return r.margin if isinstance(r, HardwareResult) else r.damping_margin
 
 
 def _add_basis(p: argparse.ArgumentParser) -> None:
@@ -162,7 +181,9 @@ def _add_basis(p: argparse.ArgumentParser) -> None:
         choices=BASES,
         default="sampled",
         help="decide on the loop as simulated at the scenario's dt (sampled, the gate's basis; the "
-        "default) or on the continuous-time idealization (continuous, batched, faster)",
+        "default), on the continuous-time idealization (continuous, batched, faster) or on whether the "
+        "continuous devices around the sampled law are passive at their ports (hardware: the verdict "
+        "'teleop check' reports as hardware; the margin is the damping to spare)",
     )
 
 

@@ -2,7 +2,8 @@
 admissible, each candidate decided by the exact absolute-stability test of the scenario as built.
 
 Admissible (:func:`admissible`): the exact verdict is ``stable`` with a damping margin of at least
-the required one (N s/m). The search runs over the values the scenario accepts, so that the
+the required one (N s/m); on the ``hardware`` basis, ``passive`` with at least that much damping to
+spare. The search runs over the values the scenario accepts, so that the
 reported value, written as a ``--set`` line, is one ``teleop check`` runs and decides the same way:
 a delay over whole samples of the scenario's ``dt`` (the sampled loop holds delays as sample
 counts; :func:`sample_step`), and a value the scenario refuses (a gain that must be positive, a
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from analysis.exact import ExactResult
+from analysis.hardware import HardwareResult
 from teleop.design.sweep import basis_result, key_value, setting
 from teleop.errors import UserError
 from teleop.pipeline import build
@@ -27,7 +29,7 @@ __all__ = ["evaluate", "admissible", "bisect", "search_range", "sample_step"]
 
 def evaluate(
     name: str, sets: Sequence[str], key: str, value: float, basis: str = "sampled"
-) -> ExactResult | None:
+) -> ExactResult | HardwareResult | None:
     """The exact test of scenario ``name`` with ``--set`` lines ``sets`` and ``key = value``, on
     ``basis`` (:data:`teleop.design.sweep.BASES`); ``None`` when the scenario refuses the value (it is
     outside the admissible set)."""
@@ -38,8 +40,12 @@ def evaluate(
     return basis_result(system, basis)
 
 
-def admissible(r: ExactResult | None, margin: float) -> bool:
-    """Whether an exact result meets the design condition: ``stable`` with damping margin ``>= margin``."""
+def admissible(r: ExactResult | HardwareResult | None, margin: float) -> bool:
+    """Whether a result meets the design condition: ``stable`` with damping margin ``>= margin``; on
+    the hardware basis (:class:`analysis.hardware.HardwareResult`) ``passive`` with damping to spare
+    ``>= margin``."""
+    if isinstance(r, HardwareResult):
+        return r.verdict == "passive" and r.margin >= margin
     return r is not None and r.verdict == "stable" and r.damping_margin >= margin
 
 

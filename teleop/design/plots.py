@@ -11,7 +11,6 @@ from typing import Any
 
 import numpy as np
 
-from teleop.design.maps import VERDICTS
 from teleop.design.sweep import SweepResult, unit_of
 
 __all__ = ["sweep_figure", "sweep_plot", "round_ticks"]
@@ -66,13 +65,15 @@ def sweep_figure(result: SweepResult) -> Any:
     matplotlib.figure.Figure
     """
     name, axes, res, nominal = result.scenario, result.axes, result.map, result.nominal
+    verdicts = result.verdicts  # the basis's verdicts, best first
+    label = "damping to spare (N s/m)" if result.basis == "hardware" else "damping margin (N s/m)"
     if not 1 <= len(axes) <= 2:
         raise ValueError("a map of one or two axes can be drawn")
     import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
     from matplotlib.ticker import FormatStrFormatter
 
-    code = np.vectorize({v: i for i, v in enumerate(VERDICTS)}.get)(res.verdict).astype(float)
+    code = np.vectorize({v: i for i, v in enumerate(verdicts)}.get)(res.verdict).astype(float)
     margin = np.where(np.isfinite(res.margin), res.margin, np.nan)
     finite = margin[np.isfinite(margin)]
     low = float(min(np.min(finite, initial=0.0), 0.0))
@@ -85,11 +86,11 @@ def sweep_figure(result: SweepResult) -> Any:
     if len(axes) == 2:
         y = axes[1].values
         im = ax.pcolormesh(x, y, margin.T, cmap="RdYlGn", norm=norm, shading="nearest")
-        for i in range(len(VERDICTS) - 1):  # the boundary of each region (once where two regions meet)
+        for i in range(len(verdicts) - 1):  # the boundary of each region (once where two regions meet)
             mask = (code <= i).astype(float)
             if 0 < mask.sum() < mask.size and (i == 0 or np.any(code == i)):
                 ax.contour(x, y, mask.T, levels=[0.5], colors="k", linewidths=1.2)
-        for i, v in enumerate(VERDICTS):
+        for i, v in enumerate(verdicts):
             ii, jj = np.nonzero(code == i)
             if ii.size:
                 k = np.argmin((ii - ii.mean()) ** 2 + (jj - jj.mean()) ** 2)
@@ -109,21 +110,24 @@ def sweep_figure(result: SweepResult) -> Any:
                 [nominal[0]], [nominal[1]], marker="*", ms=16, mfc="white", mec="k", ls="", label="nominal"
             )
             ax.legend(loc="upper right")
-        bar = fig.colorbar(im, ax=ax, label="damping margin (N s/m)")
+        bar = fig.colorbar(im, ax=ax, label=label)
         bar.set_ticks(round_ticks(low, high))
         bar.ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
     else:
-        colors = {"stable": "tab:green", "marginal": "tab:olive", "unstable": "tab:red"}
-        ax.plot(x, margin, "k-", lw=1.5, label="damping margin")
+        colors = dict(zip(verdicts, ("tab:green", "tab:olive", "tab:red"), strict=True))
+        ax.plot(x, margin, "k-", lw=1.5, label=label.split(" (")[0])
         ax.axhline(0.0, color="0.3", lw=0.8)
-        for i, v in enumerate(VERDICTS):
+        for i, v in enumerate(verdicts):
             sel = code == i
             if sel.any():
                 ax.scatter(x[sel], margin[sel], color=colors[v], s=18, zorder=3, label=v)
         if nominal[0] is not None:
             ax.axvline(nominal[0], color="k", ls="--", lw=1, label="nominal")
-        ax.set_ylabel("damping margin (N s/m)")
+        ax.set_ylabel(label)
         ax.legend()
-    ax.set_title(f"{name}: exact absolute stability ({res.grid_points} frequencies per cell)")
+    if result.basis == "hardware":
+        ax.set_title(f"{name}: hardware-basis passivity")
+    else:
+        ax.set_title(f"{name}: exact absolute stability ({res.grid_points} frequencies per cell)")
     fig.tight_layout()
     return fig

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from analysis.exact import ExactResult, absolute_stability
+from analysis.hardware import HardwareResult
 from analysis.results import jsonable
 from controllers.errors import GainError
 from controllers.linear import LinearLaw
@@ -46,14 +47,24 @@ __all__ = [
     "sweep",
 ]
 
-BASES: tuple[str, ...] = ("continuous", "sampled")
+BASES: tuple[str, ...] = ("continuous", "sampled", "hardware")
 """The bases a sweep or a design can be decided on (docs/conventions.md, "Sampled data"):
-``continuous`` (the papers' idealization, batched over cells) and ``sampled`` (the discrete n-port as
-simulated at the scenario's ``dt``, :func:`teleop.sim.sampled.nport_verdict`, one cell at a time).
-The ``hardware`` basis is not offered: no hardware model of a scenario is available here."""
+``continuous`` (the papers' idealization, batched over cells), ``sampled`` (the discrete n-port as
+simulated at the scenario's ``dt``, :func:`teleop.sim.sampled.nport_verdict`, one cell at a time) and
+``hardware`` (the continuous devices around the sampled law, passive at their ports:
+:func:`teleop.sim.hardware_basis.hardware_check`, the verdict ``teleop check`` reports as
+``hardware``; :mod:`teleop.design.hardware_map`)."""
 
 _CONFIRM = 4  # random cells built directly to confirm an assembled stack (besides the far corner)
-_UNITS = {"Kp": "N/m", "Kv": "N s/m", "Bd": "N s/m", "alpha": "-", "delay": "s", "velocity_cutoff": "rad/s"}
+_UNITS = {
+    "Kp": "N/m",
+    "Kv": "N s/m",
+    "Bd": "N s/m",
+    "alpha": "-",
+    "delay": "s",
+    "dt": "s",
+    "velocity_cutoff": "rad/s",
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -237,7 +248,8 @@ class SweepResult:
     elapsed
         Wall time of the sweep (s).
     basis
-        ``"continuous"`` or ``"sampled"``.
+        ``"continuous"``, ``"sampled"`` or ``"hardware"`` (then the verdicts are
+        :data:`teleop.design.hardware_map.HARDWARE_VERDICTS` and the margin is the damping to spare).
     """
 
     scenario: str
@@ -251,9 +263,18 @@ class SweepResult:
     def shape(self) -> tuple[int, ...]:
         return tuple(a.values.size for a in self.axes)
 
+    @property
+    def verdicts(self) -> tuple[str, ...]:
+        """The verdicts a cell of this basis can have, from best to worst."""
+        if self.basis == "hardware":
+            from teleop.design.hardware_map import HARDWARE_VERDICTS
+
+            return HARDWARE_VERDICTS
+        return VERDICTS
+
     def counts(self) -> dict[str, int]:
         """How many cells have each verdict."""
-        return {v: int(np.sum(self.map.verdict == v)) for v in VERDICTS}
+        return {v: int(np.sum(self.map.verdict == v)) for v in self.verdicts}
 
     def best(self) -> tuple[float, tuple[tuple[str, float], ...]]:
         """The largest damping margin of the map and the ``(key, value)`` pairs of its cell."""
@@ -282,6 +303,11 @@ class SweepResult:
             "elapsed_s": self.elapsed,
             **self.map.to_json(),
         }
+        if (
+            self.basis == "hardware"
+        ):  # per cell: the summary line and whether the condition is sufficient only
+            out["summary"] = self.map.extra["summary"].tolist()
+            out["sufficient_only"] = self.map.extra["sufficient_only"]
         return jsonable(out)
 
 
@@ -292,13 +318,19 @@ def check_basis(basis: str) -> str:
     return basis
 
 
-def basis_result(system: Any, basis: str) -> ExactResult:
-    """The exact absolute-stability result of ``system`` on ``basis``: the continuous teleoperator's,
-    or the sampled n-port's (its Cayley image: frequencies ``w' = tan(theta / 2)``)."""
+def basis_result(system: Any, basis: str) -> ExactResult | HardwareResult:
+    """The result of ``system`` on ``basis``: the exact absolute-stability result of the continuous
+    teleoperator, or of the sampled n-port (its Cayley image: frequencies ``w' = tan(theta / 2)``),
+    or the hardware-basis passivity verdict (:func:`teleop.sim.hardware_basis.hardware_check`, as the
+    gate reports it: no witness simulation)."""
     from teleop.sim.sampled import nport_verdict
 
     if check_basis(basis) == "continuous":
         return absolute_stability(system.teleoperator)
+    if basis == "hardware":
+        from teleop.sim.hardware_basis import hardware_check
+
+        return hardware_check(system, verify=False)
     return nport_verdict(system).analysis.exact
 
 
@@ -347,8 +379,9 @@ def sweep(
     one law (:func:`sweep_stack`) closed around them, all analysed in one batch
     (:func:`teleop.design.maps.stability_map`). ``basis="sampled"`` (the default, what the gate
     decides on): every cell's discrete n-port as simulated at its ``dt`` (a ``dt`` axis maps where a
-    design stops being stable as the rate drops), one cell at a time. ``progress(done, total)`` is
-    called as cells finish.
+    design stops being stable as the rate drops), one cell at a time. ``basis="hardware"``: every
+    cell's hardware-basis passivity (:func:`teleop.design.hardware_map.hardware_map`).
+    ``progress(done, total)`` is called as cells finish.
     """
     t0 = time.perf_counter()
     check_basis(basis)
@@ -356,8 +389,13 @@ def sweep(
     if len(set(keys)) != len(keys):
         raise UserError(f"--grid {keys[-1]}: the same key twice (give different keys)")
     scn = load(scenario, overrides)
-    if basis == "sampled":
-        res = _sampled_map(scn, axes, progress)
+    if basis in ("sampled", "hardware"):
+        if basis == "hardware":
+            from teleop.design.hardware_map import hardware_map
+
+            res = hardware_map(scn, axes, progress)
+        else:
+            res = _sampled_map(scn, axes, progress)
         nominal = tuple(key_value(scn.raw, a.key) for a in axes)
         return SweepResult(scn.name, tuple(axes), res, nominal, time.perf_counter() - t0, basis)
     system = build(scn)
