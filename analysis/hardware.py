@@ -19,7 +19,11 @@ constant over the sample, which a hand can always approach (forces concentrated 
 instants). So the device is passive for every hand iff the discrete form
 ``sum_k Delta x[k]^T (D_s / T) Delta x[k] + (H x)[k]^T Delta x[k]`` is bounded below from rest, i.e.
 
-* ``H`` is stable (the law's own poles inside the unit circle),
+* ``H`` is stable: the law's own poles inside the unit circle, or on it (``z != 1``) and simple with
+  the normalized residue ``N_p = T Res_p H / ((p - 1) p)`` Hermitian positive semidefinite (the
+  residue of ``Z(z) = D + T H(z) / (z - 1)``, the port's impedance in the pairing of ``Delta x / T``,
+  divided by ``p``: the Cayley image ``s' = (z - 1) / (z + 1)`` maps it to ``N_p / (2 cos^2(theta_p / 2))``,
+  the continuous residue, which must be Hermitian PSD; :func:`circle_poles`),
 * ``H(1) + K_d`` is symmetric positive semidefinite (the residue of the pole at ``z = 1`` of
   ``T H(z) / (z - 1)`` with the device's own stiffness: a static coupling that stores energy; a
   non-symmetric one is circulatory and is pumped by slow cycles, a negative one by a slow drift),
@@ -37,6 +41,15 @@ in port coordinates (the ports cover its independent DOFs). With ``n = 1`` it is
 ``theta -> 0`` is treated analytically: ``Phi = He(j H_0) / theta + He(H_0) / 2 - He(H_1) + O(theta)``
 with ``H_0 = H(1)``, ``H_1 = dH/dz (1)``; the ``1 / theta`` term vanishes iff ``H_0`` is symmetric, and
 the finite limit is taken as the mean of ``Phi(+h)`` and ``Phi(-h)`` (the odd term cancels).
+
+Lossless poles of the law on the circle (a virtual environment's undamped masses and springs): near
+such a pole ``p = e^{j theta_p}``, on the circle ``z = p e^{j delta}``, ``He Z = -He(N_p) / 2 +
+A / delta + O(1)`` with ``N_p = He N_p + j A``. A non-Hermitian residue (``A != 0``) draws without
+bound just beside the resonance (margin ``-inf``); a Hermitian one with a negative eigenvalue ``lam``
+leaves ``He Z`` finite, yet a port moving at the resonance, ``Delta x[k] = Re(w p^k)`` (``w`` its
+eigenvector), drives the law's mode linearly in time and takes in ``lam N^2 / (4 T)`` (per unit
+amplitude squared; ``lam N^2 / (2 T)`` at ``p = -1``) after ``N`` samples, which no damping pays
+for (the ``resonance`` witness).
 
 Position quantization and Coulomb friction (Abbott & Okamura)
 --------------------------------------------------------------
@@ -86,6 +99,8 @@ __all__ = [
     "zoh_filter_damping",
     "peb_damping",
     "sampled_device_term",
+    "CirclePole",
+    "circle_poles",
 ]
 
 TransferFn = Callable[[np.ndarray], np.ndarray]
@@ -95,6 +110,15 @@ _TOL = 1e-9
 """Relative tolerance of the semidefiniteness tests (of the largest entry of ``D`` and ``Phi``)."""
 _H_LIMIT = 6e-6
 """Step (rad) of the symmetric average that gives ``Phi(0+)`` (rounding ``eps / h`` vs ``h^2``)."""
+_CIRCLE = 1e-9
+"""A law pole with ``| |p| - 1 | <= _CIRCLE`` is on the unit circle (a lossless internal mode)."""
+_SAME_POLE = 1e-7
+"""Law poles closer than this are one pole of ``H`` (repeated eigenvalues of a symmetric mesh)."""
+_BEAT = 0.25
+"""rad/sample: a witness this far from every lossless resonance of the law beats with its free mode in
+at most 25 samples (preferred: a fine-step run of a few hundred samples confirms it)."""
+_CONTOUR = 64
+"""Points of the circle around a pole on which its residue is taken (trapezoid: exact to ``4^-64``)."""
 
 
 def _he(a: np.ndarray) -> np.ndarray:
@@ -162,7 +186,10 @@ class HardwareWitness:
         ``samples`` samples (a slow drift along a negative static stiffness); ``"dither"``: the DOF
         where ``direction`` is 1 dithers across an encoder edge by ``amplitude (-1)^k`` while the
         others toggle their counts in the signs of ``direction`` at vanishing amplitude (``power`` is
-        then per unit ``amplitude``, not its square).
+        then per unit ``amplitude``, not its square); ``"resonance"``: the port moves by
+        ``Delta x[k] = amplitude Re(direction e^{j theta k})`` at a lossless pole of the law, from rest,
+        for ``samples`` samples, and ``power`` is the coefficient of the energy's growth,
+        ``E(N) = power N^2 amplitude^2`` (J; negative: drawn out).
     omega, theta
         Frequency (rad/s) and ``omega T``.
     direction
@@ -288,6 +315,95 @@ def _margins(D: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return np.linalg.eigvalsh(D[None] - phi)[:, 0]
 
 
+@dataclass(frozen=True)
+class CirclePole:
+    """A pole of the law on the unit circle and its residue condition (:func:`circle_poles`).
+
+    Attributes
+    ----------
+    z
+        The pole (``|z| = 1``, ``Im z >= 0``, ``z != 1``).
+    residue
+        ``N = T Res_z H / ((z - 1) z)`` (``(n, n)`` complex): must be Hermitian PSD.
+    simple
+        Whether the pole of ``H`` is simple (its ``(z - p)^-2`` coefficient vanishes).
+    skew
+        Largest entry of the anti-Hermitian part of ``N``.
+    hermitian
+        Whether ``skew`` is within the tolerance.
+    min_eig
+        Smallest eigenvalue of ``He N``.
+    ok
+        Simple, Hermitian and PSD (relative tolerance ``1e-9`` of the condition's scale).
+    """
+
+    z: complex
+    residue: np.ndarray
+    simple: bool
+    skew: float
+    hermitian: bool
+    min_eig: float
+    ok: bool
+
+    @property
+    def theta(self) -> float:
+        return float(np.angle(self.z))
+
+    def to_json(self) -> dict[str, Any]:
+        return jsonable(
+            {
+                "theta": self.theta,
+                "residue": {"real": self.residue.real, "imag": self.residue.imag},
+                "simple": self.simple,
+                "skew": self.skew,
+                "hermitian": self.hermitian,
+                "min_eig": self.min_eig,
+                "ok": self.ok,
+            }
+        )
+
+
+def circle_poles(h: TransferFn, dt: float, poles: np.ndarray, scale: float = 0.0) -> list[CirclePole]:
+    """The law's poles on the unit circle (``Im z >= 0``, ``z = 1`` excluded) with their residue test.
+
+    Each distinct pole ``p`` (poles closer than ``1e-7`` are one) gets the residue ``c_-1`` and the
+    double-pole coefficient ``c_-2`` of ``H`` from a circle of radius ``rho = min(1e-3, d / 4)``
+    (``d`` the distance to the nearest other pole) around it, by the trapezoidal rule on
+    :data:`_CONTOUR` points (exact up to ``(rho / d)^64`` for a function analytic but for ``p``);
+    ``N = T c_-1 / ((p - 1) p)``. A pole whose residue vanishes (a mode the ports neither drive nor
+    see) is left out. ``scale``: the condition's own scale (damping, ``Phi``) for the tolerances.
+    """
+    poles = np.atleast_1d(np.asarray(poles, dtype=complex))
+    on = poles[(np.abs(np.abs(poles) - 1.0) <= _CIRCLE) & (poles.imag >= -_CIRCLE)]
+    on = on[np.abs(on - 1.0) > _SAME_POLE]
+    distinct: list[complex] = []
+    for p in sorted(on.tolist(), key=lambda q: float(np.angle(q))):
+        if not distinct or abs(p - distinct[-1]) > _SAME_POLE:
+            distinct.append(p)
+    ang = 2 * np.pi * np.arange(_CONTOUR) / _CONTOUR
+    out = []
+    for p in distinct:
+        p = p / abs(p)
+        d = np.abs(poles - p)
+        d = d[d > _SAME_POLE]
+        rho = min(1e-3, 0.25 * float(d.min())) if d.size else 1e-3
+        e = rho * np.exp(1j * ang)
+        hz = np.asarray(h(p + e), dtype=complex)
+        c1 = np.mean(hz * e[:, None, None], axis=0)
+        c2 = np.mean(hz * (e * e)[:, None, None], axis=0)
+        size = float(np.abs(hz).max()) * rho
+        if float(np.abs(c1).max()) <= 1e-10 * size:
+            continue  # no pole of H here
+        simple = float(np.abs(c2).max()) <= 1e-6 * rho * float(np.abs(c1).max())
+        N = dt * c1 / ((p - 1.0) * p)
+        skew = float(np.abs((N - N.conj().T) / 2).max())
+        lam = float(np.linalg.eigvalsh(_he(N))[0])
+        tol = 1e-9 * max(float(np.abs(N).max()), scale, 1e-300)
+        ok = simple and skew <= tol and lam >= -tol
+        out.append(CirclePole(complex(p), N, bool(simple), skew, bool(skew <= tol), lam, bool(ok)))
+    return out
+
+
 def hardware_passivity(
     h: TransferFn,
     dt: float,
@@ -344,11 +460,23 @@ def hardware_passivity(
 
     if not np.all(np.isfinite(h0)):
         return outside("the law has a pole at z = 1 (integral action on position): outside this model")
+    circle: list[CirclePole] = []
     if poles is not None and np.size(poles):
+        poles = np.atleast_1d(np.asarray(poles, dtype=complex))
         rho = float(np.max(np.abs(poles)))
-        if rho >= 1.0 - 1e-12:
-            return outside(f"the law's own dynamics are not stable inside the unit circle (|z| = {rho:.6g})")
+        if rho > 1.0 + _CIRCLE:
+            return outside(f"the law's own dynamics are unstable (|z| = {rho:.12g} > 1)")
+        if np.any(np.abs(poles - 1.0) <= _SAME_POLE):
+            return outside(
+                "the law has a pole at z = 1 (a free mass or integral action in the law): outside this model"
+            )
+        circle = circle_poles(h, dt, poles, float(np.abs(ds).max(initial=0.0)))
+        if any(not c.simple for c in circle):
+            return outside("the law has a repeated pole on the unit circle (a growing internal mode)")
     grid = _theta_grid(points, max_delay)
+    if circle:  # resolve each resonance: He Z has an A / delta term beside a non-Hermitian residue
+        near = np.concatenate([c.theta + s * np.logspace(-7, -1, 25) for c in circle for s in (-1.0, 1.0)])
+        grid = np.unique(np.concatenate([grid, near[(near > 0) & (near <= np.pi)]]))
     phi = sampling_term(h, dt, grid)
     scale = max(float(np.abs(ds).max(initial=0.0)), float(np.abs(phi).max(initial=0.0)), 1e-300)
     tol = _TOL * scale
@@ -382,6 +510,8 @@ def hardware_passivity(
         fc = np.broadcast_to(np.asarray(coulomb, dtype=float), (n,))
         extra["coulomb"] = fc
         extra["quantization"] = np.broadcast_to(np.asarray(quantization, dtype=float), (n,))
+    if circle:
+        extra["circle_poles"] = [c.to_json() for c in circle]
     common = dict(dt=dt, required=required, dither=dither, extra=extra)
     if skew_size > 1e-9 * hscale:
         wit = _sinusoid_witness(h, dt, ds, _observable_theta(grid, vals))
@@ -410,6 +540,9 @@ def hardware_passivity(
             "draws energy without bound",
             **common,
         )
+    bad = [c for c in circle if not c.ok]
+    if bad:
+        return _circle_verdict(h, dt, ds, bad, grid, vals, circle, sufficient_only, common)
     if dither is not None:
         fc = extra["coulomb"]
         short = fc - dither
@@ -545,6 +678,75 @@ def _dither_witness(h: TransferFn, dt: float, i: int, q: np.ndarray, short: floa
     s = np.where(q > 0, np.sign(hm[i]), 0.0)
     s[i] = 1.0
     return HardwareWitness("dither", np.pi / dt, np.pi, s.astype(complex), short / dt, 40)
+
+
+def _circle_verdict(
+    h: TransferFn,
+    dt: float,
+    ds: np.ndarray,
+    bad: list[CirclePole],
+    grid: np.ndarray,
+    vals: np.ndarray,
+    circle: list[CirclePole],
+    sufficient_only: bool,
+    common: dict[str, Any],
+) -> HardwareResult:
+    """``not_passive`` (``inconclusive`` when only sufficient) for a residue on the circle that is not
+    Hermitian PSD. A non-Hermitian one: the witness is the most drawing sinusoid of the grid at least
+    :data:`_BEAT` from every resonance when one draws there (the Nyquist rate, where a sampled spring
+    costs ``K T / 2``, typically), else one just beside the worst resonance (it beats with the law's
+    free mode over ``2 pi / delta`` samples: a short fine-step run does not confirm it); a Hermitian
+    one with a negative eigenvalue: the ``resonance`` witness."""
+    skewed = [x for x in bad if not x.hermitian]
+    c = max(skewed, key=lambda x: x.skew) if skewed else min(bad, key=lambda x: x.min_eig)
+    theta_c = c.theta
+    if not c.hermitian:
+        away = np.ones(grid.size, dtype=bool)  # far from every resonance: its beat with the law's
+        for cp in circle:  # lossless mode (excited as the motion starts) averages out in a few samples
+            away &= np.abs(grid - cp.theta) >= _BEAT
+        if np.any(away & (vals < 0)):  # the most drawing power (at pi the mean of cos^2 is 1, not 1/2)
+            power = vals * np.where(np.isclose(grid, np.pi), 1.0, 0.5)
+            theta = float(grid[away][np.argmin(power[away])])
+        else:  # the grid's points beside the resonance (down to 1e-7 rad off it): the most drawing
+            beside = np.abs(grid - theta_c) <= 0.1 * max(theta_c, _MIN_THETA)
+            theta = float(grid[beside][np.argmin(vals[beside])])
+        wit = _sinusoid_witness(h, dt, ds, theta)
+        why = (
+            f"the law's lossless pole at {theta_c / dt:.6g} rad/s has a residue that is not Hermitian "
+            f"(N = T Res H / ((p - 1) p), anti-Hermitian part {c.skew:.3g}): beside the resonance a hand "
+            "draws energy without bound (He Z ~ A / delta)"
+        )
+    else:
+        wit = _resonance_witness(dt, c)
+        why = (
+            f"the law's lossless pole at {theta_c / dt:.6g} rad/s has a negative residue (eigenvalue "
+            f"{c.min_eig:.6g} of N = T Res H / ((p - 1) p)): a hand moving the port at the resonance "
+            "draws energy growing as the square of the time"
+        )
+    return HardwareResult(
+        "hardware",
+        "inconclusive" if sufficient_only else "not_passive",
+        sufficient_only,
+        float("-inf"),
+        theta_c / dt,
+        None if sufficient_only else wit,
+        why,
+        **common,
+    )
+
+
+def _resonance_witness(dt: float, c: CirclePole, samples: int = 2000) -> HardwareWitness:
+    """``Delta x[k] = Re(w p^k)`` at the pole ``p`` along the eigenvector ``w`` of ``He N``'s negative
+    eigenvalue ``lam``: the energy taken in after ``N`` samples is ``power N^2`` per unit amplitude
+    squared, ``power = lam / (4 T)`` (``lam / (2 T)`` at ``p = -1``, a real motion)."""
+    lam, vec = np.linalg.eigh(_he(c.residue))
+    w = vec[:, 0]
+    at_nyquist = abs(c.z + 1.0) <= _SAME_POLE
+    if at_nyquist:
+        w = w.real if np.abs(w.real).max() >= np.abs(w.imag).max() else w.imag
+        w = (w / np.linalg.norm(w)).astype(complex)
+    power = float(lam[0]) / ((2.0 if at_nyquist else 4.0) * dt)
+    return HardwareWitness("resonance", c.theta / dt, c.theta, w, power, samples)
 
 
 def dither_condition(h: TransferFn, quantization: np.ndarray | float, n: int) -> np.ndarray:

@@ -406,13 +406,27 @@ def verify_witness(
 ) -> HardwareWitness:
     """Drive the rig's ports along ``witness`` (velocity constant within each sample, forces from the
     rigid port model: an impulse at the sample instant, then ``D v + K x - u``) and compare the mean
-    power the ports take in with the prediction (:data:`WITNESS_RTOL`)."""
+    power the ports take in with the prediction (:data:`WITNESS_RTOL`); for a ``resonance`` witness the
+    coefficient ``c`` of ``E(N) = c N^2 + b N`` (from the energies after ``N`` and ``N / 2`` samples)."""
     n, dt, hstep = rig.n, rig.dt, rig.h
     M, D, K, partial = port_dynamics(rig.blocks, n)
     if partial:
         return replace(witness, verified=False, measured=float("nan"))
     amp = amplitude if amplitude is not None else 1e-3 * dt  # 1 mm/s (1 mrad/s) of port velocity
     w = witness.direction
+    if witness.kind == "resonance":  # from rest; E(N) = c N^2 + b N: c from N and N / 2
+        total = 2 * (witness.samples // 2)
+        k = np.arange(total)
+        steps = (amp * w[None, :] * np.exp(1j * witness.theta * k)[:, None]).real
+        vr = steps / dt
+
+        def push(k: int, j: int, x: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+            return M @ (vr[k] - v) / hstep + D @ vr[k] + K @ x - u
+
+        _, trace = rig.run(push, total)
+        coeff = 2.0 * (trace[-1] - 2.0 * trace[total // 2 - 1]) / total**2 / amp**2
+        ok = coeff < 0 and abs(coeff - witness.power) <= WITNESS_RTOL * abs(witness.power)
+        return replace(witness, verified=bool(ok), measured=float(coeff))
     if witness.kind == "sinusoid":
         lead = witness.samples * max(1, int(np.ceil(40 / witness.samples)))  # whole periods
         total = lead + witness.samples
