@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from analysis.hardware import circle_poles, hardware_passivity
+from controllers.linear import LinearLaw, Term
 from controllers.virtual_environment import virtual_environment
 from teleop.pipeline import build
 from teleop.scenario import load_scenario
-from teleop.sim.hardware_basis import hardware_check, law_position_transfer
+from teleop.sim.hardware_basis import DeviceBlock, hardware_check, hardware_condition, law_position_transfer
 
 T = 1e-3
 THETA = 0.3
@@ -155,3 +157,40 @@ def test_the_lossless_virtual_environments_get_a_verdict(name: str, km: float) -
     assert w is not None and w.kind == "sinusoid" and w.theta == pytest.approx(np.pi)
     assert w.power == pytest.approx(-km * T / 2 / T**2, rel=1e-9)
     assert w.verified
+
+
+# ---------------------------------------------------------------------- the resonance witness on the rig
+def test_a_negative_lossless_residue_is_confirmed_by_the_fine_step_rig() -> None:
+    """A law with an internal undamped oscillator on master 1 of dual-user-peb's masses, its output
+    chosen (from the ZOH discretization by hand: ``A_d = expm(a T)``, ``B_d = int expm(a s) ds b``
+    and the eigen-decomposition of ``A_d``) so that ``N = -0.05`` N s/m exactly: not passive, the
+    ``resonance`` witness ``E(N) = N_res N^2 / (4 T)``, and the fine-step rig (MuJoCo at T/50, the
+    law held) measures that coefficient within 2 %."""
+    w0, target = 300.0, -0.05
+    a = np.array([[0.0, 1.0], [-(w0**2), 0.0]])
+    b = np.array([[0.0, 0.0, 0.0], [w0**2, 0.0, 0.0]])
+    ad = scipy.linalg.expm(a * T)
+    bd = np.linalg.solve(a, (ad - np.eye(2))) @ b[:, 0]
+    lam, V = np.linalg.eig(ad)
+    i = int(np.argmax(lam.imag))
+    p = complex(lam[i])
+    g = V[:, i] * (np.linalg.inv(V)[i] @ bd)  # Res_p (zI - A_d)^-1 B_d = g g-row: c . g
+    q = -target * (p - 1) * p / T  # Res_p H = -c . g must be T^-1 target (p - 1) p
+    c = np.linalg.solve(np.vstack([g.real, g.imag]), np.array([q.real, q.imag]))
+    h1 = float((c @ np.linalg.solve(np.eye(2) - ad, bd)).real)
+    k0 = abs(h1) + 100.0  # H(1) = k0 - h1 > 0
+    osc = Term.state_space([0], [0], a, b, c[None, :], np.zeros((1, 3)), name="oscillator")
+    springs = LinearLaw.from_gains([1, 1, 1], kx=-k0 * np.eye(3))
+    law = LinearLaw((1, 1, 1), springs.terms + (osc,))
+    system = build(load_scenario("dual-user-peb"), [])
+    (dev,) = system.devices
+    blocks = [DeviceBlock(dev.lin, np.arange(3))]
+    h, poles, _ = law_position_transfer(law, T)
+    (cp,) = circle_poles(h, T, poles)
+    assert cp.z == pytest.approx(p, abs=1e-12)
+    assert cp.residue[0, 0] == pytest.approx(target, rel=1e-6) and cp.hermitian and not cp.ok
+    res = hardware_condition(law, T, blocks, verify=True)
+    assert res.verdict == "not_passive", res.detail
+    w = res.witness
+    assert w.kind == "resonance" and w.power == pytest.approx(target / (4 * T), rel=1e-6)
+    assert w.verified, (w.measured, w.power)
