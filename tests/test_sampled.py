@@ -244,3 +244,17 @@ def test_reproducers_unstable_with_a_witness_that_grows_as_predicted(name: str, 
     assert w.rho_plan == pytest.approx(w.rho, rel=1e-9)
     sim = simulate_witness(system, w)
     assert abs(sim["relative_error"]) <= 0.02
+
+
+def test_block_matrix_is_scipy_block_diag() -> None:
+    # the closed loop of the witness search assembles its terminations with teleop.sim.plan.block_matrix:
+    # the same matrix as scipy.linalg.block_diag, bit for bit, on square, rectangular and empty blocks
+    import scipy.linalg
+
+    from teleop.sim.plan import block_matrix
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        shapes = [tuple(int(v) for v in rng.integers(0, 4, size=2)) for _ in range(int(rng.integers(1, 5)))]
+        mats = [rng.normal(size=s) for s in shapes]
+        assert np.array_equal(block_matrix(mats), scipy.linalg.block_diag(*mats))

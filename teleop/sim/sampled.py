@@ -52,7 +52,7 @@ from teleop.errors import UserError
 from teleop.scenario import with_overrides
 from teleop.sim.linear import LinearStep
 from teleop.sim.loop import Simulation
-from teleop.sim.plan import StepPlan, compile_plan
+from teleop.sim.plan import StepPlan, block_matrix, compile_plan
 from teleop.system import System, build_system
 from teleop.terminations import Termination
 
@@ -125,10 +125,7 @@ def sampled_nport(system: System, *, minimal: bool = True) -> DiscreteNPort:
 def closed_loop(net: DiscreteNPort, terms: list[tuple[np.ndarray, ...]]) -> np.ndarray:
     """The step matrix of ``Y_d`` closed by discrete impedances ``terms`` (``(a, b, c, d)`` per port,
     block-diagonal): ``F = -T_d v``, state ``[x; xi]``."""
-    at = scipy.linalg.block_diag(*[t[0] for t in terms])
-    bt = scipy.linalg.block_diag(*[t[1] for t in terms])
-    ct = scipy.linalg.block_diag(*[t[2] for t in terms])
-    dt_ = scipy.linalg.block_diag(*[t[3] for t in terms])
+    at, bt, ct, dt_ = (block_matrix([t[i] for t in terms]) for i in range(4))  # the witness search's hot path
     a, b, c, d = net.a, net.b, net.c, net.d
     k = np.linalg.inv(np.eye(net.n) + d @ dt_)
     vx, vxi = k @ c, -k @ d @ ct  # v = vx x + vxi xi
