@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -54,7 +55,7 @@ def _as_coeffs(c: object, what: str) -> np.ndarray:
         raise NetworkError(f"{what}: coefficients must be a non-empty list of numbers")
     if not np.all(np.isfinite(a)):
         raise NetworkError(f"{what}: non-finite coefficient")
-    return np.trim_zeros(a, "f") if np.any(a != 0) else np.zeros(1)
+    return polymatrix.strip_leading_zeros(a) if np.any(a != 0) else np.zeros(1)
 
 
 @dataclass(frozen=True)
@@ -147,11 +148,17 @@ class RationalMatrix:
     def __call__(self, s: np.ndarray) -> np.ndarray:
         """Evaluate at complex ``s`` (shape ``(F,)``); returns ``batch + (F, n, n)``."""
         s = np.atleast_1d(np.asarray(s, dtype=complex))
-        k = self.num.shape[-1]
-        powers = s[:, None] ** np.arange(k - 1, -1, -1)  # (F, K)
-        num = np.einsum("...ijk,fk->...fij", self.num, powers)
-        den = np.einsum("...ijk,fk->...fij", self.den, powers)
-        out = num / den
+        sv = s[:, None, None]
+        shape = self.num.shape[:-3] + (s.size,) + self.num.shape[-3:-1]
+        # Horner's scheme, highest power first: one multiply-add per coefficient, in place
+        num = np.array(np.broadcast_to(self.num[..., None, :, :, 0], shape), dtype=complex)
+        den = np.array(np.broadcast_to(self.den[..., None, :, :, 0], shape), dtype=complex)
+        for k in range(1, self.num.shape[-1]):
+            num *= sv
+            num += self.num[..., None, :, :, k]
+            den *= sv
+            den += self.den[..., None, :, :, k]
+        out = np.divide(num, den, out=num)
         if self.has_delay:
             out = out * np.exp(-s[:, None, None] * self.delay[..., None, :, :])
         return out
@@ -159,7 +166,7 @@ class RationalMatrix:
     def entry_poles(self) -> list[np.ndarray]:
         """Poles of every entry (roots of its denominator), flattened over the batch."""
         dens = self.den.reshape(-1, self.den.shape[-1])
-        return [np.roots(np.trim_zeros(d, "f")) for d in dens]
+        return [np.roots(polymatrix.strip_leading_zeros(d)) for d in dens]
 
     def poles(self) -> np.ndarray:
         """Union of the entry poles (with duplicates merged to 1e-9 relative)."""
@@ -169,7 +176,7 @@ class RationalMatrix:
     def zeros(self) -> np.ndarray:
         """Union of the entry zeros (roots of every numerator)."""
         nums = self.num.reshape(-1, self.num.shape[-1])
-        z = [np.roots(np.trim_zeros(c, "f")) for c in nums if np.any(c != 0)]
+        z = [np.roots(polymatrix.strip_leading_zeros(c)) for c in nums if np.any(c != 0)]
         return _unique_complex(np.concatenate(z + [np.zeros(0, complex)]))
 
     def relative_degree(self) -> np.ndarray:
@@ -543,8 +550,8 @@ class NPort:
             num.append([])
             den.append([])
             for j in range(rm.n):
-                a = np.trim_zeros(rm.num[i, j], "f")
-                b = np.trim_zeros(rm.den[i, j], "f")
+                a = polymatrix.strip_leading_zeros(rm.num[i, j])
+                b = polymatrix.strip_leading_zeros(rm.den[i, j])
                 a = a if a.size else np.zeros(1)
                 if rm.delay[i, j] > 0 and pade is not None:
                     pn, pd = control.pade(float(rm.delay[i, j]), int(pade))
@@ -602,6 +609,12 @@ class NPort:
 
     def characteristic_frequencies(self) -> np.ndarray:
         """Magnitudes (rad/s) of known poles and zeros, for frequency-grid design."""
+        return self._characteristic_frequencies.copy()
+
+    @cached_property
+    def _characteristic_frequencies(self) -> np.ndarray:
+        """:meth:`characteristic_frequencies`, computed once (the network is immutable; every scenario
+        variant of a batch shares its teleoperator)."""
         pts: list[np.ndarray] = []
         if self.rational is not None:
             pts += [self.rational.poles(), self.rational.zeros()]

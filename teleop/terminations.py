@@ -110,6 +110,19 @@ def _controller_form(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.n
     return a, np.eye(k, 1), c
 
 
+def _rlk_entry(l: float, r: float, k: float) -> tuple[np.ndarray, np.ndarray]:  # noqa: E741
+    """``cancel([l, r, k], [1, 0])`` (:func:`analysis.polymatrix.cancel`, its :func:`trim` included) in
+    closed form, on Python floats: the only common root can be ``s = 0``, one exactly when ``k = 0``."""
+    c = [float(l), float(r), float(k)]
+    big = max(abs(x) for x in c)
+    if big == 0:
+        return np.zeros(1), np.ones(1)
+    num = c[next(i for i, x in enumerate(c) if abs(x) > 1e-100 * big) :]
+    if num[-1] == 0:
+        return np.array(num[:-1]), np.ones(1)
+    return np.array(num), np.array([1.0, 0.0])
+
+
 @dataclass(frozen=True, eq=False)
 class _Split:
     """``T(s) = L s + D + K0/s + T_r(s)`` entrywise, ``T_r`` strictly proper without a pole at 0."""
@@ -148,12 +161,25 @@ class Termination:
 
     @classmethod
     def from_rlk(cls, kind: str, r: np.ndarray, l: np.ndarray, k: np.ndarray) -> Termination:  # noqa: E741
-        """``T = R + L s + K/s`` from three ``m x m`` matrices."""
+        """``T = R + L s + K/s`` from three ``m x m`` matrices.
+
+        The same termination as :meth:`from_entries` of the entries ``(L s^2 + R s + K) / s`` (tested
+        bit for bit), built without polynomial arithmetic: the sampled witness search
+        (:func:`teleop.sim.sampled.find_witness`) builds thousands of them.
+        """
         m = r.shape[0]
-        return cls.from_entries(
-            kind,
-            [[([l[i, j], r[i, j], k[i, j]], [1.0, 0.0]) for j in range(m)] for i in range(m)],
-        )
+        rows = [[_rlk_entry(l[i, j], r[i, j], k[i, j]) for j in range(m)] for i in range(m)]
+        t = cls(kind, RationalMatrix.from_pairs(rows))
+        split = _Split(np.zeros((m, m)), np.zeros((m, m)), np.zeros((m, m)), [])
+        for i, row in enumerate(rows):
+            for j, (num, den) in enumerate(row):
+                # num / den is L s + D (den = [1]) or (L s^2 + D s + K0) / s (den = [1, 0]), the leading
+                # coefficients possibly trimmed: read them from the end
+                for part, c in zip((split.K0, split.D, split.L)[2 - den.size :], num[::-1], strict=False):
+                    part[i, j] = c
+            split.rest.append([(np.zeros(1), den if den.size == 1 else den[:-1]) for _, den in row])
+        t.__dict__["_split"] = split  # the cached property, computed in closed form
+        return t
 
     @classmethod
     def force_source(cls, dof: int) -> Termination:
@@ -232,9 +258,10 @@ class Termination:
         """Why ``T`` is not positive real, or ``None`` when it is.
 
         The n-port passivity test of :meth:`nport` (:func:`analysis.criteria.passivity.nport_passivity`,
-        see the module docstring), its reason in one line.
+        see the module docstring), its reason in one line; ``L s + R + K / s`` with ``L``, ``K``
+        symmetric and ``L``, ``K``, ``R + R^T`` positive semidefinite is passive in closed form.
         """
-        if self.is_zero:
+        if self.is_zero or self._rlk_passive():
             return None
         res = nport_passivity(self.nport())
         if res.verdict == "passive":
@@ -242,6 +269,24 @@ class Termination:
         if res.failed == "C":
             return f"He T(jw) has eigenvalue {res.margin:.6g} < 0 at w = {res.omega:.6g} rad/s"
         return res.detail.rstrip(".")
+
+    def _rlk_passive(self) -> bool:
+        """Whether ``T = L s + D + K0 / s`` exactly (no other pole) with ``L`` and ``K0`` symmetric
+        positive semidefinite and ``D + D^T`` positive semidefinite: then ``He T(s) = L Re s +
+        He D + K0 Re(1/s)`` is positive semidefinite on ``Re s > 0``, so ``T`` is positive real (the
+        sufficient closed form that spares the general test on every ``msd`` and ``rlk`` variant of
+        a batch). ``False`` says nothing: the general test decides."""
+        try:
+            sp = self._split
+        except ValueError:  # a pole of higher order at infinity: the general test reports it
+            return False
+        if any(np.any(r != 0) for row in sp.rest for r, _ in row):
+            return False
+
+        def psd(a: np.ndarray) -> bool:
+            return bool(np.array_equal(a, a.T) and np.linalg.eigvalsh(a)[0] >= 0.0)
+
+        return psd(sp.L) and psd(sp.K0) and psd(sp.D + sp.D.T)
 
     # ------------------------------------------------------------------ simulation
     def discrete(self, dt: float) -> DiscreteTermination:
