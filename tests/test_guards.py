@@ -583,6 +583,13 @@ def test_wave_needs_delayed_passive_pairs() -> None:
         Simulation(build_system(scn))
 
 
+def test_batch_refuses_the_wave_guard() -> None:
+    """The batch runs undelayed laws only, so a wave request there is refused, not run unguarded."""
+    systems = [build_system(load_scenario("dual-user-peb", ["duration=0.1", ("guard", {"type": "wave"})]))]
+    with pytest.raises(UserError, match="batch: the wave guard needs delayed channels \\(not batched\\)"):
+        BatchSimulation(systems)
+
+
 def test_wave_step_allocates_nothing() -> None:
     sim = Simulation(
         build_system(load_scenario("dual-user-peb", [*DELAYED, "duration=0.5", ("guard", {"type": "wave"})]))

@@ -74,6 +74,8 @@ class BatchSimulation:
         first = plans[0]
         if first.delays or any(dv.sites for dv in first.devices):
             raise UserError("batch: delayed channels and site ports are not batched; use teleop run")
+        if first.system.scenario.guard.type == "wave":  # (the wave channels need a delayed law)
+            raise UserError("batch: the wave guard needs delayed channels (not batched); use teleop run")
         for plan in plans:
             if plan.G.shape != first.G.shape or plan.columns.width != first.columns.width:
                 raise UserError(
