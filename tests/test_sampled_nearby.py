@@ -13,6 +13,11 @@ test computes):
   of the run's last tenth is within 10 % of the first tenth's, where the neighbour's rises by more
   than 25 % (its mode grows by half over the run).
 
+And the other direction: each refused scenario is a nearby unstable design of its fix
+(``teleop.catalog.SAMPLED_FIXES``); the fix under the refused design's witness has its plan inside the
+unit circle, and the same contrast run holds where the refused design's mode grows by half in at most
+200k steps (all but triple-user-ve-b, whose rate tests/test_sampled_scenarios.py confirms by a run).
+
 The peg's hardware effects (dry friction, encoder counts, saturation, gravity compensated only in the
 model) are outside the linear guarantee (docs/hardware.md) and hold a 1e-6 perturbation
 still: they are off here, as in tests/test_sim_linear.py.
@@ -23,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from teleop.catalog import SAMPLED_FIXES as FIXES
 from teleop.pipeline import build
 from teleop.scenario import load_scenario
 from teleop.sim import Simulation
@@ -115,4 +121,30 @@ def test_the_design_stays_bounded_under_its_neighbours_witness(nearby) -> None:
     vs = _port_velocity_run(build(base, []), list(w.sets), s0, steps)
     tenth = steps // 10
     assert vn[-tenth:].max() > 1.25 * vn[:tenth].max(), "the neighbour's run did not grow"
+    assert vs[-tenth:].max() <= 1.1 * vs[:tenth].max(), (name, vs[:tenth].max(), vs[-tenth:].max())
+
+
+# ---------------------------------------------------------------------- the refused scenarios' fixes
+@pytest.mark.parametrize(("name", "sets"), sorted(FIXES.items()))
+def test_each_fix_stays_bounded_under_the_refused_designs_witness(bundled_gate, name: str, sets) -> None:
+    """The other direction: each refused scenario is a nearby unstable design of its fix
+    (teleop.catalog.SAMPLED_FIXES), and the fix under the refused design's witness terminations has
+    its plan inside the unit circle; where the refused design's mode grows by half within 200k steps,
+    the same run from its growing mode stays bounded for the fix and grows for the refused design."""
+    w = bundled_gate(name).discrete.witness
+    assert w is not None and w.verified
+    refused = build(load_scenario(name), [])
+    fixed = build(load_scenario(name, list(sets)), [])
+    rho = float(
+        np.max(np.abs(np.linalg.eigvals(LinearStep(compile_plan(build(fixed, list(w.sets)))).matrix())))
+    )
+    assert rho <= 1 + RHO_TOL, (name, w.sets, rho)
+    steps = int(max(20, np.ceil(np.log(GROWTH) / w.growth_per_step)))  # dual-user-experiment: x2.19 a step
+    if steps > 200_000:  # triple-user-ve-b: e in 1.2e4 s; its rate is confirmed by simulate_mode
+        return
+    _, _, s0 = growing_mode(LinearStep(compile_plan(build(refused, list(w.sets)))))
+    vn = _port_velocity_run(refused, list(w.sets), s0, steps)
+    vs = _port_velocity_run(fixed, list(w.sets), s0, steps)
+    tenth = max(2, steps // 10)
+    assert vn[-tenth:].max() > 1.25 * vn[:tenth].max(), "the refused design's run did not grow"
     assert vs[-tenth:].max() <= 1.1 * vs[:tenth].max(), (name, vs[:tenth].max(), vs[-tenth:].max())
