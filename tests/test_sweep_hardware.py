@@ -12,6 +12,7 @@ Kv cos theta) P`` and the damping to spare is ``b - (3/2)(Kp T / 2 + Kv)`` at ``
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -105,3 +106,14 @@ def test_design_finds_the_largest_passive_dt(
     assert doc["value"] <= expected + 1e-12 and expected - doc["value"] <= 1e-6
     assert doc["infeasible"] > expected
     assert doc["hardware"]["margin"] == pytest.approx(margin_by_hand(doc["value"]), abs=1e-9)
+
+
+def test_the_best_cell_skips_cells_without_a_margin(dt_map) -> None:
+    """A hardware cell outside the model (a force channel: ``inconclusive``, margin ``NaN``) is never the
+    best one; the best of the dt map is its finest rate, margin ``1.5 - 750 T`` there."""
+    margin = dt_map.map.margin.copy()
+    margin[0] = np.nan
+    res = dataclasses.replace(dt_map, map=dataclasses.replace(dt_map.map, margin=margin))
+    best, where = res.best()
+    T = dt_map.axes[0].values
+    assert where == (("dt", float(T[1])),) and best == pytest.approx(margin_by_hand(T[1]), abs=1e-9)

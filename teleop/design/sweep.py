@@ -277,8 +277,10 @@ class SweepResult:
         return {v: int(np.sum(self.map.verdict == v)) for v in self.verdicts}
 
     def best(self) -> tuple[float, tuple[tuple[str, float], ...]]:
-        """The largest damping margin of the map and the ``(key, value)`` pairs of its cell."""
-        cell = np.unravel_index(int(np.argmax(self.map.margin)), self.shape)
+        """The largest damping margin of the map and the ``(key, value)`` pairs of its cell (a cell
+        without a margin, ``NaN``: a hardware cell outside its model, counts as the lowest)."""
+        margin = np.where(np.isnan(self.map.margin), -np.inf, self.map.margin)
+        cell = np.unravel_index(int(np.argmax(margin)), self.shape)
         where = tuple((a.key, float(a.values[i])) for a, i in zip(self.axes, cell, strict=True))
         return float(self.map.margin[cell]), where
 
