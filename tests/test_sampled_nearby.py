@@ -10,8 +10,9 @@ test computes):
 * the scenario's own design under those terminations (the terminations that break its neighbour)
   stays bounded: its own plan with them is inside the unit circle (``|z| <= 1 + RHO_TOL``), and the
   same MuJoCo run (same terminations, same start, same length) does not grow: the largest port velocity
-  of the run's last tenth is within 10 % of the first tenth's, where the neighbour's rises by more
-  than 25 % (its mode grows by half over the run).
+  of the run's last tenth is within 10 % of the first tenth's, where the neighbour's growing mode (its
+  component of the simulated state, read through the left eigenvector) rises by more than 25 % (by
+  half, predicted, over the run).
 
 And the other direction: each refused scenario is a nearby unstable design of its fix
 (``teleop.catalog.SAMPLED_FIXES``); the fix under the refused design's witness has its plan inside the
@@ -84,15 +85,22 @@ def nearby(request: pytest.FixtureRequest):
     return name, base, neighbour, sampled_verdict(neighbour, starts=1)
 
 
-def _port_velocity_run(system, sets: list[str], s0: np.ndarray, steps: int) -> np.ndarray:
-    """``max |V|`` over the port DOFs at every step of a run of ``system`` with ``sets``, started at
-    the deviation ``s0``, no input."""
+def _run(
+    system, sets: list[str], s0: np.ndarray, steps: int, left: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
+    """A run of ``system`` with ``sets``, started at the deviation ``s0``, no input: ``max |V|`` over
+    the port DOFs at every step, and (with ``left``, a left eigenvector of the plan's step) how much the
+    simulated state's component along that mode, ``|l^H s|``, grew from the first step to the last."""
     variant = build(system.scenario, [*sets, f"duration={steps * system.scenario.dt!r}"])
     sim = Simulation(variant, stream=False)
     lin = LinearStep(sim.plan)
     start_on_state(sim, lin, s0)
     assert sim.advance(0, steps) == steps
-    return np.abs(sim.history[: steps + 1, sim.plan.vcol]).max(axis=1)
+    growth = float("nan")
+    if left is not None:
+        a0, a1 = (abs(np.conj(left) @ lin.state(sim.history, k)) for k in (0, steps))
+        growth = float(a1 / a0)
+    return np.abs(sim.history[: steps + 1, sim.plan.vcol]).max(axis=1), growth
 
 
 def test_the_nearby_design_is_sampled_unstable_and_grows_at_the_predicted_rate(nearby) -> None:
@@ -115,12 +123,12 @@ def test_the_design_stays_bounded_under_its_neighbours_witness(nearby) -> None:
     # the same run for both: the neighbour's witness terminations, started on the neighbour's growing
     # mode, as long as that mode needs to grow by GROWTH (the two plans have the same state layout)
     lin_n = LinearStep(compile_plan(build(neighbour.scenario, list(w.sets))))
-    _, _, s0 = growing_mode(lin_n)
+    _, left, s0 = growing_mode(lin_n)
     steps = int(min(200_000, max(2000, np.ceil(np.log(GROWTH) / w.growth_per_step))))
-    vn = _port_velocity_run(neighbour, list(w.sets), s0, steps)
-    vs = _port_velocity_run(build(base, []), list(w.sets), s0, steps)
+    _, grown = _run(neighbour, list(w.sets), s0, steps, left)
+    vs, _ = _run(build(base, []), list(w.sets), s0, steps)
     tenth = steps // 10
-    assert vn[-tenth:].max() > 1.25 * vn[:tenth].max(), "the neighbour's run did not grow"
+    assert grown > 1.25, f"the neighbour's mode grew by {grown} only"
     assert vs[-tenth:].max() <= 1.1 * vs[:tenth].max(), (name, vs[:tenth].max(), vs[-tenth:].max())
 
 
@@ -142,9 +150,9 @@ def test_each_fix_stays_bounded_under_the_refused_designs_witness(bundled_gate, 
     steps = int(max(20, np.ceil(np.log(GROWTH) / w.growth_per_step)))  # dual-user-experiment: x2.19 a step
     if steps > 200_000:  # triple-user-ve-b: e in 1.2e4 s; its rate is confirmed by simulate_mode
         return
-    _, _, s0 = growing_mode(LinearStep(compile_plan(build(refused, list(w.sets)))))
-    vn = _port_velocity_run(refused, list(w.sets), s0, steps)
-    vs = _port_velocity_run(fixed, list(w.sets), s0, steps)
+    _, left, s0 = growing_mode(LinearStep(compile_plan(build(refused, list(w.sets)))))
+    _, grown = _run(refused, list(w.sets), s0, steps, left)
+    vs, _ = _run(fixed, list(w.sets), s0, steps)
     tenth = max(2, steps // 10)
-    assert vn[-tenth:].max() > 1.25 * vn[:tenth].max(), "the refused design's run did not grow"
+    assert grown > 1.25, f"the refused design's mode grew by {grown} only"
     assert vs[-tenth:].max() <= 1.1 * vs[:tenth].max(), (name, vs[:tenth].max(), vs[-tenth:].max())
