@@ -106,8 +106,9 @@ def build_system(scn: Scenario, linearized: dict[tuple, Any] | None = None) -> S
     ``linearized`` (optional) holds linearizations already made, keyed by model file, ports,
     operating point and locked joints; a device found there is not linearized again and a new one
     is added (so many variants of one scenario linearize each distinct device once). It holds the
-    closed loops made as well, keyed by those devices, the port names and the controller table: the
-    variants of a batch that differ only in their terminations share one law and one teleoperator.
+    compiled models (by file) and the closed loops made as well, these keyed by the devices, the port
+    names and the controller table: variants that differ only in their terminations share one law
+    and one teleoperator.
 
     Raises
     ------
@@ -121,20 +122,26 @@ def build_system(scn: Scenario, linearized: dict[tuple, Any] | None = None) -> S
     devices = []
     for spec in scn.devices:
         qpos = np.asarray(spec.qpos, dtype=float) if spec.qpos else None
-        try:
-            source = load_spec(spec.model_path)
-            full = compile_spec(source)
-        except ModelError as exc:
-            raise UserError(f"devices.{spec.name}: {exc}") from None
+        compiled = ("compiled", str(Path(spec.model_path).resolve()))  # read only below: shared by variants
+        source, full = None, None if linearized is None else linearized.get(compiled)
+        if full is None:
+            try:
+                source = load_spec(spec.model_path)
+                full = compile_spec(source)
+            except ModelError as exc:
+                raise UserError(f"devices.{spec.name}: {exc}") from None
+            if linearized is not None:
+                linearized[compiled] = full
         hw = device_hardware(spec.name, full, scn.hardware, locked=spec.lock)
         gravity = np.array(full.opt.gravity, dtype=float) * (1.0 if hw.gravity else 0.0)
         scale = hw.residual_gravity_scale
         key = (str(Path(spec.model_path).resolve()), spec.ports, spec.qpos, spec.lock, scale)
         lin = None if linearized is None else linearized.get(key)
         if lin is None:
-            if scale != 1.0:  # the compensated dynamics: g - (1 + e) g = -e g
-                source.option.gravity = np.array(full.opt.gravity, dtype=float) * scale
             try:
+                source = load_spec(spec.model_path) if source is None else source
+                if scale != 1.0:  # the compensated dynamics: g - (1 + e) g = -e g
+                    source.option.gravity = np.array(full.opt.gravity, dtype=float) * scale
                 lin = linearize(source, list(spec.ports), qpos=qpos, lock=list(spec.lock))
             except ModelError as exc:
                 raise UserError(f"devices.{spec.name}: {exc}") from None
