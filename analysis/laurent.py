@@ -289,13 +289,33 @@ class ReducedMatrix:
     def __call__(self, s: np.ndarray) -> np.ndarray:
         """Evaluate the reduced zero-pole-gain form at complex ``s`` (shape ``(F,)``) -> ``(F, n, n)``."""
         s = np.atleast_1d(np.asarray(s, dtype=complex))[:, None, None, None]
-        num = np.where(self._zm, s - self._z, 1.0).prod(axis=-1)
-        den = np.where(self._pm, s - self._p, 1.0).prod(axis=-1)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+            num = np.where(self._zm, s - self._z, 1.0).prod(axis=-1)
+            den = np.where(self._pm, s - self._p, 1.0).prod(axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             out = self._gain * num / den
+        # High-degree entries (a sampled delay line: one pole per sample) overflow or underflow the
+        # direct products far from the roots; evaluate those frequencies in the log domain.
+        ok = np.isfinite(num) & np.isfinite(den) & (num != 0) & (den != 0) & np.isfinite(out)
+        bad = ~ok.reshape(num.shape[0], -1)
+        redo = np.flatnonzero(bad.any(axis=-1))
+        if redo.size:
+            out[redo] = self._log_domain(s[redo])
         if np.any(self.delay != 0):
             out = out * np.exp(-s[..., 0] * self.delay)
         return out
+
+    def _log_domain(self, s: np.ndarray) -> np.ndarray:
+        """The zero-pole-gain form at ``s`` (shape ``(F, 1, 1, 1)``) as ``gain exp(sum log)``: no
+        overflow of the products however many roots an entry has."""
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            num = np.where(self._zm, np.log(s - self._z), 0.0).sum(axis=-1)
+            den = np.where(self._pm, np.log(s - self._p), 0.0).sum(axis=-1)
+            diff = num - den + np.log(np.abs(self._gain))
+            mag = np.exp(diff.real)
+            # a zero or pole exactly at s: 0 or inf (as the direct form), not a NaN phase
+            phase = np.where(np.isfinite(diff.imag), np.exp(1j * np.nan_to_num(diff.imag)), 1.0)
+            return np.where(self._gain != 0, np.sign(self._gain) * mag * phase, 0.0)
 
     # ------------------------------------------------------------------ poles
     def poles(self) -> tuple[np.ndarray, np.ndarray]:

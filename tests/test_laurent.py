@@ -154,3 +154,19 @@ def test_batch_and_delay_are_refused_where_undefined():
     batch = RationalMatrix(np.ones((2, 1, 1, 1)), np.ones((2, 1, 1, 1)), np.zeros((2, 1, 1)))
     with pytest.raises(L.LaurentError, match="one parameter set"):
         L.reduce(batch)
+
+
+def test_high_degree_entry_evaluates_without_overflow() -> None:
+    """``(s^200 - 2^200) / (s^200 + 1)`` (200 poles, as a sampled delay line has one per sample):
+    far from its roots the zero-pole-gain products overflow; the value is the closed form's."""
+    num = np.zeros(201)
+    num[0], num[-1] = 1.0, -(2.0**200)
+    den = np.zeros(201)
+    den[0], den[-1] = 1.0, 1.0
+    red = L.ReducedMatrix(RationalMatrix(num[None, None], den[None, None], np.zeros((1, 1))))
+    s = np.array([1e3j, 1e6j, -1e4])
+    with np.errstate(all="raise"):
+        got = red(s)[:, 0, 0]
+    # s^200 = |s|^200 here (j^200 = 1), over 1e600: the value is 1 to far below rounding
+    want = [1.0, 1.0, 1.0]
+    np.testing.assert_allclose(got, want, rtol=1e-9)

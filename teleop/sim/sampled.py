@@ -624,7 +624,13 @@ def nport_verdict(system: System) -> NPortVerdict:
         form = net.impedance()
     except UserError:
         form = net
-    ana = sampled_analysis(form)
+    try:
+        ana = sampled_analysis(form)
+    except np.linalg.LinAlgError as exc:  # never an internal error for a user's design
+        raise UserError(
+            f"the sampled n-port test of this design ({full.a.shape[0]} states at dt = {full.dt:g} s) "
+            f"failed numerically ({exc}); shorten the delay or raise dt to shrink the sampled model"
+        ) from exc
     rho_full, rho_min = _rho(full.a), _rho(net.a)
     return NPortVerdict(net, ana, rho_full if rho_full > rho_min + _HIDDEN_TOL else 0.0)
 
