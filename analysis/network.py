@@ -23,6 +23,7 @@ from functools import cached_property
 from typing import Literal
 
 import numpy as np
+import scipy.linalg
 from numpy.polynomial import polynomial as npp
 
 from analysis import immittance as imm
@@ -195,6 +196,10 @@ def _unique_complex(p: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
     return np.array(out, dtype=complex)
 
 
+_SCHUR_MIN = 40
+"""State count above which :class:`StateSpaceMatrix` evaluates through a Schur form."""
+
+
 @dataclass(frozen=True)
 class StateSpaceMatrix:
     """``C (sI - A)^-1 B + D`` with the poles known (eigenvalues of ``A``)."""
@@ -209,9 +214,26 @@ class StateSpaceMatrix:
         nx = self.a.shape[0]
         if nx == 0:
             return np.broadcast_to(self.d.astype(complex), (s.size,) + self.d.shape).copy()
-        pencil = s[:, None, None] * np.eye(nx) - self.a
-        x = np.linalg.solve(pencil, np.broadcast_to(self.b, (s.size,) + self.b.shape))
-        return self.c @ x + self.d
+        if nx <= _SCHUR_MIN:
+            pencil = s[:, None, None] * np.eye(nx) - self.a
+            x = np.linalg.solve(pencil, np.broadcast_to(self.b, (s.size,) + self.b.shape))
+            return self.c @ x + self.d
+        # large models (a sampled delay line: one state per sample): A = Q T Q^H once, then one
+        # triangular back-substitution per frequency, O(F nx^2 m) instead of O(F nx^3)
+        t, qb, cq = self._schur
+        x = np.empty((s.size, nx, qb.shape[1]), complex)
+        for i in range(nx - 1, -1, -1):
+            piv = s - t[i, i]
+            if np.any(piv == 0):
+                raise np.linalg.LinAlgError("Singular matrix")
+            x[:, i, :] = (qb[i] + t[i, i + 1 :] @ x[:, i + 1 :, :]) / piv[:, None]
+        return cq @ x + self.d
+
+    @cached_property
+    def _schur(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(T, Q^H B, C Q)`` of the complex Schur form ``A = Q T Q^H``."""
+        t, q = scipy.linalg.schur(self.a, output="complex")
+        return t, q.conj().T @ self.b, self.c @ q
 
     def poles(self) -> np.ndarray:
         return np.linalg.eigvals(self.a) if self.a.size else np.zeros(0, complex)
