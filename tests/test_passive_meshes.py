@@ -13,6 +13,8 @@ A passive network is absolutely stable: the verdict must be ``stable`` or ``marg
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
@@ -20,22 +22,55 @@ from hypothesis import strategies as st
 from analysis.network import NPort
 from analysis.verdicts import analyze
 
+Poly = list[Fraction]
+"""A polynomial as exact rational coefficients, highest power first."""
 
-def _adj3(p: list[list[np.ndarray]]) -> list[list[np.ndarray]]:
+
+def _mul(a: Poly, b: Poly) -> Poly:
+    out = [Fraction(0)] * (len(a) + len(b) - 1)
+    for i, x in enumerate(a):
+        for j, y in enumerate(b):
+            out[i + j] += x * y
+    return out
+
+
+def _add(a: Poly, b: Poly) -> Poly:
+    n = max(len(a), len(b))
+    a = [Fraction(0)] * (n - len(a)) + a
+    b = [Fraction(0)] * (n - len(b)) + b
+    return [x + y for x, y in zip(a, b, strict=True)]
+
+
+def _neg(a: Poly) -> Poly:
+    return [-x for x in a]
+
+
+def _poly(*coefficients: float) -> Poly:
+    return [Fraction(float(c)) for c in coefficients]
+
+
+def _adj3(p: list[list[Poly]]) -> list[list[Poly]]:
     """Adjugate of a 3 x 3 polynomial matrix."""
 
-    def minor(r: int, c: int) -> np.ndarray:
+    def minor(r: int, c: int) -> Poly:
         rows = [i for i in range(3) if i != r]
         cols = [j for j in range(3) if j != c]
         a, b = rows
         x, y = cols
-        return np.polysub(np.polymul(p[a][x], p[b][y]), np.polymul(p[a][y], p[b][x]))
+        return _add(_mul(p[a][x], p[b][y]), _neg(_mul(p[a][y], p[b][x])))
 
-    return [[((-1) ** (i + j)) * minor(j, i) for j in range(3)] for i in range(3)]
+    return [[minor(j, i) if (i + j) % 2 == 0 else _neg(minor(j, i)) for j in range(3)] for i in range(3)]
 
 
 def mesh_entries(rng: np.random.Generator, regime: str) -> list[list[dict]]:
-    """Impedance entries of a random three-port mesh (see the module docstring)."""
+    """Impedance entries of a random three-port mesh (see the module docstring).
+
+    The physical parameters are floats; the polynomial algebra is exact (rationals) and each
+    coefficient is rounded once, at the end. The entries are then the correctly rounded
+    coefficients of a passive network, which is what the criteria's rounding allowance assumes
+    of data: float arithmetic here made coefficients cancel (seed 3050, lossless: a residue
+    eigenvalue of -7.7e-11 against 6.4e-5, confirmed for the rounded data at 60 digits).
+    """
     logu = lambda lo, hi, size=3: 10.0 ** rng.uniform(lo, hi, size)  # noqa: E731
     mp, m0 = logu(-3, 3), logu(-3, 3)  # master and node masses (kg)
     km, k0, kc = logu(-1, 6), logu(-1, 6), logu(-1, 6)  # couplings, grounds, mesh springs [12, 13, 23]
@@ -45,27 +80,26 @@ def mesh_entries(rng: np.random.Generator, regime: str) -> list[list[dict]]:
     bc = zeta * crit(kc, np.array([m0[[0, 1]].min(), m0[[0, 2]].min(), m0[[1, 2]].min()]))
     pairs = {(0, 1): 0, (0, 2): 1, (1, 2): 2}
     # P_ii = s D_ii: node masses, their links to the masters, to ground and to each other
-    pii = [[np.zeros(1) for _ in range(3)] for _ in range(3)]
+    pii: list[list[Poly]] = [[_poly(0.0) for _ in range(3)] for _ in range(3)]
     for i in range(3):
-        diag = np.array([m0[i], bm[i] + b0[i], km[i] + k0[i]])
+        diag = _add(_poly(m0[i], 0.0, 0.0), _add(_poly(bm[i], km[i]), _poly(b0[i], k0[i])))
         for (a, b), k in pairs.items():
             if i in (a, b):
-                diag = diag + np.array([0.0, bc[k], kc[k]])
+                diag = _add(diag, _poly(bc[k], kc[k]))
                 other = b if i == a else a
-                pii[i][other] = np.array([-bc[k], -kc[k]])
+                pii[i][other] = _neg(_poly(bc[k], kc[k]))
         pii[i][i] = diag
     adj = _adj3(pii)
-    det = np.zeros(1)
+    det = _poly(0.0)
     for k in range(3):
-        det = np.polyadd(det, np.polymul(pii[0][k], adj[k][0]))
-    den = np.polymul([1.0, 0.0], det)
+        det = _add(det, _mul(pii[0][k], adj[k][0]))
+    den = _mul(_poly(1.0, 0.0), det)
     entries: list[list[dict]] = [[{}] * 3 for _ in range(3)]
     for i in range(3):
         for j in range(i, 3):  # reciprocal: one coefficient array for (i, j) and (j, i)
-            coupling = np.polymul(np.polymul([bm[i], km[i]], [bm[j], km[j]]), adj[i][j])
-            num = -coupling
+            num = _neg(_mul(_mul(_poly(bm[i], km[i]), _poly(bm[j], km[j])), adj[i][j]))
             if i == j:
-                num = np.polyadd(num, np.polymul([mp[i], bm[i], km[i]], det))
+                num = _add(num, _mul(_poly(mp[i], bm[i], km[i]), det))
             entries[i][j] = entries[j][i] = {"num": [float(v) for v in num], "den": [float(v) for v in den]}
     return entries
 
@@ -75,6 +109,8 @@ def mesh_entries(rng: np.random.Generator, regime: str) -> list[list[dict]]:
 # that a residue circle a few ulps wide "confirmed"; its 12-state mass-spring model with unit
 # dampers on the masters has every pole in the open LHP (largest real part -3.8e-7 1/s)
 @example(seed=2742808, regime="lossless")
+# float polynomial algebra made this one non-passive by rounding (see mesh_entries)
+@example(seed=3050, regime="lossless")
 @given(st.integers(0, 2**31 - 1), st.sampled_from(["lossless", "light", "strong"]))
 def test_passive_meshes_are_never_unstable(seed: int, regime: str) -> None:
     entries = mesh_entries(np.random.default_rng(seed), regime)
