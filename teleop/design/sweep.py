@@ -20,13 +20,19 @@ from typing import Any
 import numpy as np
 
 from analysis.exact import ExactResult, absolute_stability
+from analysis.hardware import HardwareResult
 from analysis.results import jsonable
 from controllers.errors import GainError
 from controllers.linear import LinearLaw
 from controllers.registry import build_law
-from teleop.design.maps import VERDICTS, CellStack, MapResult, stability_map
+from teleop.design.maps import CELLS_PER_BLOCK, VERDICTS, CellStack, MapResult, stability_map
 from teleop.errors import UserError
-from teleop.limits import SWEEP_BYTES_PER_VALUE, SWEEP_FREQUENCIES, check_job
+from teleop.limits import (
+    SWEEP_BYTES_PER_CELL_FREQUENCY,
+    SWEEP_BYTES_PER_VALUE,
+    SWEEP_FREQUENCIES,
+    check_job,
+)
 from teleop.pipeline import build, load
 from teleop.scenario import Scenario, apply_overrides, validate, with_overrides
 
@@ -46,14 +52,24 @@ __all__ = [
     "sweep",
 ]
 
-BASES: tuple[str, ...] = ("continuous", "sampled")
+BASES: tuple[str, ...] = ("continuous", "sampled", "hardware")
 """The bases a sweep or a design can be decided on (docs/conventions.md, "Sampled data"):
-``continuous`` (the papers' idealization, batched over cells) and ``sampled`` (the discrete n-port as
-simulated at the scenario's ``dt``, :func:`teleop.sim.sampled.nport_verdict`, one cell at a time).
-The ``hardware`` basis is not offered: no hardware model of a scenario is available here."""
+``continuous`` (the papers' idealization, batched over cells), ``sampled`` (the discrete n-port as
+simulated at the scenario's ``dt``, :func:`teleop.sim.sampled.nport_verdict`, one cell at a time) and
+``hardware`` (the continuous devices around the sampled law, passive at their ports:
+:func:`teleop.sim.hardware_basis.hardware_check`, the verdict ``teleop check`` reports as
+``hardware``; :mod:`teleop.design.hardware_map`)."""
 
 _CONFIRM = 4  # random cells built directly to confirm an assembled stack (besides the far corner)
-_UNITS = {"Kp": "N/m", "Kv": "N s/m", "Bd": "N s/m", "alpha": "-", "delay": "s", "velocity_cutoff": "rad/s"}
+_UNITS = {
+    "Kp": "N/m",
+    "Kv": "N s/m",
+    "Bd": "N s/m",
+    "alpha": "-",
+    "delay": "s",
+    "dt": "s",
+    "velocity_cutoff": "rad/s",
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,12 +172,13 @@ def _assembled(scn: Scenario, axes: Sequence[Axis], sizes: Sequence[int]) -> Cel
     rows = [cell_law(scn, axes, (x, w[0]), sizes) for x in v]  # (v_i, w_0)
     cols = [cell_law(scn, axes, (v[0], y), sizes) for y in w]  # (v_0, w_j)
     probes = rows + cols
-    if any(np.any(law.realization().delays != 0) for law in probes):
+    reals = [law.realization() for law in probes]
+    if any(np.any(r.delays != 0) for r in reals):
         return None  # cells with delays need their laws (the argument principle per cell)
     if len({law.has_force_channel for law in probes}) != 1:
         return None
-    per_row = [_arrays(law) for law in rows]
-    per_col = [_arrays(law) for law in cols]
+    per_row = [(r.a, r.b, r.c, r.d) for r in reals[: len(rows)]]
+    per_col = [(r.a, r.b, r.c, r.d) for r in reals[len(rows) :]]
     ref = per_row[0]
     if any(x.shape != y.shape for p in per_row + per_col for x, y in zip(p, ref, strict=True)):
         return None
@@ -237,7 +254,8 @@ class SweepResult:
     elapsed
         Wall time of the sweep (s).
     basis
-        ``"continuous"`` or ``"sampled"``.
+        ``"continuous"``, ``"sampled"`` or ``"hardware"`` (then the verdicts are
+        :data:`teleop.design.hardware_map.HARDWARE_VERDICTS` and the margin is the damping to spare).
     """
 
     scenario: str
@@ -251,9 +269,18 @@ class SweepResult:
     def shape(self) -> tuple[int, ...]:
         return tuple(a.values.size for a in self.axes)
 
+    @property
+    def verdicts(self) -> tuple[str, ...]:
+        """The verdicts a cell of this basis can have, from best to worst."""
+        if self.basis == "hardware":
+            from teleop.design.hardware_map import HARDWARE_VERDICTS
+
+            return HARDWARE_VERDICTS
+        return VERDICTS
+
     def counts(self) -> dict[str, int]:
         """How many cells have each verdict."""
-        return {v: int(np.sum(self.map.verdict == v)) for v in VERDICTS}
+        return {v: int(np.sum(self.map.verdict == v)) for v in self.verdicts}
 
     def best(self) -> tuple[float, tuple[tuple[str, float], ...]]:
         """The largest damping margin of the map and the ``(key, value)`` pairs of its cell."""
@@ -282,6 +309,11 @@ class SweepResult:
             "elapsed_s": self.elapsed,
             **self.map.to_json(),
         }
+        if (
+            self.basis == "hardware"
+        ):  # per cell: the summary line and whether the condition is sufficient only
+            out["summary"] = self.map.extra["summary"].tolist()
+            out["sufficient_only"] = self.map.extra["sufficient_only"]
         return jsonable(out)
 
 
@@ -292,13 +324,19 @@ def check_basis(basis: str) -> str:
     return basis
 
 
-def basis_result(system: Any, basis: str) -> ExactResult:
-    """The exact absolute-stability result of ``system`` on ``basis``: the continuous teleoperator's,
-    or the sampled n-port's (its Cayley image: frequencies ``w' = tan(theta / 2)``)."""
+def basis_result(system: Any, basis: str) -> ExactResult | HardwareResult:
+    """The result of ``system`` on ``basis``: the exact absolute-stability result of the continuous
+    teleoperator, or of the sampled n-port (its Cayley image: frequencies ``w' = tan(theta / 2)``),
+    or the hardware-basis passivity verdict (:func:`teleop.sim.hardware_basis.hardware_check`, as the
+    gate reports it: no witness simulation)."""
     from teleop.sim.sampled import nport_verdict
 
     if check_basis(basis) == "continuous":
         return absolute_stability(system.teleoperator)
+    if basis == "hardware":
+        from teleop.sim.hardware_basis import hardware_check
+
+        return hardware_check(system, verify=False)
     return nport_verdict(system).analysis.exact
 
 
@@ -347,8 +385,9 @@ def sweep(
     one law (:func:`sweep_stack`) closed around them, all analysed in one batch
     (:func:`teleop.design.maps.stability_map`). ``basis="sampled"`` (the default, what the gate
     decides on): every cell's discrete n-port as simulated at its ``dt`` (a ``dt`` axis maps where a
-    design stops being stable as the rate drops), one cell at a time. ``progress(done, total)`` is
-    called as cells finish.
+    design stops being stable as the rate drops), one cell at a time. ``basis="hardware"``: every
+    cell's hardware-basis passivity (:func:`teleop.design.hardware_map.hardware_map`).
+    ``progress(done, total)`` is called as cells finish.
     """
     t0 = time.perf_counter()
     check_basis(basis)
@@ -356,17 +395,24 @@ def sweep(
     if len(set(keys)) != len(keys):
         raise UserError(f"--grid {keys[-1]}: the same key twice (give different keys)")
     scn = load(scenario, overrides)
-    if basis == "sampled":
-        res = _sampled_map(scn, axes, progress)
+    if basis in ("sampled", "hardware"):
+        if basis == "hardware":
+            from teleop.design.hardware_map import hardware_map
+
+            res = hardware_map(scn, axes, progress)
+        else:
+            res = _sampled_map(scn, axes, progress)
         nominal = tuple(key_value(scn.raw, a.key) for a in axes)
         return SweepResult(scn.name, tuple(axes), res, nominal, time.perf_counter() - t0, basis)
     system = build(scn)
     n = int(sum(system.port_sizes))
     cells = int(np.prod([a.values.size for a in axes]))
+    # the real (cells, F) arrays, the complex values of one block of cells, every cell's candidates
+    per_cell = SWEEP_FREQUENCIES * SWEEP_BYTES_PER_CELL_FREQUENCY + 9 * n * n * SWEEP_BYTES_PER_VALUE
     check_job(
         f"{cells} cells of {n} x {n} values at ~{SWEEP_FREQUENCIES} frequencies",
         "--grid",
-        memory=float(cells) * SWEEP_FREQUENCIES * n * n * SWEEP_BYTES_PER_VALUE,
+        memory=float(cells) * per_cell + CELLS_PER_BLOCK * SWEEP_FREQUENCIES * n * n * SWEEP_BYTES_PER_VALUE,
         lower="use fewer grid points",
     )
     stack = sweep_stack(scn, axes, system.port_sizes)

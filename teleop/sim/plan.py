@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
-from analysis.linearize import linearize
+from analysis.linearize import operating_model
 from analysis.mjcf import load_spec
 from analysis.ports import ModelError, Port
 from controllers.discrete import DiscreteLaw
@@ -305,10 +305,10 @@ class _PortEdit:
 def _edited_model(dev: Device, edits: list[_PortEdit], dt: float) -> tuple[mujoco.MjModel, list[str]]:
     """``dev.model`` with the ports' armature and damping added, timestep ``dt``.
 
-    The edits go into a copy of the device's spec, compiled, locked and put at the operating point by
-    the same :func:`analysis.linearize.linearize` call as :func:`teleop.system.build_system` makes:
-    writing ``dof_armature`` of a compiled model is silently ignored by MuJoCo 4 for bodies whose
-    inertia it precomputes (``dof_M0``), so the compiler must see the armature.
+    The edits go into a copy of the device's spec, compiled, locked and put at the operating point as
+    :func:`teleop.system.build_system`'s linearization does (:func:`analysis.linearize.operating_model`,
+    without linearizing again): writing ``dof_armature`` of a compiled model is silently ignored by
+    MuJoCo 4 for bodies whose inertia it precomputes (``dof_M0``), so the compiler must see the armature.
     """
     notes: list[str] = []
     if not any(np.any(e.mass) or np.any(e.damping) for e in edits):
@@ -342,11 +342,10 @@ def _edited_model(dev: Device, edits: list[_PortEdit], dt: float) -> tuple[mujoc
                 notes.append(f"{dev.spec.name}: {attr} {lam:.6g} on tendon {t.name} ({u.round(6).tolist()})")
     qpos = np.asarray(dev.spec.qpos, dtype=float) if dev.spec.qpos else None
     try:
-        lin = linearize(spec, list(dev.spec.ports), qpos=qpos, lock=list(dev.spec.lock))
+        model, at = operating_model(spec, qpos=qpos, lock=list(dev.spec.lock))
     except ModelError as exc:
         raise UserError(f"devices.{dev.spec.name}: adding the terminations to the model: {exc}") from None
-    model = lin.model
-    if (model.nq, model.nv) != (dev.model.nq, dev.model.nv) or not np.allclose(lin.qpos, dev.qpos):
+    if (model.nq, model.nv) != (dev.model.nq, dev.model.nv) or not np.allclose(at, dev.qpos):
         raise RuntimeError(f"device {dev.spec.name}: the edited model does not match the analysed one")
     model.opt.timestep = dt
     return model, notes
@@ -365,8 +364,9 @@ class _Row:
         return s
 
 
-def _block(mats: list[np.ndarray]) -> np.ndarray:
-    """Block-diagonal matrix of square or rectangular blocks (empty blocks allowed)."""
+def block_matrix(mats: list[np.ndarray]) -> np.ndarray:
+    """Block-diagonal matrix of 2-D square or rectangular blocks (empty blocks allowed): what
+    ``scipy.linalg.block_diag`` gives for such blocks, at a tenth of its cost on small ones."""
     rows = sum(m.shape[0] for m in mats)
     cols = sum(m.shape[1] for m in mats)
     out = np.zeros((rows, cols))
@@ -457,8 +457,8 @@ def compile_plan(system: System) -> StepPlan:
     n = int(b.offsets[-1])
     terms = [scn.ports[p].termination for p in system.port_names]
     disc = [t.discrete(dt) for t in terms]
-    mass = _block([t.improper_part() for t in terms])
-    d_all = _block([dd.d for dd in disc])
+    mass = block_matrix([t.improper_part() for t in terms])
+    d_all = block_matrix([dd.d for dd in disc])
     models, notes, implicit = _models(b, mass, d_all)
     damp = np.where(np.outer(implicit, implicit), (d_all + d_all.T) / 2, 0.0)
     law = system.law.discretize(dt)
@@ -591,10 +591,13 @@ def _fused_map(
     # terminations: zeta_k = a zeta_{k-1} + b V_k (the row holds zeta_{k-1}); the known force
     nst = cols.term.stop - cols.term.start
     zeta = (
-        _block([dd.a for dd in disc]) @ sel(cols.term)
-        + _block([dd.b.reshape(dd.a.shape[0], dd.dof) for dd in disc]) @ V
+        block_matrix([dd.a for dd in disc]) @ sel(cols.term)
+        + block_matrix([dd.b.reshape(dd.a.shape[0], dd.dof) for dd in disc]) @ V
     )
-    ct, k0 = _block([dd.c.reshape(dd.dof, dd.a.shape[0]) for dd in disc]), _block([dd.k0 for dd in disc])
+    ct, k0 = (
+        block_matrix([dd.c.reshape(dd.dof, dd.a.shape[0]) for dd in disc]),
+        block_matrix([dd.k0 for dd in disc]),
+    )
     f_held = sel(cols.input) - ((ct @ zeta if nst else 0.0) + k0 @ X + d_exp @ V)
     # the law sees d V_k where MuJoCo has d V_k+1; with encoders it reads the sensed x and V, with force
     # sensors errors the sensing stage writes (teleop.sim.hardware)
