@@ -402,7 +402,9 @@ def _stable_with_dampers(net: NPort, r: float, system: cl.Descriptor | None) -> 
 
 
 # ---------------------------------------------------------------------------- main entry
-def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float = 1e-9) -> ExactResult:
+def absolute_stability(
+    net: NPort, *, grid: np.ndarray | None = None, tol: float = 1e-9, margin_only: bool = False
+) -> ExactResult:
     """Decide absolute stability of ``net`` exactly (up to three blocks) and measure its margins.
 
     Parameters
@@ -416,6 +418,13 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
     tol
         Relative tolerance of the zero decision: ``eps(w)`` counts as zero when
         ``|eps(w)| <= max(tol * median_w ||Z(jw)||_F, 1e-13 ||Z(jw)||_F)``.
+    margin_only
+        Only what the verdict class and the damping margin need, for callers that show nothing else
+        (the sampled gain map, which counts ``inconclusive`` as ``unstable``): a negative structured
+        margin (with a stable unit-damper loop) is ``inconclusive`` without the frequency witness
+        search (the most expensive step; ``unstable`` needs that verified witness), and for up to
+        three blocks the mu sweep is skipped (``mu_peak``, ``mu_peak_lower`` and ``omega_peak`` are
+        NaN). The margin, ``omega_margin`` and the terminated verdict are the same as without it.
 
     Returns
     -------
@@ -448,11 +457,16 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
     negative = bool(np.min(rel) < -1.0)
     touches_zero = bool(np.min(rel) <= 1.0)
 
-    mu_sw = _Sweep(net, w, "mu", ports)
-    mw, mv, _, ma, mlim = mu_sw.candidates(model, band)
-    with np.errstate(invalid="ignore"):
-        k_pk = int(np.argmax(np.where(np.isfinite(mv), mv - ma, mv)))
-    mu_peak, omega_peak = float(mv[k_pk]), float(mw[k_pk])
+    skip_mu = margin_only and exact  # mu enters the verdict only beyond three blocks
+    if not skip_mu:
+        mu_sw = _Sweep(net, w, "mu", ports)
+        mw, mv, _, ma, mlim = mu_sw.candidates(model, band)
+        with np.errstate(invalid="ignore"):
+            k_pk = int(np.argmax(np.where(np.isfinite(mv), mv - ma, mv)))
+        mu_peak, omega_peak = float(mv[k_pk]), float(mw[k_pk])
+    else:
+        mu_peak = omega_peak = float("nan")
+        mlim = None
 
     # ---- terminated stability and the network's own poles
     loop = unit_damper_loop(net, w, system)
@@ -465,12 +479,13 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
 
     # ---- mu lower bound at the peak and at the margin frequency
     probe = np.array([x for x in (omega_peak, omega_margin) if np.isfinite(x) and x > 0] or [w[-1]])
-    s_probe, _ = _scattering(net, net.freqresp(probe))
-    ok = np.all(np.isfinite(s_probe), axis=(-1, -2))
-    mu_lower = 0.0
-    if ok.any():
-        _, xs = mumod.mu_upper_with_scalings(s_probe[ok], ports, mu_sw.x[_nearest(w, probe[ok])])
-        mu_lower = float(np.max(mumod.mu_lower_batch(s_probe[ok], ports, scalings=xs)[0]))
+    mu_lower = float("nan") if skip_mu else 0.0
+    if not skip_mu:
+        s_probe, _ = _scattering(net, net.freqresp(probe))
+        ok = np.all(np.isfinite(s_probe), axis=(-1, -2))
+        if ok.any():
+            _, xs = mumod.mu_upper_with_scalings(s_probe[ok], ports, mu_sw.x[_nearest(w, probe[ok])])
+            mu_lower = float(np.max(mumod.mu_lower_batch(s_probe[ok], ports, scalings=xs)[0]))
 
     verdict, witness = "stable", None
     routes: dict[str, Any] = {}
@@ -495,11 +510,14 @@ def absolute_stability(net: NPort, *, grid: np.ndarray | None = None, tol: float
             verdict = "inconclusive"
             detail += "; no pole confirmed by the inverse loop matrix" + _route_text(routes)
     elif negative:
-        witness = _frequency_witness(net, ew, ev, es, rel, ports, system)
+        witness = None if margin_only else _frequency_witness(net, ew, ev, es, rel, ports, system)
         where = f"eps = {eps_min:.4g} N s/m at {omega_margin:.4g} rad/s"
         if witness is not None and witness.verified:
             verdict = "unstable"
             detail = f"a passive termination gives an RHP closed-loop pole ({where})"
+        elif margin_only:
+            verdict = "inconclusive"
+            detail = f"the structured margin is negative ({where}); no witness searched (margin_only)"
         elif exact:
             verdict = "inconclusive"
             detail = (

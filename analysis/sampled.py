@@ -41,7 +41,7 @@ import numpy as np
 import scipy.linalg
 
 from analysis.errors import UserError
-from analysis.exact import ExactResult
+from analysis.exact import ExactResult, absolute_stability, analysis_grid, port_scale
 from analysis.minreal import minimal_realization
 from analysis.network import NPort, StateSpaceMatrix
 from analysis.results import jsonable
@@ -55,6 +55,7 @@ __all__ = [
     "theta_of",
     "omega_of",
     "sampled_analysis",
+    "sampled_exact",
     "z_of",
 ]
 
@@ -411,3 +412,26 @@ def sampled_analysis(net: DiscreteNPort) -> SampledAnalysis:
     (True, 'marginal')
     """
     return SampledAnalysis(net, analyze(net.cayley()))
+
+
+def sampled_exact(net: DiscreteNPort, *, margin_only: bool = False) -> ExactResult:
+    """The exact absolute-stability result of ``net``'s Cayley image alone, on the grid and with the
+    checks :func:`sampled_analysis` uses (so the same verdict, margin and frequencies), without the
+    passivity test and the published criteria.
+
+    Parameters
+    ----------
+    net
+        The discrete n-port.
+    margin_only
+        As :func:`analysis.exact.absolute_stability`: only the verdict class and the margin (no
+        witness search, so a negative margin is ``inconclusive`` rather than ``unstable``; no mu peak).
+
+    Returns
+    -------
+    ExactResult
+        Frequencies are ``w' = tan(theta / 2)`` (:func:`theta_of` gives rad/sample).
+    """
+    image = net.cayley()
+    port_scale(image, None)  # refused exactly where analyze refuses it
+    return absolute_stability(image, grid=analysis_grid(image, None), margin_only=margin_only)

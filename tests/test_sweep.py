@@ -234,6 +234,35 @@ def test_command_map_matches_check_on_random_cells() -> None:
             assert res.margin[i, j] == pytest.approx(ref.damping_margin, rel=1e-6, abs=1e-8), sets
 
 
+def test_sampled_map_matches_check_on_random_cells() -> None:
+    """The default (sampled) map computes only the verdict class and the margin (no witness search,
+    no published criteria, no mu sweep); ``teleop check`` on each of 8 random cells of the README's
+    map, built and gated on its own (witness search included), gives the same sampled verdict
+    (``inconclusive`` counted as ``unstable``) and bitwise the same sampled damping margin."""
+    from teleop.pipeline import check, load
+
+    over = ["controller.Bd=[1,1,1]"]
+    axes = (
+        Axis("controller.Kp.1", np.linspace(0.5, 100.0, 6)),
+        Axis("controller.Kv.1", np.linspace(0.5, 40.0, 5)),
+    )
+    res = sweep("dual-user-peb", over, axes).map
+    assert {"stable", "unstable"} <= set(res.verdict.ravel())  # both kinds of cell on this map
+    rng = np.random.default_rng(1712)
+    cells = list(rng.choice(res.verdict.size, size=6, replace=False))
+    cells += [int(np.flatnonzero(res.verdict.ravel() == v)[0]) for v in ("stable", "unstable")]
+    for cell in cells:
+        i, j = np.unravel_index(cell, res.verdict.shape)
+        sets = [setting(a.key, float(a.values[k])) for a, k in zip(axes, (i, j), strict=True)]
+        c = check(load("dual-user-peb", over + sets))
+        gate = c.gate
+        want = "unstable" if gate.sampled_verdict == "inconclusive" else gate.sampled_verdict
+        assert res.verdict[i, j] == want, sets
+        assert res.margin[i, j] == gate.discrete.damping_margin, sets
+        omega = gate.discrete.analysis.theta_margin / c.system.scenario.dt
+        assert res.omega_margin[i, j] == pytest.approx(omega, rel=1e-12), sets
+
+
 def test_assembled_stack_is_the_stack_of_the_cells_laws() -> None:
     """Substituting the swept gains gives bitwise the realization of every cell's own law; a swept
     delay falls back to building each cell's law."""

@@ -347,7 +347,8 @@ def _sampled_map(
 ) -> MapResult:
     """The ``sampled`` basis map: every cell's scenario built (devices linearized once) and its
     discrete n-port decided exactly (``inconclusive`` counts as ``unstable``)."""
-    from teleop.sim.sampled import nport_verdict
+    from analysis.sampled import theta_of
+    from teleop.sim.sampled import nport_exact
 
     shape = tuple(a.values.size for a in axes)
     cells = int(np.prod(shape))
@@ -358,14 +359,13 @@ def _sampled_map(
     for i, idx in enumerate(np.ndindex(shape)):
         sets = [setting(a.key, float(a.values[j])) for a, j in zip(axes, idx, strict=True)]
         cell = build(with_overrides(scn, sets), [], linearized)
-        nv = nport_verdict(cell)
-        ex = nv.analysis.exact
+        ex, hidden_rho = nport_exact(cell)  # no witness search, no published criteria
         v = ex.verdict if ex.verdict in VERDICTS else "unstable"
-        if nv.hidden_rho > 1.0 + 1e-7:
+        if hidden_rho > 1.0 + 1e-7:
             v = "unstable"
         verdict[idx] = v
         margin[idx] = ex.damping_margin
-        omega[idx] = nv.analysis.theta_margin / cell.scenario.dt
+        omega[idx] = float(theta_of(ex.omega_margin)) / cell.scenario.dt
         term[idx] = ex.terminated_stable
         rhp[idx] = bool(ex.extra.get("network_rhp_pole", False))
         if progress is not None:

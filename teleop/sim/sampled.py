@@ -45,8 +45,9 @@ import mujoco
 import numpy as np
 import scipy.linalg
 
+from analysis.exact import ExactResult
 from analysis.results import jsonable
-from analysis.sampled import DiscreteNPort, SampledAnalysis, sampled_analysis
+from analysis.sampled import DiscreteNPort, SampledAnalysis, sampled_analysis, sampled_exact
 from analysis.witness import Witness
 from teleop.errors import UserError
 from teleop.scenario import with_overrides
@@ -73,6 +74,7 @@ __all__ = [
     "sampled_verdict",
     "msd_sets",
     "NPortVerdict",
+    "nport_exact",
     "nport_verdict",
 ]
 
@@ -614,8 +616,9 @@ class NPortVerdict:
     hidden_rho: float
 
 
-def nport_verdict(system: System) -> NPortVerdict:
-    """Discrete passivity and absolute stability of ``system``'s sampled n-port (module docstring)."""
+def _nport_forms(system: System) -> tuple[DiscreteNPort, DiscreteNPort, float]:
+    """``Y_d`` (minimal), the form it is analysed in (impedance when it exists) and the hidden modes'
+    spectral radius (:class:`NPortVerdict`)."""
     full = sampled_nport(system, minimal=False)
     net = DiscreteNPort.from_statespace(
         full.a, full.b, full.c, full.d, full.dt, ports=full.ports, names=full.names
@@ -624,9 +627,24 @@ def nport_verdict(system: System) -> NPortVerdict:
         form = net.impedance()
     except UserError:
         form = net
-    ana = sampled_analysis(form)
     rho_full, rho_min = _rho(full.a), _rho(net.a)
-    return NPortVerdict(net, ana, rho_full if rho_full > rho_min + _HIDDEN_TOL else 0.0)
+    return net, form, rho_full if rho_full > rho_min + _HIDDEN_TOL else 0.0
+
+
+def nport_verdict(system: System) -> NPortVerdict:
+    """Discrete passivity and absolute stability of ``system``'s sampled n-port (module docstring)."""
+    net, form, hidden = _nport_forms(system)
+    return NPortVerdict(net, sampled_analysis(form), hidden)
+
+
+def nport_exact(system: System) -> tuple[ExactResult, float]:
+    """The part of :func:`nport_verdict` a gain map shows, computed alone: the exact result of the
+    sampled n-port (:func:`analysis.sampled.sampled_exact` with ``margin_only``: no witness search,
+    so a negative margin is ``inconclusive``, never ``unstable``, and no mu peak; the same margin,
+    ``omega_margin`` and terminated verdict) and the hidden modes' spectral radius. No passivity
+    test, no published criterion."""
+    _, form, hidden = _nport_forms(system)
+    return sampled_exact(form, margin_only=True), hidden
 
 
 def sampled_verdict(
