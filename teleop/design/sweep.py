@@ -356,10 +356,15 @@ def _sampled_map(
     margin, omega = np.zeros(shape), np.zeros(shape)
     term, rhp = np.zeros(shape, dtype=bool), np.zeros(shape, dtype=bool)
     linearized: dict[tuple, Any] = {}
+    # the swept gains change only the law: the devices' linearized steps are the same in every cell
+    # (a dt, device, port or hardware axis changes them: linearized per cell)
+    reuse = all(a.key.startswith("controller.") for a in axes)
+    transitions = None
     for i, idx in enumerate(np.ndindex(shape)):
         sets = [setting(a.key, float(a.values[j])) for a, j in zip(axes, idx, strict=True)]
         cell = build(with_overrides(scn, sets), [], linearized)
-        ex, hidden_rho = nport_exact(cell)  # no witness search, no published criteria
+        ex, hidden_rho, used = nport_exact(cell, transitions)  # no witness search, no published criteria
+        transitions = used if reuse else None
         v = ex.verdict if ex.verdict in VERDICTS else "unstable"
         if hidden_rho > 1.0 + 1e-7:
             v = "unstable"

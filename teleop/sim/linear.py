@@ -45,6 +45,7 @@ step here (:class:`teleop.errors.UserError`).
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -199,6 +200,10 @@ class LinearStep:
     ----------
     plan
         The compiled loop.
+    transitions
+        The devices' :class:`DeviceTransition` when the caller has them: those of a plan with the
+        same devices, ``dt`` and terminations (only the law differs, as along a sweep of controller
+        gains); default: linearized here (:func:`device_transition`).
 
     Attributes
     ----------
@@ -218,21 +223,27 @@ class LinearStep:
         Length of ``s``.
     """
 
-    def __init__(self, plan: StepPlan) -> None:
+    def __init__(self, plan: StepPlan, transitions: Sequence[DeviceTransition] | None = None) -> None:
         self.plan = plan
+        if transitions is not None and len(transitions) != len(plan.devices):
+            raise ValueError(f"{len(transitions)} device transitions for {len(plan.devices)} devices")
         acts = (
             actuators(plan)
             if any(dv.hardware is not None and dv.hardware.electrical for dv in plan.devices)
             else ()
         )
         lag_dev = {x.device for x in acts if x.electrical > 0.0}
-        self.transitions = tuple(
-            device_transition(
-                dv,
-                dev.lin.basis if i in lag_dev else None,
-                tuple(list(dev.lin.dofs).index(c) for c in dev.lin.coordinates),
+        self.transitions = (
+            tuple(transitions)
+            if transitions is not None
+            else tuple(
+                device_transition(
+                    dv,
+                    dev.lin.basis if i in lag_dev else None,
+                    tuple(list(dev.lin.dofs).index(c) for c in dev.lin.coordinates),
+                )
+                for i, (dv, dev) in enumerate(zip(plan.devices, plan.system.devices, strict=True))
             )
-            for i, (dv, dev) in enumerate(zip(plan.devices, plan.system.devices, strict=True))
         )
         cols, R = plan.columns, plan.columns.R
         off = R

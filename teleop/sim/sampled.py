@@ -51,7 +51,7 @@ from analysis.sampled import DiscreteNPort, SampledAnalysis, sampled_analysis, s
 from analysis.witness import Witness
 from teleop.errors import UserError
 from teleop.scenario import with_overrides
-from teleop.sim.linear import LinearStep
+from teleop.sim.linear import DeviceTransition, LinearStep
 from teleop.sim.loop import Simulation
 from teleop.sim.plan import StepPlan, block_matrix, compile_plan
 from teleop.system import System, build_system
@@ -107,9 +107,18 @@ def _port_kinds(system: System) -> list[bool]:
     return [kinds[p] for p in system.port_names]
 
 
-def sampled_nport(system: System, *, minimal: bool = True) -> DiscreteNPort:
-    """The sampled teleoperator admittance ``Y_d(z)`` of ``system`` as simulated (module docstring)."""
-    step = LinearStep(compile_plan(force_source_system(system)))
+def sampled_nport(
+    system: System, *, minimal: bool = True, transitions: Sequence[DeviceTransition] | None = None
+) -> DiscreteNPort:
+    """The sampled teleoperator admittance ``Y_d(z)`` of ``system`` as simulated (module docstring).
+
+    ``transitions``: the devices' linearized steps when the caller has them for the same devices,
+    ``dt`` and terminations (:class:`teleop.sim.linear.LinearStep`; a sweep of controller gains)."""
+    return _admittance(LinearStep(compile_plan(force_source_system(system)), transitions), system, minimal)
+
+
+def _admittance(step: LinearStep, system: System, minimal: bool) -> DiscreteNPort:
+    """:func:`sampled_nport` of the force-source plan's linear step ``step``."""
     a, b, c, d = step.port_admittance()
     return DiscreteNPort.from_statespace(
         a,
@@ -616,10 +625,13 @@ class NPortVerdict:
     hidden_rho: float
 
 
-def _nport_forms(system: System) -> tuple[DiscreteNPort, DiscreteNPort, float]:
-    """``Y_d`` (minimal), the form it is analysed in (impedance when it exists) and the hidden modes'
-    spectral radius (:class:`NPortVerdict`)."""
-    full = sampled_nport(system, minimal=False)
+def _nport_forms(
+    system: System, transitions: Sequence[DeviceTransition] | None = None
+) -> tuple[DiscreteNPort, DiscreteNPort, float, tuple[DeviceTransition, ...]]:
+    """``Y_d`` (minimal), the form it is analysed in (impedance when it exists), the hidden modes'
+    spectral radius (:class:`NPortVerdict`) and the devices' linearized steps used."""
+    step = LinearStep(compile_plan(force_source_system(system)), transitions)
+    full = _admittance(step, system, False)
     net = DiscreteNPort.from_statespace(
         full.a, full.b, full.c, full.d, full.dt, ports=full.ports, names=full.names
     )
@@ -628,23 +640,26 @@ def _nport_forms(system: System) -> tuple[DiscreteNPort, DiscreteNPort, float]:
     except UserError:
         form = net
     rho_full, rho_min = _rho(full.a), _rho(net.a)
-    return net, form, rho_full if rho_full > rho_min + _HIDDEN_TOL else 0.0
+    return net, form, rho_full if rho_full > rho_min + _HIDDEN_TOL else 0.0, step.transitions
 
 
 def nport_verdict(system: System) -> NPortVerdict:
     """Discrete passivity and absolute stability of ``system``'s sampled n-port (module docstring)."""
-    net, form, hidden = _nport_forms(system)
+    net, form, hidden, _ = _nport_forms(system)
     return NPortVerdict(net, sampled_analysis(form), hidden)
 
 
-def nport_exact(system: System) -> tuple[ExactResult, float]:
+def nport_exact(
+    system: System, transitions: Sequence[DeviceTransition] | None = None
+) -> tuple[ExactResult, float, tuple[DeviceTransition, ...]]:
     """The part of :func:`nport_verdict` a gain map shows, computed alone: the exact result of the
     sampled n-port (:func:`analysis.sampled.sampled_exact` with ``margin_only``: no witness search,
     so a negative margin is ``inconclusive``, never ``unstable``, and no mu peak; the same margin,
     ``omega_margin`` and terminated verdict) and the hidden modes' spectral radius. No passivity
-    test, no published criterion."""
-    _, form, hidden = _nport_forms(system)
-    return sampled_exact(form, margin_only=True), hidden
+    test, no published criterion. ``transitions``: as :func:`sampled_nport` (reused along a sweep
+    of controller gains); returned third, the devices' linearized steps used."""
+    _, form, hidden, used = _nport_forms(system, transitions)
+    return sampled_exact(form, margin_only=True), hidden, used
 
 
 def sampled_verdict(
