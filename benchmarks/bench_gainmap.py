@@ -5,7 +5,8 @@
 system; every cell gets the exact absolute-stability verdict and damping margin of the continuous
 teleoperator (the batched map of :func:`teleop.design.maps.stability_map`). ``--basis sampled``
 times the command's default basis instead (every cell's discrete n-port as simulated, one cell at a
-time: about a quarter of a second per cell). Timed, interleaved, ``--rounds`` times:
+time, each cell only its verdict and margin: no witness search, no published criteria). Timed,
+interleaved, ``--rounds`` times:
 
 1. **command**: the whole process (interpreter start, imports, scenario, linearization, map),
    run as a subprocess exactly as a user types it; wall time and CPU time (user + sys of the child);
@@ -20,17 +21,22 @@ Printed: medians of each, and the ratios ``ispassive / command`` and ``ispassive
 (both with wall and CPU time), and the agreement of the passivity verdicts cell by cell.
 
 Run by hand: ``python benchmarks/bench_gainmap.py [--size 50] [--rounds 3] [--no-peer]
-[--basis continuous|sampled]``. The machine is shared: compare the CPU-time ratios of one run.
+[--basis continuous|sampled] [--set KEY=VALUE ...] [--baseline CHECKOUT]``. The README's default
+(sampled) map is ``--basis sampled --set 'controller.Bd=[1,1,1]' --size 25``; ``--baseline`` times
+the same command with another checkout's code in the same rounds (before/after ratio). The machine
+is shared: compare the CPU-time ratios of one run.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import control
@@ -47,11 +53,12 @@ MASSES = np.array([0.7, 0.9, 0.5])
 ALPHA = 0.5
 
 
-def command(size: int, basis: str = "continuous") -> list[str]:
-    """The README's command line (argv after ``teleop``)."""
+def command(size: int, basis: str = "continuous", sets: Sequence[str] = ()) -> list[str]:
+    """The README's command line (argv after ``teleop``), with ``--set`` for each of ``sets``."""
     return [
         "sweep",
         "dual-user-peb",
+        *[a for x in sets for a in ("--set", x)],
         "--grid",
         f"controller.Kp.1=0.5:100:{size}",
         "--grid",
@@ -73,12 +80,20 @@ def _children_cpu() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def run_command(size: int, basis: str = "continuous") -> tuple[float, float, str]:
-    """Wall and CPU seconds of the whole ``teleop sweep`` process, and its first output line."""
+def run_command(
+    size: int, basis: str = "continuous", sets: Sequence[str] = (), root: Path = ROOT
+) -> tuple[float, float, str]:
+    """Wall and CPU seconds of the whole ``teleop sweep`` process, and its first output line;
+    ``root``: the checkout whose code runs (another one times a baseline in the same run)."""
     code = "import sys; from teleop.cli import main; sys.exit(main(sys.argv[1:]))"
+    env = {**os.environ, "PYTHONPATH": str(root)}
     c0, t0 = _children_cpu(), time.perf_counter()
     out = subprocess.run(
-        [sys.executable, "-c", code, *command(size, basis)], cwd=ROOT, capture_output=True, text=True
+        [sys.executable, "-c", code, *command(size, basis, sets)],
+        cwd=root,
+        env=env,
+        capture_output=True,
+        text=True,
     )
     wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
     if out.returncode != 0:
@@ -137,11 +152,30 @@ def main() -> None:
     ap.add_argument(
         "--basis", choices=("continuous", "sampled"), default="continuous", help="the command's basis"
     )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an override for the command (the README's sampled map: --set 'controller.Bd=[1,1,1]')",
+    )
+    ap.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        metavar="CHECKOUT",
+        help="also time the same command with another checkout's code (e.g. main), interleaved",
+    )
     args = ap.parse_args()
     rows: dict[str, list[tuple[float, float]]] = {"command": [], "passivity": [], "ispassive": []}
+    if args.baseline is not None:
+        rows = {"baseline": [], **rows}
     passive = verdicts = None
     for r in range(args.rounds):
-        wall, cpu, line = run_command(args.size, args.basis)
+        if args.baseline is not None:
+            wall, cpu, base_line = run_command(args.size, args.basis, args.set, args.baseline.resolve())
+            rows["baseline"].append((wall, cpu))
+        wall, cpu, line = run_command(args.size, args.basis, args.set)
         rows["command"].append((wall, cpu))
         wall, cpu, pas = _timed(passivity_margins, args.size)
         rows["passivity"].append((wall, cpu))
@@ -161,6 +195,12 @@ def main() -> None:
     }
     for k, (w, c) in med.items():
         print(f"  {k:<10} median {w:7.2f} s wall, {c:7.2f} s CPU over {len(rows[k])} rounds")
+    if args.baseline is not None:
+        print(f"  baseline: {base_line}")
+        print(
+            f"  baseline / command: {med['baseline'][0] / med['command'][0]:7.1f}x wall, "
+            f"{med['baseline'][1] / med['command'][1]:7.1f}x CPU"
+        )
     if "ispassive" in med:
         for k in ("command", "passivity"):
             print(
