@@ -487,6 +487,33 @@ def implied_dof(spec: Any) -> int | None:
     return None
 
 
+_VIOLATIONS: dict[tuple[int, str], str | None] = {}
+_VIOLATIONS_KEPT = 1024
+
+
+def _plain(x: Any) -> bool:
+    """``x`` is made of TOML's plain values only (its ``repr`` is then exact and complete)."""
+    if isinstance(x, dict):
+        return all(isinstance(k, str) and _plain(v) for k, v in x.items())
+    if isinstance(x, list | tuple):
+        return all(_plain(v) for v in x)
+    return isinstance(x, str | int | float | bool)
+
+
+def _violation(term: Termination, spec: dict[str, Any], dof: int) -> str | None:
+    """``term.passivity_violation()``, remembered per table: every cell of a sweep validates the same
+    terminations, and ``term`` is a function of its table and ``dof`` (tables holding anything but
+    plain values are not remembered)."""
+    if not _plain(spec):
+        return term.passivity_violation()
+    key = (dof, repr(spec))
+    if key not in _VIOLATIONS:
+        if len(_VIOLATIONS) >= _VIOLATIONS_KEPT:
+            _VIOLATIONS.clear()
+        _VIOLATIONS[key] = term.passivity_violation()
+    return _VIOLATIONS[key]
+
+
 def termination_from_spec(spec: Any, dof: int, key: str) -> Termination:
     """Build and check the termination described by a scenario table.
 
@@ -525,7 +552,7 @@ def termination_from_spec(spec: Any, dof: int, key: str) -> Termination:
             for n in names
         ]
         term = Termination.from_rlk(kind, *mats)
-    why = term.passivity_violation()
+    why = _violation(term, spec, dof)
     if why is not None:
         raise SchemaError(key, f"termination is not passive: {why}")
     return term

@@ -120,6 +120,12 @@ def test_non_passive_terminations_are_one_line_errors_naming_the_port(spec: dict
         build(spec, dof)
     msg = str(e.value)
     assert msg.startswith(f"{KEY}: termination is not passive") and why in msg and "\n" not in msg
+    with pytest.raises(UserError) as again:  # the remembered verdict of the same table (a sweep's cells)
+        build(spec, dof)
+    assert str(again.value) == msg
+    if spec["type"] == "msd":  # the same table with the sign flipped is passive: not confused with it
+        near = {k: abs(v) if isinstance(v, float) else v for k, v in spec.items()}
+        assert build(near, dof).passivity_violation() is None
 
 
 @pytest.mark.parametrize(
