@@ -45,12 +45,13 @@ import mujoco
 import numpy as np
 import scipy.linalg
 
+from analysis.exact import ExactResult
 from analysis.results import jsonable
-from analysis.sampled import DiscreteNPort, SampledAnalysis, sampled_analysis
+from analysis.sampled import DiscreteNPort, SampledAnalysis, sampled_analysis, sampled_exact
 from analysis.witness import Witness
 from teleop.errors import UserError
 from teleop.scenario import with_overrides
-from teleop.sim.linear import LinearStep
+from teleop.sim.linear import DeviceTransition, LinearStep
 from teleop.sim.loop import Simulation
 from teleop.sim.plan import StepPlan, block_matrix, compile_plan
 from teleop.system import System, build_system
@@ -73,6 +74,7 @@ __all__ = [
     "sampled_verdict",
     "msd_sets",
     "NPortVerdict",
+    "nport_exact",
     "nport_verdict",
 ]
 
@@ -105,9 +107,18 @@ def _port_kinds(system: System) -> list[bool]:
     return [kinds[p] for p in system.port_names]
 
 
-def sampled_nport(system: System, *, minimal: bool = True) -> DiscreteNPort:
-    """The sampled teleoperator admittance ``Y_d(z)`` of ``system`` as simulated (module docstring)."""
-    step = LinearStep(compile_plan(force_source_system(system)))
+def sampled_nport(
+    system: System, *, minimal: bool = True, transitions: Sequence[DeviceTransition] | None = None
+) -> DiscreteNPort:
+    """The sampled teleoperator admittance ``Y_d(z)`` of ``system`` as simulated (module docstring).
+
+    ``transitions``: the devices' linearized steps when the caller has them for the same devices,
+    ``dt`` and terminations (:class:`teleop.sim.linear.LinearStep`; a sweep of controller gains)."""
+    return _admittance(LinearStep(compile_plan(force_source_system(system)), transitions), system, minimal)
+
+
+def _admittance(step: LinearStep, system: System, minimal: bool) -> DiscreteNPort:
+    """:func:`sampled_nport` of the force-source plan's linear step ``step``."""
     a, b, c, d = step.port_admittance()
     return DiscreteNPort.from_statespace(
         a,
@@ -614,9 +625,13 @@ class NPortVerdict:
     hidden_rho: float
 
 
-def nport_verdict(system: System) -> NPortVerdict:
-    """Discrete passivity and absolute stability of ``system``'s sampled n-port (module docstring)."""
-    full = sampled_nport(system, minimal=False)
+def _nport_forms(
+    system: System, transitions: Sequence[DeviceTransition] | None = None
+) -> tuple[DiscreteNPort, DiscreteNPort, float, tuple[DeviceTransition, ...]]:
+    """``Y_d`` (minimal), the form it is analysed in (impedance when it exists), the hidden modes'
+    spectral radius (:class:`NPortVerdict`) and the devices' linearized steps used."""
+    step = LinearStep(compile_plan(force_source_system(system)), transitions)
+    full = _admittance(step, system, False)
     net = DiscreteNPort.from_statespace(
         full.a, full.b, full.c, full.d, full.dt, ports=full.ports, names=full.names
     )
@@ -624,15 +639,34 @@ def nport_verdict(system: System) -> NPortVerdict:
         form = net.impedance()
     except UserError:
         form = net
+    rho_full, rho_min = _rho(full.a), _rho(net.a)
+    return net, form, rho_full if rho_full > rho_min + _HIDDEN_TOL else 0.0, step.transitions
+
+
+def nport_verdict(system: System) -> NPortVerdict:
+    """Discrete passivity and absolute stability of ``system``'s sampled n-port (module docstring)."""
+    net, form, hidden, _ = _nport_forms(system)
     try:
         ana = sampled_analysis(form)
     except np.linalg.LinAlgError as exc:  # never an internal error for a user's design
         raise UserError(
-            f"the sampled n-port test of this design ({full.a.shape[0]} states at dt = {full.dt:g} s) "
+            f"the sampled n-port test of this design ({net.a.shape[0]} states at dt = {net.dt:g} s) "
             f"failed numerically ({exc}); shorten the delay or raise dt to shrink the sampled model"
         ) from exc
-    rho_full, rho_min = _rho(full.a), _rho(net.a)
-    return NPortVerdict(net, ana, rho_full if rho_full > rho_min + _HIDDEN_TOL else 0.0)
+    return NPortVerdict(net, ana, hidden)
+
+
+def nport_exact(
+    system: System, transitions: Sequence[DeviceTransition] | None = None
+) -> tuple[ExactResult, float, tuple[DeviceTransition, ...]]:
+    """The part of :func:`nport_verdict` a gain map shows, computed alone: the exact result of the
+    sampled n-port (:func:`analysis.sampled.sampled_exact` with ``margin_only``: no witness search,
+    so a negative margin is ``inconclusive``, never ``unstable``, and no mu peak; the same margin,
+    ``omega_margin`` and terminated verdict) and the hidden modes' spectral radius. No passivity
+    test, no published criterion. ``transitions``: as :func:`sampled_nport` (reused along a sweep
+    of controller gains); returned third, the devices' linearized steps used."""
+    _, form, hidden, used = _nport_forms(system, transitions)
+    return sampled_exact(form, margin_only=True), hidden, used
 
 
 def sampled_verdict(
