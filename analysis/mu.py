@@ -95,8 +95,13 @@ def lambda_min_herm3(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         where ``d lambda / d r`` grows like ``1 / sqrt(1 - r)``; or values that are not finite)
         ``lam`` must be recomputed (``numpy.linalg.eigvalsh``).
     """
-    a, b, c = h[:, 0, 0].real, h[:, 1, 1].real, h[:, 2, 2].real
-    d, e, f = h[:, 0, 1], h[:, 1, 2], h[:, 0, 2]
+    return _lambda_min_entries(
+        h[:, 0, 0].real, h[:, 1, 1].real, h[:, 2, 2].real, h[:, 0, 1], h[:, 1, 2], h[:, 0, 2]
+    )
+
+
+def _lambda_min_entries(a, b, c, d, e, f):  # noqa: ANN001, ANN202
+    """:func:`lambda_min_herm3` on the entries ``[[a, d, f], [., b, e], [., ., c]]``: ``(lam, ok)``."""
     q = (a + b + c) / 3.0
     a, b, c = a - q, b - q, c - q
     d2, e2, f2 = d.real**2 + d.imag**2, e.real**2 + e.imag**2, f.real**2 + f.imag**2
@@ -107,8 +112,7 @@ def lambda_min_herm3(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         r = det / (2.0 * p2 * p)
     ok = (r < 1.0 - 1e-2) & np.isfinite(r)
     r = np.where(ok, np.maximum(r, -1.0), 0.0)
-    lam = q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0)
-    return lam, ok
+    return q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0), ok
 
 
 def _min_eigenpair(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -391,21 +395,6 @@ class _Scalar3:
         )
 
     @staticmethod
-    def _lam(a, b, c, d, e, f):  # noqa: ANN001, ANN205
-        """:func:`lambda_min_herm3` on entries: ``(lam, ok)``."""
-        q = (a + b + c) / 3.0
-        a, b, c = a - q, b - q, c - q
-        d2, e2, f2 = d.real**2 + d.imag**2, e.real**2 + e.imag**2, f.real**2 + f.imag**2
-        p2 = (a * a + b * b + c * c + 2.0 * (d2 + e2 + f2)) / 6.0
-        p = np.sqrt(p2)
-        det = a * b * c - a * e2 - b * f2 - c * d2 + 2.0 * (d * e * np.conj(f)).real
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = det / (2.0 * p2 * p)
-        ok = (r < 1.0 - 1e-2) & np.isfinite(r)
-        r = np.where(ok, np.maximum(r, -1.0), 0.0)
-        return q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0), ok
-
-    @staticmethod
     def _vector(a, b, c, d, e, f, lam, ok):  # noqa: ANN001, ANN205
         """Unit null vector of ``B = H - lam I``: the column ``i`` of ``adj B`` with the largest
         ``|adj B_ii|`` (the cross product of rows ``j, k``, ``(i, j, k)`` cyclic); ``ok`` cleared
@@ -445,7 +434,7 @@ class _Scalar3:
         return v0, v1, v2, ok & (res2 <= 1e-28 * hn2)
 
     def value(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        lam, ok = self._lam(*self._scaled(x, idx)[:6])
+        lam, ok = _lambda_min_entries(*self._scaled(x, idx)[:6])
         if not ok.all():
             bad = np.flatnonzero(~ok)
             lam[bad] = self.generic.value(x[bad], idx[bad])
@@ -460,7 +449,7 @@ class _Scalar3:
         """``(s, lam, ok, v0, v1, v2, g1, g2)``: the entries, the eigenpair and the gradient."""
         s = self._scaled(x, idx)
         a, b, c, d, e, f, k01, k12, k02 = s
-        lam, ok = self._lam(a, b, c, d, e, f)
+        lam, ok = _lambda_min_entries(a, b, c, d, e, f)
         v0, v1, v2, ok = self._vector(a, b, c, d, e, f, lam, ok)
         # (K v0)_1 and (K v0)_2 without their purely imaginary diagonal terms
         g1 = 2.0 * (np.conj(v1) * (k12 * v2 - np.conj(k01) * v0)).real

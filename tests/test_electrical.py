@@ -14,10 +14,11 @@ import mujoco
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from test_sim_linear import deviation
 
 from teleop.hardware import HardwareSpec, SchemaError, device_hardware
 from teleop.scenario import ASSETS, load_scenario
-from teleop.sim import Simulation, StepPlan, compile_plan
+from teleop.sim import Simulation, compile_plan
 from teleop.sim.hardware import HardwareStage, electrical_lag
 from teleop.sim.linear import LinearStep
 from teleop.system import build_system
@@ -84,31 +85,6 @@ def test_applied_torque_is_the_winding_integrated() -> None:
         assert np.abs(run.actuator_torque[:, i] - m).max() > 1e-4 * scale  # the lag is visible
 
 
-def _deviation(plan: StepPlan, lin: LinearStep, steps: int, scale: float, seed: int) -> np.ndarray:
-    """The simulated state minus rest (half difference of runs from +delta and -delta, as in
-    tests/test_sim_linear.py), the motor states read from the run's hardware stage."""
-    rng = np.random.default_rng(seed)
-    r0 = rng.normal(size=plan.columns.R) * scale
-    dev0 = [rng.normal(size=2 * dv.model.nv) * scale for dv in plan.devices]
-    runs = []
-    for sign in (1.0, -1.0):
-        sim = Simulation(plan)
-        W = sim.history
-        W[:, plan.columns.input] = 0.0
-        W[0, : plan.columns.R] = sign * r0
-        for dv, d0 in zip(plan.devices, dev0, strict=True):
-            model, data = sim.device_data(dv.name)
-            q = np.array(dv.qpos)
-            mujoco.mj_integratePos(model, q, sign * d0[: model.nv], 1.0)
-            data.qpos[:], data.qvel[:] = q, sign * d0[model.nv :]
-            mujoco.mj_forward(model, data)
-            W[0, dv.qpos_cols], W[0, dv.qvel_cols] = data.qpos, data.qvel
-        assert sim.advance(0, steps) == steps
-        cur = sim.hardware.current_log
-        runs.append(np.array([lin.state(W, k, cur) for k in range(steps)]))
-    return (runs[0] - runs[1]) / 2
-
-
 @pytest.mark.parametrize(
     "name, overrides",
     [
@@ -128,7 +104,7 @@ def test_the_linear_step_with_the_lag_reproduces_the_simulation(name: str, overr
         and lin.dim > LinearStep(compile_plan(build_system(load_scenario(name, overrides[1:])))).dim
     )
     A = lin.matrix()
-    sim = _deviation(plan, lin, 102, 1e-5, seed=1)[1:]
+    sim = deviation(plan, lin, 102, 1e-5, seed=1, motors=True)[1:]
     pred = [sim[0]]
     for _ in range(len(sim) - 1):
         pred.append(A @ pred[-1])

@@ -60,10 +60,14 @@ def case(request: pytest.FixtureRequest) -> tuple[str, StepPlan, LinearStep]:
     return request.param, plan, LinearStep(plan)
 
 
-def deviation(plan: StepPlan, lin: LinearStep, steps: int, scale: float, seed: int) -> np.ndarray:
+def deviation(
+    plan: StepPlan, lin: LinearStep, steps: int, scale: float, seed: int, *, motors: bool = False
+) -> np.ndarray:
     """``(steps + 1, dim)``: the simulated state minus rest, as the half difference of two runs started
     at ``+delta`` and ``-delta`` (random law, termination and ring states, device positions and
-    velocities; no input), which leaves the linear response and cancels the quadratic one."""
+    velocities; no input), which leaves the linear response and cancels the quadratic one.
+    ``motors``: with the lagged motors' states read from the run's hardware stage (``(steps, dim)``,
+    as its current log holds them)."""
     rng = np.random.default_rng(seed)
     r0 = rng.normal(size=plan.columns.R) * scale
     dev0 = [rng.normal(size=2 * dv.model.nv) * scale for dv in plan.devices]
@@ -81,7 +85,11 @@ def deviation(plan: StepPlan, lin: LinearStep, steps: int, scale: float, seed: i
             mujoco.mj_forward(model, data)
             W[0, dv.qpos_cols], W[0, dv.qvel_cols] = data.qpos, data.qvel
         assert sim.advance(0, steps) == steps
-        runs.append(np.array([lin.state(W, k) for k in range(steps + 1)]))
+        if motors:
+            cur = sim.hardware.current_log
+            runs.append(np.array([lin.state(W, k, cur) for k in range(steps)]))
+        else:
+            runs.append(np.array([lin.state(W, k) for k in range(steps + 1)]))
     return (runs[0] - runs[1]) / 2
 
 
