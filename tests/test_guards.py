@@ -247,13 +247,18 @@ TANK_DRIFTS = {"two-handed-3dof-b"}
 """Where the tank keeps the energy but not the positions (see the test below)."""
 
 
-@pytest.mark.parametrize("guard", list(GUARDS))
-@pytest.mark.parametrize("name", list(UNSTABLE))
+@pytest.mark.parametrize(
+    "name, guard",
+    [
+        (name, guard)
+        for name in UNSTABLE
+        for guard in GUARDS
+        if name == "dual-user-peb" or guard not in DELAYED_ONLY  # per-port tanks, wave: the delayed design
+    ],
+)
 def test_a_guard_keeps_unstable_designs_bounded_and_passive(unstable_runs, name, guard) -> None:
     if guard == "tank" and name in TANK_DRIFTS:
         pytest.skip("the tank runs dry and lets the masters drift: test_tank_hides_an_instability")
-    if guard in DELAYED_ONLY and name != "dual-user-peb":
-        pytest.skip("per-port tanks and wave channels: the delayed design")
     res = unstable_runs[name, guard]
     assert res.status == "completed" and res.steps == res.n_steps  # the whole duration
     observed = res.guard.total_energy if res.guard is not None else _law_energy(res)
