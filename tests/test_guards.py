@@ -372,6 +372,15 @@ def test_a_guard_never_drives_a_motor_beyond_its_limit(guard) -> None:
     assert log.total_energy.min() >= -1e-9 and res.total_energy.min() >= -1e-9
 
 
+def test_the_saturated_variant_goes_negative_without_a_guard() -> None:
+    """The same saturated run without a guard: the motors clip into a limit cycle instead of diverging,
+    and the physical port energy goes negative (-0.41 J when written): the design the guards above
+    keep passive is not passive by itself."""
+    res = Simulation(build_system(load_scenario("dual-user-experiment", SATURATED))).run()
+    assert res.status == "completed" and res.saturated_steps.sum() > 100
+    assert res.total_energy.min() < -0.1
+
+
 # ------------------------------------------------------------------ causality
 def test_every_accepted_termination_is_impedance_causal_and_any_other_port_is_refused(monkeypatch) -> None:
     """Every termination the scenario schema accepts is an impedance ``T(s)``: its discrete form gives
