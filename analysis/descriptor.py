@@ -275,6 +275,7 @@ def termination_descriptor(spec: TerminationSpec, m: int) -> tuple[Descriptor, b
     ----------
     spec
         An :class:`NPort` (impedance or admittance form, rational or state-space, ``m x m``),
+        a :class:`Descriptor` (impedance form, ``m`` inputs and outputs),
         a number (a damper ``b I``), an entry dict / tuple (scalar ports), or an ``m x m`` nested
         list of entries (see :meth:`RationalMatrix.from_entries`) in impedance form.
     m
@@ -285,6 +286,10 @@ def termination_descriptor(spec: TerminationSpec, m: int) -> tuple[Descriptor, b
     (descriptor, admittance)
         ``admittance`` is true when the descriptor maps force to velocity.
     """
+    if isinstance(spec, Descriptor):  # already realized (impedance form)
+        if spec.d.shape != (m, m):
+            raise NetworkError(f"termination is {spec.d.shape[0]}x{spec.d.shape[1]}, the port has {m} DOFs")
+        return spec, False
     if isinstance(spec, NPort):
         if spec.n != m:
             raise NetworkError(f"termination is {spec.n}x{spec.n}, the port has {m} DOFs")
@@ -498,6 +503,32 @@ def closed_loop_poles(
     sys = descriptor_of(net) if system is None else system
     a, e = closed_loop_pencil(sys, dof_roles(net), _terms_of(net, terminations), net.ports, net.reference)
     return finite_eigenvalues(a, e)
+
+
+def closed_loop_poles_batch(
+    net: NPort, terminations: Sequence[Sequence[TerminationSpec]], *, system: Descriptor | None = None
+) -> list[np.ndarray]:
+    """:func:`closed_loop_poles` for several termination sets at once (one QZ batch).
+
+    The sets whose closed-loop pencils have the same size share one call of
+    :func:`finite_eigenvalues_batch` (the scaling vectorized over them); returns one array of
+    finite poles per set, in order.
+    """
+    sys = descriptor_of(net) if system is None else system
+    roles = dof_roles(net)
+    pencils = [
+        closed_loop_pencil(sys, roles, _terms_of(net, t), net.ports, net.reference) for t in terminations
+    ]
+    out: list[np.ndarray | None] = [None] * len(pencils)
+    sizes = sorted({a.shape[0] for a, _ in pencils})
+    for size in sizes:
+        idx = [i for i, (a, _) in enumerate(pencils) if a.shape[0] == size]
+        vals = finite_eigenvalues_batch(
+            np.stack([pencils[i][0] for i in idx]), np.stack([pencils[i][1] for i in idx])
+        )
+        for i, v in zip(idx, vals, strict=True):
+            out[i] = v
+    return out  # type: ignore[return-value]
 
 
 def unit_damper_poles(net: NPort, *, system: Descriptor | None = None) -> np.ndarray:

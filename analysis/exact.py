@@ -403,7 +403,12 @@ def _stable_with_dampers(net: NPort, r: float, system: cl.Descriptor | None) -> 
 
 # ---------------------------------------------------------------------------- main entry
 def absolute_stability(
-    net: NPort, *, grid: np.ndarray | None = None, tol: float = 1e-9, margin_only: bool = False
+    net: NPort,
+    *,
+    grid: np.ndarray | None = None,
+    tol: float = 1e-9,
+    margin_only: bool = False,
+    frequency_unit: float = 1.0,
 ) -> ExactResult:
     """Decide absolute stability of ``net`` exactly (up to three blocks) and measure its margins.
 
@@ -425,6 +430,11 @@ def absolute_stability(
         search (the most expensive step; ``unstable`` needs that verified witness), and for up to
         three blocks the mu sweep is skipped (``mu_peak``, ``mu_peak_lower`` and ``omega_peak`` are
         NaN). The margin, ``omega_margin`` and the terminated verdict are the same as without it.
+    frequency_unit
+        The unit (rad/s) of the network's frequency variable, for judging a witness's terminations
+        against :data:`analysis.witness.PHYSICAL_RANGES` in SI units (:func:`analysis.witness.assess`):
+        1 for a continuous network, ``2 / T`` for the Cayley image of a network sampled at period
+        ``T``. It changes which witness is reported first, never a verdict or a margin.
 
     Returns
     -------
@@ -510,7 +520,9 @@ def absolute_stability(
             verdict = "inconclusive"
             detail += "; no pole confirmed by the inverse loop matrix" + _route_text(routes)
     elif negative:
-        witness = None if margin_only else _frequency_witness(net, ew, ev, es, rel, ports, system)
+        witness = (
+            None if margin_only else _frequency_witness(net, ew, ev, es, rel, ports, system, frequency_unit)
+        )
         where = f"eps = {eps_min:.4g} N s/m at {omega_margin:.4g} rad/s"
         if witness is not None and witness.verified:
             verdict = "unstable"
@@ -562,7 +574,7 @@ def absolute_stability(
     elif verdict == "inconclusive" and margin > 0:
         margin = float("nan")  # the routes disagree: no margin is claimed next to a possible RHP pole
     if verdict == "unstable" and witness is not None:
-        obs = wit.assess(witness, net.names)
+        obs = wit.assess(witness, net.names, frequency_unit)
         if not obs["physical"]:
             detail += f"; no witness within physical ranges found: the most observable needs {obs['extreme']}"
     if eps_sw.own_form:
@@ -793,6 +805,7 @@ def _frequency_witness(
     rel: np.ndarray,
     ports: tuple[int, ...],
     system: cl.Descriptor | None,
+    frequency_unit: float = 1.0,
 ) -> Witness | None:
     """Try the most negative finite frequencies: D-scaling eigenvector first, then the mu lower bound.
 
@@ -800,6 +813,10 @@ def _frequency_witness(
     then the fastest growth; :func:`analysis.witness.rank_key`); the search stops at the first
     physical one or after six frequencies.
     """
+
+    def rank(w: Witness) -> tuple[float, float]:
+        return wit.rank_key(w, frequency_unit)
+
     finite = np.isfinite(omega) & (omega > 0) & (rel < -1.0) & np.isfinite(scale) & (scale > 0)
     # the strongest violation relative to the size of Z there (well-scaled terminations)
     order = np.flatnonzero(finite)[np.argsort((value / np.where(finite, scale, 1.0))[finite])]
@@ -834,6 +851,6 @@ def _frequency_witness(
             if found is not None and found.verified:
                 verified.append(found)
             best = best or found
-        if len(tried) >= 6 or (verified and wit.rank_key(min(verified, key=wit.rank_key))[0] == 0.0):
+        if len(tried) >= 6 or (verified and rank(min(verified, key=rank))[0] == 0.0):
             break
-    return min(verified, key=wit.rank_key) if verified else best
+    return min(verified, key=rank) if verified else best

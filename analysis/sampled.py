@@ -411,7 +411,7 @@ def sampled_analysis(net: DiscreteNPort) -> SampledAnalysis:
     >>> r.passive, r.verdict
     (True, 'marginal')
     """
-    return SampledAnalysis(net, analyze(net.cayley()))
+    return SampledAnalysis(net, analyze(net.cayley(), frequency_unit=2.0 / net.dt))
 
 
 def sampled_exact(net: DiscreteNPort, *, margin_only: bool = False) -> ExactResult:
@@ -434,4 +434,6 @@ def sampled_exact(net: DiscreteNPort, *, margin_only: bool = False) -> ExactResu
     """
     image = net.cayley()
     port_scale(image, None)  # refused exactly where analyze refuses it
-    return absolute_stability(image, grid=analysis_grid(image, None), margin_only=margin_only)
+    return absolute_stability(
+        image, grid=analysis_grid(image, None), margin_only=margin_only, frequency_unit=2.0 / net.dt
+    )

@@ -173,7 +173,7 @@ class Analysis:
         return jsonable(out)
 
 
-def analyze(net: NPort, *, grid: np.ndarray | None = None) -> Analysis:
+def analyze(net: NPort, *, grid: np.ndarray | None = None, frequency_unit: float = 1.0) -> Analysis:
     """Run the exact test, the passivity test and every published criterion on ``net``.
 
     Parameters
@@ -182,6 +182,10 @@ def analyze(net: NPort, *, grid: np.ndarray | None = None) -> Analysis:
         The network (any immittance form, ports as in ``net.ports``).
     grid
         Frequencies (rad/s); default designed from the network's poles and zeros.
+    frequency_unit
+        The unit (rad/s) of the network's frequency variable (``2 / T`` for the Cayley image of a
+        sampled network), for judging a witness against physical ranges
+        (:func:`analysis.exact.absolute_stability`).
 
     Returns
     -------
@@ -202,4 +206,4 @@ def analyze(net: NPort, *, grid: np.ndarray | None = None) -> Analysis:
         port_scale(net, grid)  # a network beyond double precision is refused before any criterion
     grid = analysis_grid(net, grid)
     crit = {name: getattr(criteria, name)(net, grid=grid) for name in _CRITERIA}
-    return Analysis(absolute_stability(net, grid=grid), crit, net, grid)
+    return Analysis(absolute_stability(net, grid=grid, frequency_unit=frequency_unit), crit, net, grid)

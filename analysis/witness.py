@@ -50,6 +50,7 @@ from analysis.results import jsonable
 __all__ = [
     "Witness",
     "pr_realization",
+    "pr_descriptor",
     "blocks_from_eigvec",
     "blocks_from_delta",
     "loop_residual",
@@ -131,13 +132,19 @@ _SIZE_GRID = np.logspace(-3, 5, 161)
 
 
 # ---------------------------------------------------------------------------- observability
-def termination_sizes(entries: Entries) -> dict[str, float]:
+def termination_sizes(entries: Entries, frequency_unit: float = 1.0) -> dict[str, float]:
     """Equivalent mass, damping and stiffness of one termination block (impedance entries).
 
     ``mass``: the norm of the ``s`` coefficient of the polynomial part (``T ~ M s`` at high
     frequency); ``stiffness``: the norm of the residue at ``s = 0`` (``T ~ K / s`` at low
     frequency); ``damping``: the largest eigenvalue of ``He T(j w)`` over ``1e-3 .. 1e5`` rad/s
     (what a resonant or band-pass part dissipates at its peak).
+
+    ``frequency_unit`` (rad/s) is the unit of the entries' frequency variable ``sigma = s /
+    frequency_unit`` (1 for a continuous network; ``2 / T`` for the Cayley image ``s' = (z - 1) / (z +
+    1)`` of a network sampled at period ``T``, where ``s' ~ s T / 2`` below the Nyquist frequency):
+    ``T ~ M' sigma`` is the mass ``M' / frequency_unit``, ``T ~ K' / sigma`` the stiffness
+    ``K' frequency_unit``, and the damping is read over ``sigma = j w / frequency_unit``.
     """
     m = len(entries)
     mass = np.zeros((m, m))
@@ -153,24 +160,26 @@ def termination_sizes(entries: Entries) -> dict[str, float]:
                 mass[i, j] = quo[-2]
             if den.size >= 2 and den[-1] == 0.0:
                 stiff[i, j] = np.polyval(num, 0.0) / np.polyval(np.polyder(den), 0.0)
-    vals = _block_eval(entries, 1j * _SIZE_GRID)
+    vals = _block_eval(entries, 1j * _SIZE_GRID / frequency_unit)
     herm = 0.5 * (vals + np.conj(np.swapaxes(vals, -1, -2)))
     damp = float(np.max(np.linalg.eigvalsh(herm)[:, -1]))
     return {
-        "mass": float(np.linalg.norm(mass, 2)),
+        "mass": float(np.linalg.norm(mass, 2)) / frequency_unit,
         "damping": max(damp, 0.0),
-        "stiffness": float(np.linalg.norm(stiff, 2)),
+        "stiffness": float(np.linalg.norm(stiff, 2)) * frequency_unit,
     }
 
 
-def assess(w: Witness, names: Sequence[str] | None = None) -> dict[str, Any]:
+def assess(w: Witness, names: Sequence[str] | None = None, frequency_unit: float = 1.0) -> dict[str, Any]:
     """How observable a witness is: growth rate, e-folding time, termination sizes per port, and
     whether every size lies within :data:`PHYSICAL_RANGES` (else the worst excess, in words).
-    The result is also stored in ``w.extra["observability"]``."""
+    The result is also stored in ``w.extra["observability"]``. ``frequency_unit``: the unit (rad/s)
+    of the network's frequency variable (:func:`termination_sizes`); the growth rate is
+    ``Re(pole) frequency_unit`` 1/s."""
     ports = []
     worst: tuple[float, str] = (1.0, "")
     for k, t in enumerate(w.terminations):
-        sizes = termination_sizes(t)
+        sizes = termination_sizes(t, frequency_unit)
         name = names[k] if names is not None and k < len(names) else f"port {k}"
         ports.append({"port": name, **sizes})
         for q, lim in PHYSICAL_RANGES.items():
@@ -178,7 +187,7 @@ def assess(w: Witness, names: Sequence[str] | None = None) -> dict[str, Any]:
             if ratio > worst[0]:
                 unit = {"mass": "kg", "damping": "N s/m", "stiffness": "N/m"}[q]
                 worst = (ratio, f"a {q} of {sizes[q]:.3g} {unit} at {name} (physical: <= {lim:g} {unit})")
-    growth = float(w.pole.real) if np.isfinite(w.pole.real) else float("nan")
+    growth = float(w.pole.real) * frequency_unit if np.isfinite(w.pole.real) else float("nan")
     out = {
         "growth_rate": growth,
         "e_folding_time": 1.0 / growth if growth > 0 else float("inf"),
@@ -191,16 +200,22 @@ def assess(w: Witness, names: Sequence[str] | None = None) -> dict[str, Any]:
     return out
 
 
-def rank_key(w: Witness) -> tuple[float, float]:
+def rank_key(w: Witness, frequency_unit: float = 1.0) -> tuple[float, float]:
     """Sort key, most observable first: terminations within physical ranges (else by how far
-    beyond), then the fastest growth."""
-    obs = w.extra.get("observability") or assess(w)
+    beyond), then the fastest growth (:func:`assess` with ``frequency_unit``, unless already assessed)."""
+    obs = w.extra.get("observability") or assess(w, frequency_unit=frequency_unit)
     return (float(np.log10(max(obs["excess"], 1.0))), -float(obs["growth_rate"]))
 
 
 # ---------------------------------------------------------------------------- rational terminations
-def _clean(c: np.ndarray, scale: float) -> list[float]:
-    c = np.where(np.abs(c) <= 1e-14 * scale, 0.0, c)
+def _clean(c: np.ndarray, omega: float) -> list[float]:
+    """Coefficients (highest power first) with rounding residue dropped: terms ``c_k s^k`` below
+    ``1e-14`` of the polynomial's largest term at ``|s| = omega`` (a threshold on ``|c_k|`` alone
+    would drop genuine coefficients ``~ omega^k`` of a termination realized at a low frequency)."""
+    c = np.asarray(c, dtype=float)
+    with np.errstate(over="ignore", under="ignore"):
+        size = np.abs(c) * float(omega) ** np.arange(c.size - 1, -1, -1)
+    c = np.where(size <= 1e-14 * np.max(size, initial=0.0), 0.0, c)
     c = strip_leading_zeros(c)
     return [float(v) for v in c] if c.size else [0.0]
 
@@ -263,9 +278,82 @@ def pr_realization(t0: np.ndarray, omega: float, delta: float = 0.0, resonant: f
             if resonant > 0 and i == j:
                 rest = others(np.array([1.0, omega, omega**2]))
                 num = np.polyadd(num, resonant * np.polymul([-1.0, 0.0, -(omega**2)], rest))
-            row.append({"num": _clean(np.asarray(num), scale), "den": [float(v) for v in den]})
+            row.append({"num": _clean(np.asarray(num), omega), "den": [float(v) for v in den]})
         out.append(row)
     return out
+
+
+def pr_descriptor(t0: np.ndarray, omega: float, delta: float = 0.0, resonant: float = 0.0) -> cl.Descriptor:
+    """A minimal descriptor realization of :func:`pr_realization`'s ``T(s)`` (the same arguments).
+
+    Term by term, each on the range of its coefficient: ``B+ s / w`` as nilpotent pairs,
+    ``B- w / s`` as integrators, ``skew(B) (s - w) / (s + w) = skew(B) - 2 w skew(B) / (s + w)`` as
+    first-order lags, ``c (r(s) - 1) I`` as one band-pass pair per DOF. Built directly from the
+    blocks (no entry polynomials, no Krylov reduction): what the closed-loop pencil of a witness
+    search needs for each of its many trial terminations. The entries (:func:`pr_realization`)
+    stay the witness's record and the loop matrix's independent route.
+    """
+    t0 = np.atleast_2d(np.asarray(t0, dtype=complex))
+    m = t0.shape[0]
+    a = t0.real + delta * np.eye(m)
+    b = t0.imag
+    bs = 0.5 * (b + b.T)
+    bk = 0.5 * (b - b.T)
+    lam, vec = np.linalg.eigh(bs)
+    scale = max(float(np.max(np.abs(t0))), 1e-300)
+    small = 1e-14 * scale
+    es, as_, bs_, cs = [], [], [], []
+    d = a.copy()
+    plus = lam > small
+    if plus.any():  # B+ s / w = L L^T s: E = [[0, 0], [I, 0]], A = I, B = [L^T; 0], C = [0, -L]
+        lp = vec[:, plus] * np.sqrt(lam[plus] / omega)
+        r = lp.shape[1]
+        e = np.zeros((2 * r, 2 * r))
+        e[r:, :r] = np.eye(r)
+        es.append(e)
+        as_.append(np.eye(2 * r))
+        bs_.append(np.vstack([lp.T, np.zeros((r, m))]))
+        cs.append(np.hstack([np.zeros((m, r)), -lp]))
+    minus = lam < -small
+    if minus.any():  # B- w / s = L L^T w / s
+        lm = vec[:, minus] * np.sqrt(-lam[minus])
+        r = lm.shape[1]
+        es.append(np.eye(r))
+        as_.append(np.zeros((r, r)))
+        bs_.append(lm.T)
+        cs.append(omega * lm)
+    if np.any(np.abs(bk) > small):  # skew(B) - 2 w skew(B) / (s + w) on the range of skew(B)
+        u, sv, vh = np.linalg.svd(bk)
+        keep = sv > small
+        r = int(keep.sum())
+        es.append(np.eye(r))
+        as_.append(-omega * np.eye(r))
+        bs_.append(vh[keep])
+        cs.append(-2.0 * omega * u[:, keep] * sv[keep])
+        d = d + bk
+    if resonant > 0:  # c (s w / (s^2 + s w + w^2) - 1) I: per DOF i, states (2 i, 2 i + 1)
+        ar, br, cr = np.zeros((2 * m, 2 * m)), np.zeros((2 * m, m)), np.zeros((m, 2 * m))
+        i0 = 2 * np.arange(m)
+        ar[i0, i0 + 1] = 1.0
+        ar[i0 + 1, i0] = -(omega**2)
+        ar[i0 + 1, i0 + 1] = -omega
+        br[i0 + 1, np.arange(m)] = 1.0
+        cr[np.arange(m), i0 + 1] = resonant * omega
+        es.append(np.eye(2 * m))
+        as_.append(ar)
+        bs_.append(br)
+        cs.append(cr)
+        d = d - resonant * np.eye(m)
+    nx = sum(x.shape[0] for x in as_)
+    e_all, a_all = np.zeros((nx, nx)), np.zeros((nx, nx))
+    i = 0
+    for e, aa in zip(es, as_, strict=True):
+        k = aa.shape[0]
+        e_all[i : i + k, i : i + k], a_all[i : i + k, i : i + k] = e, aa
+        i += k
+    b_all = np.vstack(bs_) if bs_ else np.zeros((0, m))
+    c_all = np.hstack(cs) if cs else np.zeros((m, 0))
+    return cl.Descriptor(e_all, a_all, b_all, c_all, d)
 
 
 _PARSED: dict[int, tuple[Entries, RationalMatrix]] = {}
@@ -359,8 +447,11 @@ def _loop(net: NPort, terms: list[Entries], s: np.ndarray) -> tuple[np.ndarray, 
     scattering: ``I - S Gamma``, ``Gamma_k = (T_k - R)(T_k + R)^-1`` (size ``1 + ||S|| ||Gamma||``).
     """
     s = np.atleast_1d(np.asarray(s, dtype=complex))
-    m = net(s)
-    tv = [_block_eval(e, s) for e in terms]
+    return _loop_of(net, net(s), [_block_eval(e, s) for e in terms])
+
+
+def _loop_of(net: NPort, m: np.ndarray, tv: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_loop` from the network's values ``m`` and the terminations' values ``tv``."""
     if net.form == "scattering":
         r = net.reference
         gam = np.zeros_like(m)
@@ -383,15 +474,35 @@ def loop_residual(net: NPort, terms: list[Entries], s: complex) -> float:
     return float(sv[-1] / max(size[0], 1e-300))
 
 
-def _poles(net: NPort, terms: list[Entries], system: cl.Descriptor | None) -> np.ndarray | None:
+def _poles(
+    net: NPort,
+    terms: list[Entries],
+    system: cl.Descriptor | None,
+    realized: list[cl.Descriptor] | None = None,
+) -> np.ndarray | None:
+    """Closed-loop poles from the pencil; ``realized``: the terminations' realizations, if built."""
     if net.rational is not None and net.rational.has_delay:
         return None
     if net.rational is None and net.statespace is None:
         return None
     try:
-        return cl.closed_loop_poles(net, terms, system=system)
+        return cl.closed_loop_poles(net, terms if realized is None else realized, system=system)
     except NetworkError:  # an ill-posed interconnection: no pole to report
         return np.zeros(0, complex)
+
+
+def _poles_batch(
+    net: NPort, system: cl.Descriptor | None, realized: list[list[cl.Descriptor]]
+) -> list[np.ndarray] | None:
+    """:func:`_poles` for several sets of realized terminations of one structure, in one batch."""
+    if net.rational is None and net.statespace is None:
+        return None
+    if net.rational is not None and net.rational.has_delay:
+        return None
+    try:
+        return cl.closed_loop_poles_batch(net, realized, system=system)
+    except NetworkError:
+        return [np.zeros(0, complex) for _ in realized]
 
 
 def _newton_root(net: NPort, terms: list[Entries], s0: complex, iters: int = 60) -> complex | None:
@@ -481,15 +592,24 @@ def _checked(net: NPort, terms: list[Entries], p: complex, poles: np.ndarray) ->
 
 
 def _rhp_pole(
-    net: NPort, terms: list[Entries], system: cl.Descriptor | None, guess: complex | None = None
+    net: NPort,
+    terms: list[Entries],
+    system: cl.Descriptor | None,
+    guess: complex | None = None,
+    realized: list[cl.Descriptor] | None = None,
+    poles: np.ndarray | None = None,
 ) -> Found:
     """The confirmed closed-loop pole with the largest real part if it is in the open RHP.
 
     Returns ``(pole, residual, method, confirmation)`` (:func:`loop_residual`,
     :func:`pole_confirmation`). From the pencil, RHP eigenvalues are tried by decreasing real
     part and the first one confirmed is returned (a spurious eigenvalue does not hide a real pole).
+    ``realized``: realizations of ``terms`` for the pencil (:func:`pr_descriptor`), and ``poles``
+    the pencil's eigenvalues when already computed from them; the residual and the confirmation
+    always evaluate the entries ``terms``.
     """
-    poles = _poles(net, terms, system)
+    if poles is None:
+        poles = _poles(net, terms, system, realized)
     if poles is not None:
         rhp = poles[poles.real > _axis_tol(poles)]
         rhp = rhp[rhp.imag >= 0] if np.any(rhp.imag >= 0) else rhp
@@ -604,26 +724,37 @@ def frequency_witness(
         def terms_at(delta: float, c: float = resonant) -> list[Entries]:
             return [pr_realization(t, omega, delta, c) for t in blocks]
 
-        base = terms_at(0.0)
+        def realized_at(delta: float, c: float = resonant) -> list[cl.Descriptor]:
+            return [pr_descriptor(t, omega, delta, c) for t in blocks]
 
-        def lm(terms: list[Entries], s: complex) -> np.ndarray:
-            return _loop(net, terms, np.array([s]))[0][0]
+        base = realized_at(0.0)
+
+        def lm(terms: list[cl.Descriptor], s: complex) -> np.ndarray:
+            pt = np.array([s])
+            return _loop_of(net, net(pt), [t(pt) for t in terms])[0][0]
 
         u_, _, vh = np.linalg.svd(lm(base, jw))
         left, right = u_[:, -1], vh[-1].conj()
         hs = 1e-6 * omega
         hd = 1e-6 * mu0
         dl_ds = (lm(base, jw + hs) - lm(base, jw - hs)) / (2 * hs)
-        dl_dd = (lm(terms_at(hd), jw) - lm(terms_at(-hd), jw)) / (2 * hd)
+        dl_dd = (lm(realized_at(hd), jw) - lm(realized_at(-hd), jw)) / (2 * hd)
         den = np.vdot(left, dl_ds @ right)
         sens = complex(-np.vdot(left, dl_dd @ right) / den) if den != 0 else 0j
         sign = 1.0 if sens.real >= 0 else -1.0
         for sgn in (sign, -sign):
-            for frac in (0.3, 0.1, 0.03, 0.01, 1e-3):
-                delta = sgn * frac * mu0
-                terms = terms_at(delta)
-                p, res, method, conf = _rhp_pole(net, terms, system, jw + sens * delta)
+            deltas = [sgn * frac * mu0 for frac in (0.3, 0.1, 0.03, 0.01, 1e-3)]
+            realized = [realized_at(delta) for delta in deltas]
+            # one batched pencil solve for the whole ladder (state-space networks: the pencil decides
+            # alone, so a shift without an RHP eigenvalue needs no entries and no confirmation)
+            ladder = _poles_batch(net, system, realized) if net.statespace is not None else None
+            for i, delta in enumerate(deltas):
                 tried.append((resonant, delta))
+                poles = None if ladder is None else ladder[i]
+                if poles is not None and not np.any(poles.real > _axis_tol(poles)):
+                    continue
+                terms = terms_at(delta)
+                p, res, method, conf = _rhp_pole(net, terms, system, jw + sens * delta, realized[i], poles)
                 if _accept(net, p, res, method, conf):
                     return Witness(
                         "frequency",

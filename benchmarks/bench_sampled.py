@@ -3,9 +3,9 @@
 ``python benchmarks/bench_sampled.py`` prints, per scenario, the median of ``REPEAT`` runs of:
 
 * ``continuous``: :func:`analysis.exact.absolute_stability` of the continuous teleoperator n-port;
-* ``sampled exact``: the same test on the Cayley image of the sampled n-port
-  (:func:`analysis.sampled.sampled_analysis` minus the published criteria: the exact test only),
-  from a ``Y_d`` already derived;
+* ``sampled exact``: the same test on the Cayley image of the sampled n-port, as
+  :func:`analysis.sampled.sampled_exact` runs it (``frequency_unit = 2 / dt``: witnesses judged in SI
+  units), from a ``Y_d`` already derived and its image formed;
 * ``derive``: deriving ``Y_d`` from the plan (compile with force-source ports, ``mjd_transitionFD``,
   minimal realization, impedance form);
 * ``witness``: for a sampled-unstable scenario, the mass/damper/spring witness search and its
@@ -14,7 +14,11 @@
 The ratio column is ``sampled exact / continuous``; the sampled verdict's margin and mu peak are
 printed beside it. ``--no-witness`` skips the witness column. Times are CPU seconds of this process
 (user + sys: the machine is shared, and wall time counts other processes); pass ``--wall`` for
-wall time.
+wall time. Scenario names given as arguments restrict the table to them.
+
+Both exact columns are the whole test: an ``unstable`` verdict needs a verified witness, so its
+search is part of that side's time (only that side's, when the other side's verdict is not
+``unstable``).
 """
 
 from __future__ import annotations
@@ -56,12 +60,14 @@ def _derive(system):
 def main() -> None:
     head = f"{'scenario':<24}{'continuous':>12}{'sampled exact':>15}{'ratio':>8}{'derive':>9}{'witness':>9}"
     print(head + "  verdicts")
-    for name, _ in list_scenarios():
+    names = [a for a in sys.argv[1:] if not a.startswith("--")] or [name for name, _ in list_scenarios()]
+    for name in names:
         system = build(name, [])
         t_cont, cont = _median(lambda system=system: absolute_stability(system.teleoperator))
         t_der, (net, form) = _median(lambda system=system: _derive(system))
         cay = form.cayley()
-        t_samp, samp = _median(lambda cay=cay: absolute_stability(cay))
+        unit = 2.0 / form.dt
+        t_samp, samp = _median(lambda cay=cay, unit=unit: absolute_stability(cay, frequency_unit=unit))
         t_wit = float("nan")
         if samp.verdict != "stable" and samp.verdict != "marginal" and "--no-witness" not in sys.argv:
             t0 = CLOCK()
