@@ -183,6 +183,22 @@ def _block_norms(m: np.ndarray, ports: Sequence[int]) -> np.ndarray:
     return np.sqrt(out)
 
 
+def _pair_weights(a: np.ndarray, b: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Weights of the balance equations of the block pairs ``(k, l)``, shape ``(N, pairs)``: the
+    geometric mean ``sqrt(||M_kl|| ||M_lk||)`` of the pair relative to the largest pair's.
+
+    A pair's equation says how the scaling balances its two blocks; one whose blocks are at
+    rounding level (a coupling that is zero up to the noise of a linearization by differences)
+    says nothing, and with equal weights would pull a consistent solution of the large pairs
+    (the exact symmetrizer) arbitrarily far. Any positive weights give the same solution when the
+    equations are consistent.
+    """
+    with np.errstate(invalid="ignore"):
+        g = np.where(ok, np.sqrt(np.where(ok, a, 0.0) * np.where(ok, b, 0.0)), 0.0)
+    top = np.max(g, axis=-1, keepdims=True, initial=0.0)
+    return np.where(top > 0, g / np.where(top > 0, top, 1.0), 0.0)
+
+
 def _balance_start(m: np.ndarray, ports: Sequence[int]) -> np.ndarray:
     """Log-scalings balancing ``||M_kl||`` against ``||M_lk||`` (least squares), shape ``(N, q)``.
 
@@ -204,7 +220,7 @@ def _balance_start(m: np.ndarray, ports: Sequence[int]) -> np.ndarray:
             inc[r, k - 1] += 1.0
         if ll > 0:
             inc[r, ll - 1] -= 1.0
-    w = ok.astype(float)
+    w = _pair_weights(a, b, ok)
     ata = np.einsum("rk,nr,rl->nkl", inc, w, inc) + 1e-13 * np.eye(q)
     atb = np.einsum("rk,nr->nk", inc, w * tgt)
     x = np.linalg.solve(ata, atb[..., None])[..., 0]
@@ -359,13 +375,16 @@ class _Scalar3:
     def start(self) -> np.ndarray:
         """:func:`_balance_start` for scalar blocks: ``||M_kl|| = |m_kl|``, a ``2 x 2`` solve."""
         z = self._z
-        t, w = [], []
+        t, aa, bb, oks = [], [], [], []
         for k, ll in ((0, 1), (0, 2), (1, 2)):
             a, b = np.abs(z[k, ll]), np.abs(z[ll, k])
             ok = (a > 0) & (b > 0) & np.isfinite(a) & np.isfinite(b)
             t.append(np.where(ok, 0.5 * np.log(np.where(ok, b, 1.0) / np.where(ok, a, 1.0)), 0.0))
-            w.append(ok.astype(float))
-        (t01, t02, t12), (w01, w02, w12) = t, w
+            aa.append(a)
+            bb.append(b)
+            oks.append(ok)
+        wts = _pair_weights(np.stack(aa, -1), np.stack(bb, -1), np.stack(oks, -1))
+        (t01, t02, t12), (w01, w02, w12) = t, (wts[:, 0], wts[:, 1], wts[:, 2])
         p, r, s = w01 + w12 + 1e-13, -w12, w02 + w12 + 1e-13
         b1, b2 = -w01 * t01 + w12 * t12, -w02 * t02 - w12 * t12
         det = p * s - r * r
@@ -732,8 +751,11 @@ def _ellipsoid(
     return within & best_in
 
 
-_LOCAL_RADIUS = 1e-4
-"""Radius (log-scaling units) of the first ellipsoid around the Newton point (:func:`_ellipsoid`)."""
+_LOCAL_RADII = (1e-9, 1e-4)
+"""Radii (log-scaling units) of the first ellipsoids around the Newton point (:func:`_ellipsoid`),
+tried in turn on the points the previous one did not certify: a Newton point stopped at a
+coalescence that is already the maximizer to rounding (``He Z`` with a double smallest eigenvalue
+at the optimum) is certified by the small ball in a third of the iterations of the larger one."""
 
 
 def _optimize(
@@ -760,14 +782,24 @@ def _optimize(
         slack = 1e-12 * scale[idx] if atol is None else np.maximum(1e-12 * scale[idx], atol[idx])
         idx = idx[f[idx] < model.ceiling(idx) - slack]
     if fb.any() and idx.size:
+        # the fallback on a model of the flagged points alone (its per-iteration indexing is then free),
+        # the batched-LAPACK one: they are where the extreme eigenvalues coalesce, which the closed
+        # forms of _Scalar3 hand to LAPACK anyway
+        sub = _Model(m[idx], model.ports, kind)
+        loc = np.arange(idx.size)
+        xs, fs = x[idx], f[idx]
         if x.shape[1] == 1:
-            _golden_1d(model, x, f, idx)
-        else:  # a small ball around the Newton point first, the whole box where it does not certify
-            certified = _ellipsoid(model, x, f, idx, radius=_LOCAL_RADIUS)
-            if not certified.all():
-                _ellipsoid(model, x, f, idx[~certified])
+            _golden_1d(sub, xs, fs, loc)
+        else:  # small balls around the Newton point first, the whole box where they do not certify
+            left = loc
+            for radius in _LOCAL_RADII:
+                left = left[~_ellipsoid(sub, xs, fs, left, radius=radius)]
+                if left.size == 0:
+                    break
+            if left.size:
+                _ellipsoid(sub, xs, fs, left)
+        x[idx], f[idx] = xs, fs
         # polish from the fallback point (never worse: Newton only accepts increases)
-        sub = _model(m[idx], model.ports, kind)
         x2, f2, _ = _newton(sub, x[idx], scale[idx], iters=8)
         better = f2 > f[idx]
         x[idx[better]] = x2[better]
