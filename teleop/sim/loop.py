@@ -25,6 +25,9 @@ Speed and allocation
 --------------------
 One step is a matrix-vector product into preallocated history, a copy into ``qfrc_applied``,
 ``mj_step`` and two copies of the new state: no array is allocated (tested with :mod:`tracemalloc`).
+The copies go through memoryviews of the flat history and of MuJoCo's arrays (a ``memcpy`` each, about
+a third of the cost of numpy's slice assignment on a few numbers); without delays, an operator, hardware
+stages, a guard, wave variables or site ports the step runs in a tight loop of exactly these calls.
 The fused map is checked against ``DiscreteLaw.step`` and ``DiscreteTermination.step`` in the tests.
 
 Long runs
@@ -136,6 +139,16 @@ class Simulation:
             for dv, data in zip(plan.devices, self._datas, strict=True)
             if not dv.sites
         )
+        # the per-step copies of plain devices as memoryview slices of the flat history (a memcpy each,
+        # a third of what numpy's slice assignment costs on arrays of a few numbers): per device the
+        # model, data, its qfrc_applied, qpos and qvel as memoryviews, and the row offsets of the columns
+        self._flat = memoryview(self.history.reshape(-1))
+        self._outs = self.history[:, : cols.R]  # the fused map's outputs of every row
+        self._fast = tuple(
+            (m, d, memoryview(f), memoryview(q), memoryview(v), cf.start, cf.stop, cq.start, cq.stop)
+            + (cv.start, cv.stop)
+            for m, d, f, q, v, cf, cq, cv in self._plain
+        )
         self._with_sites = tuple(i for i, dv in enumerate(plan.devices) if dv.sites)
         self._warn0 = self._warning_counts()
         hw = HardwareStage([plan], record=self.n_steps, site_jacobians=self._jac)
@@ -170,15 +183,38 @@ class Simulation:
         """
         plan = self.plan
         W, R, gdot = self.history, plan.columns.R, plan.G.dot  # bound: skips numpy's dispatch
-        delays, plain, with_sites = self._delays, self._plain, self._with_sites
+        delays, fast, with_sites = self._delays, self._fast, self._with_sites
         xcol, vcol, xoff, cin, dt, add = plan.xcol, plan.vcol, plan.xoff, plan.columns.input, self.dt, np.add
         ox, ov, of = self._op
         before = bool(delays) or operator is not None
         hw = self._hw  # hardware stages (teleop.sim.hardware): sensing before the law, actuation after
         guard, restep, wave = self.guard, self._restep, self.wave
-        step = mujoco.mj_step
-        k, row = start, W[start]
+        step, flat, width = mujoco.mj_step, self._flat, W.shape[1]
+        k, o = start, (start + 1) * width  # o: offset of row k + 1 in the flat history
         try:
+            if not (before or hw is not None or wave is not None or guard is not None or with_sites):
+                # the plain path: the law, then every device (row k + 1 of the law's output, stepped)
+                rows = zip(W[start:stop], self._outs[start + 1 : stop + 1], strict=True)
+                if len(fast) == 1:  # one device: its loop unrolled
+                    ((m, d, f, q, v, f0, f1, q0, q1, v0, v1),) = fast
+                    for row, out in rows:
+                        gdot(row, out)
+                        f[:] = flat[o + f0 : o + f1]
+                        step(m, d)
+                        flat[o + q0 : o + q1] = q
+                        flat[o + v0 : o + v1] = v
+                        o += width
+                    return stop
+                for row, out in rows:
+                    gdot(row, out=out)
+                    for m, d, f, q, v, f0, f1, q0, q1, v0, v1 in fast:
+                        f[:] = flat[o + f0 : o + f1]
+                        step(m, d)
+                        flat[o + q0 : o + q1] = q
+                        flat[o + v0 : o + v1] = v
+                    o += width
+                return stop
+            row = W[start]
             for nxt in W[start + 1 : stop + 1]:
                 if before:  # delay lines, then the operator, write into the row of step k
                     for lag, line, ring in delays:
@@ -198,11 +234,11 @@ class Simulation:
                 gdot(row, out=nxt[:R])
                 if hw is not None:
                     hw.actuate(W[k : k + 1], W[k + 1 : k + 2], k)
-                for m, d, qfrc, qpos, qvel, cf, cq, cv in plain:
-                    qfrc[:] = nxt[cf]
+                for m, d, f, q, v, f0, f1, q0, q1, v0, v1 in fast:
+                    f[:] = flat[o + f0 : o + f1]
                     step(m, d)
-                    nxt[cq] = qpos
-                    nxt[cv] = qvel
+                    flat[o + q0 : o + q1] = q
+                    flat[o + v0 : o + v1] = v
                 if with_sites:
                     for i in with_sites:
                         self._site_step(i, nxt)
@@ -210,9 +246,10 @@ class Simulation:
                     guard.step(W[k, None], W[k + 1, None], k, restep)  # (1, width) views
                 row = nxt
                 k += 1
+                o += width
             return stop
         except KeyboardInterrupt:
-            return k
+            return o // width - 1
 
     def _restep(self, k: int) -> None:
         """Step the devices again from the state of row ``k`` with the forces of row ``k + 1`` (a
