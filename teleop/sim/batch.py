@@ -246,7 +246,8 @@ class BatchSimulation:
         x, e = chunk.position[: keep + 1], chunk.energy[:keep]
         st.steps = base + keep
         if keep:
-            st.run.update(base, x[1:], chunk.force[:keep], rows[:keep, plan.columns.control], e)
+            u = rows[:keep, plan.columns.control]
+            st.run.update(base, x[1:], chunk.force[:keep], u, e, chunk.total[:keep])
             x_last[i], v_last[i], e_last[i] = x[-1].copy(), chunk.velocity[keep].copy(), e[-1].copy()
 
     def _summary(self, i: int, st: _Stats) -> dict[str, Any]:

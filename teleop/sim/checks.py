@@ -37,12 +37,15 @@ class Chunk:
         ``(K, n)`` port forces held over the steps.
     energy
         ``(K, P)`` energies after each step.
+    total
+        ``(K,)`` their sum over the ports (``energy.sum(axis=1)``), or ``None`` (computed where needed).
     """
 
     position: np.ndarray
     velocity: np.ndarray
     force: np.ndarray
     energy: np.ndarray
+    total: np.ndarray | None = None
 
 
 def measure(plan: StepPlan, rows: np.ndarray, x0: np.ndarray, v0: np.ndarray, e0: np.ndarray) -> Chunk:
@@ -52,10 +55,12 @@ def measure(plan: StepPlan, rows: np.ndarray, x0: np.ndarray, v0: np.ndarray, e0
     x = np.empty((K + 1, x0.size))
     v = np.empty_like(x)
     x[0], v[0] = x0, v0
-    x[1:] = rows[:, plan.xcol] + plan.xoff
-    v[1:] = rows[:, plan.vcol]
+    np.take(rows, plan.xcol, axis=1, out=x[1:])  # rows[:, xcol] + xoff, without the temporaries
+    np.add(x[1:], plan.xoff, out=x[1:])
+    np.take(rows, plan.vcol, axis=1, out=v[1:])
     f = measured_force(rows[:, plan.columns.force], v, plan.mass, plan.dt, plan.damping)
-    return Chunk(x, v, f, accumulate(step_work(f, x, plan.ports), e0))
+    e = accumulate(step_work(f, x, plan.ports), e0)
+    return Chunk(x, v, f, e, e.sum(axis=1))
 
 
 def _reset(plan: StepPlan, prev: np.ndarray, rows: np.ndarray) -> tuple[int, str] | None:
@@ -98,16 +103,19 @@ def first_bad(
         (the batch): then a reset is reported as such.
     """
     found: list[tuple[int, str]] = []
-    finite = np.isfinite(rows).all(axis=1)
-    if not finite.all():
-        found.append((base + int(np.argmin(finite)), "non-finite state"))  # keep up to the last finite
+    # every test counts first (one cheap pass: numpy's reductions cost ~5-10 us each, whatever the size)
+    # and locates the sample only when something is found
+    finite = np.isfinite(rows)
+    if np.count_nonzero(finite) != finite.size:
+        row_ok = finite.all(axis=1)
+        found.append((base + int(np.argmin(row_ok)), "non-finite state"))  # keep up to the last finite
     x, e, max_x, max_e = chunk.position[1:], chunk.energy, plan.max_abs_position, plan.max_abs_energy
     drift = ""
     if plan.free is not None and plan.free.size:  # a drift along a free mode is not a divergence
         x = x - (x @ plan.free) @ plan.free.T
         drift = " (drift along the free mode excluded)"
     big_x = np.abs(x) > max_x
-    if big_x.any():
+    if np.count_nonzero(big_x):
         j, c = np.argwhere(big_x)[0]
         found.append((base + 1 + int(j), f"|x| of {plan.labels[c]} beyond {max_x:g}{drift}"))
     # velocities at the states after the chunk's steps; force j is held over step base + j (kept)
@@ -115,13 +123,17 @@ def first_bad(
         ("velocity", chunk.velocity[1:], plan.max_abs_velocity),
         ("force", chunk.force, plan.max_abs_force),
     ):
+        if bound == np.inf:  # nothing is beyond: |v| > inf is false for every value, NaN included
+            continue
         big = np.abs(values) > bound
-        if big.any():
+        if np.count_nonzero(big):
             j, c = np.argwhere(big)[0]
             found.append((base + 1 + int(j), f"|{name}| of {plan.labels[c]} beyond {bound:g}"))
-    big_e = (np.abs(e) > max_e).any(axis=1) | (np.abs(e.sum(axis=1)) > max_e)
-    if big_e.any():
-        found.append((base + 1 + int(np.argmax(big_e)), f"|energy| beyond {max_e:g} J"))
+    total = chunk.total if chunk.total is not None else e.sum(axis=1)
+    big_e = np.abs(e) > max_e
+    big_t = np.abs(total) > max_e
+    if np.count_nonzero(big_e) or np.count_nonzero(big_t):
+        found.append((base + 1 + int(np.argmax(big_e.any(axis=1) | big_t)), f"|energy| beyond {max_e:g} J"))
     if warnings is None or warnings:
         reset = _reset(plan, prev, rows)
         if warnings:

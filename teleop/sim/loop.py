@@ -374,7 +374,7 @@ class Simulation:
                 upto = reached - done if bad is None else bad[0] - done
                 kept.add(done, chunk, rows, upto)
                 x_new, e_new = chunk.position[1 : upto + 1], chunk.energy[:upto]
-                stats.update(done, x_new, chunk.force[:upto], rows[:upto, ctl], e_new)
+                stats.update(done, x_new, chunk.force[:upto], rows[:upto, ctl], e_new, chunk.total[:upto])
                 x, v = chunk.position[upto], chunk.velocity[upto]
                 e = chunk.energy[upto - 1] if upto else e
                 if bad is not None:
@@ -399,7 +399,11 @@ class Simulation:
         wall = time.perf_counter() - start
         kept.finish(done, W[done - off], x, v, e)
         c, k = kept.count, kept.steps
-        energy = kept.energy[:c].copy()
+
+        def cut(a: np.ndarray, m: int) -> np.ndarray:  # the kept series are this run's own: a view
+            return a[:m] if 2 * m >= a.shape[0] else a[:m].copy()  # unless mostly unused (stopped early)
+
+        energy = cut(kept.energy, c)
         return SimResult(
             scenario=plan.scenario,
             dt=self.dt,
@@ -407,13 +411,13 @@ class Simulation:
             port_sizes=plan.port_sizes,
             labels=self.labels,
             time=kept.index[:c] * self.dt,
-            position=kept.position[:c].copy(),
-            velocity=kept.velocity[:c].copy(),
-            force=kept.force[:k].copy(),
-            control=kept.control[:k].copy(),
+            position=cut(kept.position, c),
+            velocity=cut(kept.velocity, c),
+            force=cut(kept.force, k),
+            control=cut(kept.control, k),
             energy=energy,
             total_energy=energy.sum(axis=1),
-            qpos=tuple(q[:c].copy() for q in kept.qpos),
+            qpos=tuple(cut(q, c) for q in kept.qpos),
             models=tuple(dv.model for dv in plan.devices),
             device_names=tuple(dv.name for dv in plan.devices),
             n_steps=N,

@@ -147,6 +147,18 @@ class Kept:
         """The first ``upto`` steps of a chunk that starts at boundary ``base`` (``rows``: its history
         rows after the one at ``base``; ``chunk``: :func:`teleop.sim.checks.measure` of them)."""
         s, c, st = self.stride, self.count, self.steps
+        if s == 1:  # every step and boundary: slices, the same as the gathers below
+            self.force[st : st + upto] = chunk.force[:upto]
+            self.control[st : st + upto] = rows[:upto, self.plan.columns.control]
+            self.steps = st + upto
+            self.index[c : c + upto] = np.arange(base + 1, base + upto + 1)
+            self.position[c : c + upto] = chunk.position[1 : upto + 1]
+            self.velocity[c : c + upto] = chunk.velocity[1 : upto + 1]
+            self.energy[c : c + upto] = chunk.energy[:upto]
+            for q, dv in zip(self.qpos, self.plan.devices, strict=True):
+                q[c : c + upto] = rows[:upto, dv.qpos_cols]
+            self.count = c + upto
+            return
         j = np.arange(-(-base // s) * s, base + upto, s) - base  # steps: force over, control at
         self.force[st : st + j.size] = chunk.force[j]
         self.control[st : st + j.size] = rows[j, self.plan.columns.control]
@@ -179,6 +191,7 @@ class RunStats:
         P = len(port_sizes)
         self.sizes = tuple(port_sizes)
         self.offsets = np.concatenate([[0], np.cumsum(port_sizes)]).astype(int)
+        self._ports = np.arange(P)
         self.maps = desired_position_map(law, self.sizes)
         self.energy_min, self.k_energy_min = np.array(e0, dtype=float), np.zeros(P, dtype=np.int64)
         self.energy_final = np.array(e0, dtype=float)
@@ -206,26 +219,34 @@ class RunStats:
         st.update(0, position[1:], force, control, energy[1:])
         return st
 
-    def update(self, base: int, x: np.ndarray, f: np.ndarray, u: np.ndarray, e: np.ndarray) -> None:
-        """Boundaries ``base + 1 ..`` (``x``, ``e``: one row each) and steps ``base ..`` (``f``, ``u``)."""
+    def update(
+        self,
+        base: int,
+        x: np.ndarray,
+        f: np.ndarray,
+        u: np.ndarray,
+        e: np.ndarray,
+        total: np.ndarray | None = None,
+    ) -> None:
+        """Boundaries ``base + 1 ..`` (``x``, ``e``: one row each) and steps ``base ..`` (``f``, ``u``);
+        ``total``: ``e.sum(axis=1)`` where the caller has it."""
         if e.shape[0]:
             k = np.argmin(e, axis=0)
-            low = e[k, np.arange(e.shape[1])]
+            low = e[k, self._ports]
             better = low < self.energy_min
             self.energy_min = np.where(better, low, self.energy_min)
             self.k_energy_min = np.where(better, base + 1 + k, self.k_energy_min)
             self.energy_final = e[-1].copy()
-            tot = e.sum(axis=1)
+            tot = e.sum(axis=1) if total is None else total
             kt = int(np.argmin(tot))
             if tot[kt] < self.total_min:
                 self.total_min, self.k_total_min = float(tot[kt]), base + 1 + kt
             self.total_peak = max(self.total_peak, float(tot.max()))
             self.total_final = float(tot[-1])
-        if f.shape[0]:
-            for i in range(len(self.sizes)):
-                sl = slice(self.offsets[i], self.offsets[i + 1])
-                self.peak_force[i] = max(self.peak_force[i], float(np.abs(f[:, sl]).max()))
-                self.peak_control[i] = max(self.peak_control[i], float(np.abs(u[:, sl]).max()))
+        if f.shape[0]:  # per port the largest |f| and |u| (a NaN in a port leaves its peak, as max() does)
+            for peak, a in ((self.peak_force, f), (self.peak_control, u)):
+                port = np.maximum.reduceat(np.abs(a).max(axis=0), self.offsets[:-1])
+                np.fmax(peak, port, out=peak)
         if x.shape[0]:
             for i, d in self.maps.items():
                 err = np.linalg.norm(x @ d.T, axis=1)
