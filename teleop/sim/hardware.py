@@ -48,6 +48,7 @@ sensor noise are nonlinear or exogenous: outside the linear guarantee (the gate 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -545,6 +546,175 @@ class HardwareStage:
             self.demand[k] = dem[0]
             self.torque[k] = app[0]
             self.limit[k] = lim[0]
+
+    # ------------------------------------------------------------------ one sample: scalar steps
+    def bind(self, history: np.ndarray) -> None:
+        """Attach the single run's history (``(rows, width)``, C-contiguous) for :meth:`sense_at` and
+        :meth:`actuate_at`. With one sample and no site port the stages then run on Python floats
+        through memoryviews (a few numbers each: numpy's ~0.3-0.5 us per call dominated the step), with
+        the same operations in the same order as :meth:`sense` and :meth:`actuate`, so bit-identical
+        (tested); otherwise they call those on views of the rows."""
+        self._W = history
+        self._width = history.shape[1]
+        self._scalar = self.N == 1 and not self._sites
+        if not self._scalar:
+            return
+        plan, cols, n = self.plan, self.plan.columns, self.plan.n
+        self._flat = memoryview(history.reshape(-1))
+
+        def mv(a: np.ndarray) -> memoryview:
+            flat = a.reshape(-1)  # a view of the C-contiguous (1, m) array: written in place
+            assert flat.size == 0 or np.shares_memory(flat, a)
+            return memoryview(flat)
+
+        self._mv = {
+            name: mv(getattr(self, name))
+            for name in ("_sx", "_prev", "_lim", "theta", "current", "peak_demand", "peak_torque")
+        }
+        for name in ("saturated", "demand", "torque", "limit", "current_log"):
+            self._mv[name] = mv(getattr(self, name))
+        self._noise_flat = memoryview(self._noise.reshape(-1)) if self.noisy else None
+        sxc = cols.sensed_x.start if self.quantized else 0
+        svc = cols.sensed_v.start if self.quantized else 0
+        self._sense_dofs = tuple(
+            (
+                g,
+                int(plan.xcol[g]),
+                int(plan.vcol[g]),
+                float(self._inv_res[g]),
+                float(self.resolution[g]),
+                float(self.qmask[g]),
+                float(plan.xoff[g]),
+                sxc + g,
+                svc + g,
+            )
+            for g in range(n)
+        )
+        self._force_error = (cols.force_error.start, cols.force_error.stop) if self.noisy else None
+        self._acts = tuple(
+            (
+                i,
+                int(self._ucol[i]),
+                float(self._umask[i]),
+                int(self._qcol[i]),
+                float(self.peak[i]),
+                float(self.continuous[i]),
+                float(self._rate[i]),
+                float(self._inv_c2[i]),
+                float(self._lag_a[i]),
+                float(self._lag_b[i]),
+            )
+            for i in range(len(self.actuators))
+        )
+        self._comp1 = tuple(
+            (
+                models[0],
+                datas[0],
+                memoryview(datas[0].qpos),
+                qcols.start,
+                qcols.stop,
+                tt,
+                memoryview(buf),
+                rne,
+                buf,
+                sl.start,
+                qsub,
+                xoff,
+            )
+            for models, datas, qcols, tt, buf, rne, sl, qsub, xoff in self._comp
+        )
+        self._dem1 = [0.0] * len(self.actuators)
+        self._u1 = [0.0] * len(self.actuators)
+
+    def sense_at(self, k: int) -> None:
+        """:meth:`sense` of row ``k`` of the bound history (:meth:`bind`)."""
+        if not self._scalar:
+            self.sense(self._W[k : k + 1], k)
+            return
+        flat, o = self._flat, k * self._width
+        if self.quantized:
+            sx, prev, rate = self._mv["_sx"], self._mv["_prev"], 1.0 / self.dt
+            for g, xc, vc, inv, res, mask, xoff, sxc, svc in self._sense_dofs:
+                xa = flat[o + xc]
+                t = xa * inv
+                try:  # np.rint: round half to even; the sign of a zero kept; inf and NaN as they are
+                    r = float(round(t))
+                    t = r if r else math.copysign(0.0, t)
+                except (OverflowError, ValueError):
+                    pass
+                t = (t * res - xa) * mask + xa + xoff
+                ve = flat[o + vc]
+                flat[o + sxc] = t
+                flat[o + svc] = ((t - prev[g]) * rate - ve) * mask + ve
+                sx[g] = t
+                prev[g] = t
+        if self._force_error is not None:
+            a, b = self._force_error
+            n = b - a
+            flat[o + a : o + b] = self._noise_flat[k * n : (k + 1) * n]
+
+    def actuate_at(self, k: int) -> None:
+        """:meth:`actuate` of rows ``k`` (the state) and ``k + 1`` (the new row) of the bound history."""
+        if not self.active:
+            return
+        if not self._scalar:
+            self.actuate(self._W[k : k + 1], self._W[k + 1 : k + 2], k)
+            return
+        flat, width, mvs = self._flat, self._width, self._mv
+        os, on = k * width, (k + 1) * width
+        dem, us = self._dem1, self._u1
+        for i, uc, umask, *_ in self._acts:
+            u = flat[on + uc] * umask
+            us[i] = u
+            dem[i] = u
+        sx = mvs["_sx"]
+        for m, d, mq, q0, q1, tt, mbuf, rne, buf, s0, qsub, xoff in self._comp1:
+            mq[:] = flat[os + q0 : os + q1]
+            for g, qa in qsub:
+                mq[qa] = sx[g] - xoff[g]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_rne(m, d, 0, rne)
+            np.dot(tt, rne, out=buf)
+            for j in range(len(mbuf)):
+                dem[s0 + j] += mbuf[j]
+        lim_v, theta, cur = mvs["_lim"], mvs["theta"], mvs["current"]
+        pd, pt, sat = mvs["peak_demand"], mvs["peak_torque"], mvs["saturated"]
+        thermal, lagged = self._thermal, self.lagged
+        log = k < self.demand.shape[0]
+        clog = lagged and k < self.current_log.shape[0]
+        na = len(self._acts)
+        for i, _uc, _umask, qc, peak, cont, rate, inv_c2, lag_a, lag_b in self._acts:
+            di = dem[i]
+            lim = cont if (thermal and theta[i] >= 1.0) else peak
+            lim_v[i] = lim
+            a = -lim if di < -lim else di  # np.maximum(dem, -lim): NaN kept
+            a = lim if a > lim else a  # np.minimum(., lim)
+            if lagged:
+                c = cur[i]
+                if k == 0:
+                    c = a
+                if clog:
+                    mvs["current_log"][k * na + i] = c
+                dv = c - a
+                cur[i] = c - dv * lag_a
+                a = a + dv * lag_b
+            ad = abs(di)
+            if not ad <= pd[i]:  # np.maximum: NaN kept
+                pd[i] = ad
+            if ad > lim:
+                sat[i] += 1
+            aa = abs(a)
+            if not aa <= pt[i]:
+                pt[i] = aa
+            flat[on + qc] = flat[on + qc] - us[i] + a
+            if thermal:
+                th = theta[i]
+                theta[i] = th + (a * a * inv_c2 - th) * rate
+            if log:
+                mvs["demand"][k * na + i] = di
+                mvs["torque"][k * na + i] = a
+                mvs["limit"][k * na + i] = lim
 
 
 def actuator_summary(

@@ -155,6 +155,7 @@ class Simulation:
         self._hw = hw if (hw.active or hw.quantized or hw.noisy) else None
         if self._hw is not None:
             self._hw.reset(self.history[0:1])
+            self._hw.bind(self.history)
         self.guard = make_guard([plan], self.n_steps, self._hw)  # [guard]: teleop.sim.guard
         self.wave = make_wave([plan], self.n_steps)  # [guard] type = "wave": teleop.sim.wave
 
@@ -228,12 +229,12 @@ class Simulation:
                         operator.step(k * dt, ox, ov, of)
                         row[cin] = of
                 if hw is not None:
-                    hw.sense(W[k : k + 1], k)
+                    hw.sense_at(k)
                 if wave is not None:  # the delayed lines read from the wave channels' ends
                     wave.step(W[k, None], k)
                 gdot(row, out=nxt[:R])
                 if hw is not None:
-                    hw.actuate(W[k : k + 1], W[k + 1 : k + 2], k)
+                    hw.actuate_at(k)
                 for m, d, f, q, v, f0, f1, q0, q1, v0, v1 in fast:
                     f[:] = flat[o + f0 : o + f1]
                     step(m, d)
