@@ -234,33 +234,123 @@ def test_command_map_matches_check_on_random_cells() -> None:
             assert res.margin[i, j] == pytest.approx(ref.damping_margin, rel=1e-6, abs=1e-8), sets
 
 
-def test_sampled_map_matches_check_on_random_cells() -> None:
-    """The default (sampled) map computes only the verdict class and the margin (no witness search,
-    no published criteria, no mu sweep); ``teleop check`` on each of 8 random cells of the README's
-    map, built and gated on its own (witness search included), gives the same sampled verdict
-    (``inconclusive`` counted as ``unstable``) and bitwise the same sampled damping margin."""
+SAMPLED_OVER = ["controller.Bd=[1,1,1]"]
+
+
+def _readme_axes(n1: int, n2: int) -> tuple[Axis, Axis]:
+    return (
+        Axis("controller.Kp.1", np.linspace(0.5, 100.0, n1)),
+        Axis("controller.Kv.1", np.linspace(0.5, 40.0, n2)),
+    )
+
+
+@pytest.fixture(scope="module")
+def readme_sampled_map():
+    """The README's default (sampled) map at 25 x 25, as ``teleop sweep`` computes it."""
+    axes = _readme_axes(25, 25)
+    return axes, sweep("dual-user-peb", SAMPLED_OVER, axes).map
+
+
+def _gate_sampled(sets: list[str]):
+    """The gate's sampled verdict of one cell, built and analysed on its own (``sampled_verdict``:
+    the verdict does not depend on the witness search, which only attaches a witness), its
+    margin tolerance (the exact test's zero tolerance, 1e-9 of the image's smallest port) and
+    where the margin is attained (rad/s)."""
+    from analysis.exact import port_scale
+    from teleop.pipeline import build, load
+    from teleop.sim.sampled import sampled_verdict
+
+    system = build(load("dual-user-peb", SAMPLED_OVER + sets))
+    disc = sampled_verdict(system, search=False)
+    want = "unstable" if disc.verdict == "inconclusive" else disc.verdict
+    tol = 1e-9 * port_scale(disc.analysis.network.cayley())
+    return want, disc.damping_margin, tol, disc.analysis.theta_margin / system.scenario.dt
+
+
+def _assert_cell(res, axes, i: int, j: int) -> None:
+    sets = [setting(a.key, float(a.values[k])) for a, k in zip(axes, (i, j), strict=True)]
+    want, margin, tol, omega = _gate_sampled(sets)
+    assert res.verdict[i, j] == want, sets
+    if np.isfinite(margin):
+        assert abs(res.margin[i, j] - margin) <= tol, (sets, res.margin[i, j], margin)
+        assert res.omega_margin[i, j] == pytest.approx(omega, rel=1e-6), sets
+    else:
+        assert res.margin[i, j] == margin, sets
+
+
+def test_sampled_map_matches_the_gate_on_50_random_cells(readme_sampled_map) -> None:
+    """The batched sampled map (steps substituted from cells built along the axes, the Cayley image in
+    modal form, one batched margin search) gives on 50 random cells of the README's map the gate's
+    sampled verdict (``inconclusive`` counted as ``unstable``; the own loop and the hidden modes
+    included) and its damping margin within the exact test's zero tolerance."""
+    axes, res = readme_sampled_map
+    assert {"stable", "unstable"} <= set(res.verdict.ravel())  # both kinds of cell on this map
+    assert res.extra["substituted"] and res.extra["built_cells"] <= 12  # not one plan per cell
+    assert res.extra["gate_cells"] < res.verdict.size // 10  # decided in the batch, not cell by cell
+    rng = np.random.default_rng(1712)
+    for cell in rng.choice(res.verdict.size, size=50, replace=False):
+        _assert_cell(res, axes, *np.unravel_index(int(cell), res.verdict.shape))
+
+
+def test_sampled_map_matches_the_gate_on_every_cell_of_a_small_grid() -> None:
+    axes = _readme_axes(5, 4)
+    res = sweep("dual-user-peb", SAMPLED_OVER, axes).map
+    assert {"stable", "unstable"} <= set(res.verdict.ravel())
+    for i, j in np.ndindex(res.verdict.shape):
+        _assert_cell(res, axes, i, j)
+
+
+def test_sampled_map_matches_teleop_check(readme_sampled_map) -> None:
+    """``teleop check`` itself (the whole gate, witness search included) on two stable and two
+    unstable cells of the README's map gives the map's verdict and margin."""
     from teleop.pipeline import check, load
 
-    over = ["controller.Bd=[1,1,1]"]
-    axes = (
-        Axis("controller.Kp.1", np.linspace(0.5, 100.0, 6)),
-        Axis("controller.Kv.1", np.linspace(0.5, 40.0, 5)),
-    )
-    res = sweep("dual-user-peb", over, axes).map
-    assert {"stable", "unstable"} <= set(res.verdict.ravel())  # both kinds of cell on this map
-    rng = np.random.default_rng(1712)
-    cells = list(rng.choice(res.verdict.size, size=6, replace=False))
-    cells += [int(np.flatnonzero(res.verdict.ravel() == v)[0]) for v in ("stable", "unstable")]
+    axes, res = readme_sampled_map
+    cells = [
+        int(c) for v in ("stable", "unstable") for c in np.flatnonzero(res.verdict.ravel() == v)[[0, -1]]
+    ]
     for cell in cells:
         i, j = np.unravel_index(cell, res.verdict.shape)
         sets = [setting(a.key, float(a.values[k])) for a, k in zip(axes, (i, j), strict=True)]
-        c = check(load("dual-user-peb", over + sets))
-        gate = c.gate
+        gate = check(load("dual-user-peb", SAMPLED_OVER + sets)).gate
         want = "unstable" if gate.sampled_verdict == "inconclusive" else gate.sampled_verdict
         assert res.verdict[i, j] == want, sets
-        assert res.margin[i, j] == gate.discrete.damping_margin, sets
-        omega = gate.discrete.analysis.theta_margin / c.system.scenario.dt
-        assert res.omega_margin[i, j] == pytest.approx(omega, rel=1e-12), sets
+        assert res.margin[i, j] == pytest.approx(gate.discrete.damping_margin, rel=1e-7, abs=1e-9), sets
+
+
+def test_substituted_steps_are_the_cells_own_steps() -> None:
+    """The force-source admittance and the own loop's step of every cell, substituted from the cells
+    built along the axes, equal those of every cell built and compiled on its own (to rounding)."""
+    from teleop.design.sampled_map import cell_steps
+    from teleop.pipeline import load
+
+    scn = load("dual-user-peb", SAMPLED_OVER)
+    keys, values = (
+        ["controller.Kp.1", "controller.Kv.0"],
+        [np.array([0.5, 7.0, 30.0, 90.0]), np.array([3.0, 12.5, 40.0])],
+    )
+    fast = cell_steps(scn, keys, values)
+    slow = cell_steps(scn, keys, values, substitute=False)
+    assert fast.substituted and not slow.substituted and fast.built < slow.built
+    for x, y in zip(
+        (fast.a, fast.b, fast.c, fast.d, fast.own), (slow.a, slow.b, slow.c, slow.d, slow.own), strict=True
+    ):
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-12 * max(1.0, np.abs(y).max()))
+    assert np.ptp(slow.own, axis=0).max() > 1.0  # the gains do change the steps
+
+
+def test_sampled_map_with_a_delay_axis_goes_cell_by_cell() -> None:
+    """A delay changes the sampled loop's size: every cell is the gate's own per-cell route."""
+    from teleop.design.sampled_map import sampled_map
+    from teleop.pipeline import load
+
+    scn = load("dual-user-peb", SAMPLED_OVER)
+    res = sampled_map(scn, ["controller.delay"], [np.array([0.0, 0.002])])
+    assert res.extra["gate_cells"] == 2
+    for k, t in enumerate((0.0, 0.002)):
+        want, margin, tol, _ = _gate_sampled([f"controller.delay={t!r}"])
+        assert res.verdict[k] == want
+        assert res.margin[k] == margin  # the same route: bitwise
 
 
 def test_assembled_stack_is_the_stack_of_the_cells_laws() -> None:

@@ -34,7 +34,7 @@ from teleop.limits import (
     check_job,
 )
 from teleop.pipeline import build, load
-from teleop.scenario import Scenario, apply_overrides, validate, with_overrides
+from teleop.scenario import Scenario, apply_overrides, validate
 
 __all__ = [
     "BASES",
@@ -345,37 +345,15 @@ def basis_result(system: Any, basis: str) -> ExactResult | HardwareResult:
 def _sampled_map(
     scn: Scenario, axes: Sequence[Axis], progress: Callable[[int, int], None] | None
 ) -> MapResult:
-    """The ``sampled`` basis map: every cell's scenario built (devices linearized once) and its
-    discrete n-port decided exactly (``inconclusive`` counts as ``unstable``)."""
-    from analysis.sampled import theta_of
-    from teleop.sim.sampled import nport_exact
+    """The ``sampled`` basis map: the gate's sampled verdict of every cell (``inconclusive`` counts
+    as ``unstable``; the own terminated loop and the hidden modes included), batched over cells for
+    controller keys (:func:`teleop.design.sampled_map.sampled_map`), cell by cell otherwise
+    (:func:`teleop.design.sampled_map.per_cell_map`: a ``dt``, device or hardware key)."""
+    from teleop.design.sampled_map import per_cell_map, sampled_map
 
-    shape = tuple(a.values.size for a in axes)
-    cells = int(np.prod(shape))
-    verdict = np.empty(shape, dtype=object)
-    margin, omega = np.zeros(shape), np.zeros(shape)
-    term, rhp = np.zeros(shape, dtype=bool), np.zeros(shape, dtype=bool)
-    linearized: dict[tuple, Any] = {}
-    # the swept gains change only the law: the devices' linearized steps are the same in every cell
-    # (a dt, device, port or hardware axis changes them: linearized per cell)
-    reuse = all(a.key.startswith("controller.") for a in axes)
-    transitions = None
-    for i, idx in enumerate(np.ndindex(shape)):
-        sets = [setting(a.key, float(a.values[j])) for a, j in zip(axes, idx, strict=True)]
-        cell = build(with_overrides(scn, sets), [], linearized)
-        ex, hidden_rho, used = nport_exact(cell, transitions)  # no witness search, no published criteria
-        transitions = used if reuse else None
-        v = ex.verdict if ex.verdict in VERDICTS else "unstable"
-        if hidden_rho > 1.0 + 1e-7:
-            v = "unstable"
-        verdict[idx] = v
-        margin[idx] = ex.damping_margin
-        omega[idx] = float(theta_of(ex.omega_margin)) / cell.scenario.dt
-        term[idx] = ex.terminated_stable
-        rhp[idx] = bool(ex.extra.get("network_rhp_pole", False))
-        if progress is not None:
-            progress(i + 1, cells)
-    return MapResult(verdict.astype(str), margin, omega, term, rhp, 0, {"basis": "sampled"})
+    if all(a.key.startswith("controller.") for a in axes):
+        return sampled_map(scn, [a.key for a in axes], [a.values for a in axes], progress)
+    return per_cell_map(scn, [a.key for a in axes], [a.values for a in axes], progress)
 
 
 def sweep(

@@ -59,6 +59,7 @@ from teleop.terminations import Termination
 
 __all__ = [
     "RHO_TOL",
+    "HIDDEN_TOL",
     "SampledWitness",
     "SampledVerdict",
     "force_source_system",
@@ -84,6 +85,9 @@ RHO_TOL = 1e-9
 _HIDDEN_TOL = 1e-7
 """Modes the ports do not see count as growing only beyond this (their ``|z| = 1`` modes carry the
 rounding of ``mjd_transitionFD``)."""
+
+HIDDEN_TOL = _HIDDEN_TOL
+"""The same, public: the gain map applies it as the gate does."""
 
 _LOG_FLOOR = -7.0
 """Search parameters below this (log10 of the scale) are zero: the element is absent."""
