@@ -51,6 +51,23 @@ eigenvector), drives the law's mode linearly in time and takes in ``lam N^2 / (4
 amplitude squared; ``lam N^2 / (2 T)`` at ``p = -1``) after ``N`` samples, which no damping pays
 for (the ``resonance`` witness).
 
+The electrical lag
+------------------
+A motor whose winding lags (``t_e u' = u_c - u``, ``t_e = L / R``) turns the held command ``u_c[k]``
+into ``u(kT + s) = u_c[k] + w[k] e^{-s / t_e}`` with ``w[k] = u(kT) - u_c[k]`` (:class:`MotorLag`).
+For a given ``Delta x[k]`` the hand's best velocity within the sample minimizes
+``int v^T D_s v - v^T u ds``: ``v(s) = Delta x / T + D_s^-1 (psi(s) o w) / 2`` with ``psi`` the
+transient's shape less its mean, and the sample's energy becomes
+
+``Delta x^T D_s Delta x / T - u_mean[k]^T Delta x[k] - w[k]^T Q w[k] / 4``,
+``Q = D_s^-1 o G``, ``G_ij = int_0^T psi_i psi_j ds``,
+
+``u_mean = m(z) u_c`` the torque's mean over the sample (what the simulator applies at its step). Both
+are linear in ``Delta x`` (``w = H Delta x / (z - a)``), so the condition keeps its form with ``H``
+replaced by ``m H`` and ``Phi`` increased by the harvest ``T / 4 W^H Q W`` (positive semidefinite; it
+vanishes as ``t_e -> 0``). It needs ``D_s`` positive definite (an undamped direction takes the
+transient for free: ``inconclusive``), and a law with lossless modes is outside it (``inconclusive``).
+
 Position quantization and Coulomb friction (Abbott & Okamura)
 --------------------------------------------------------------
 With an encoder of resolution ``Delta_i`` and Coulomb friction ``f_c,i`` per DOF, a hand that dithers
@@ -83,6 +100,8 @@ from analysis.results import jsonable
 
 __all__ = [
     "TransferFn",
+    "MotorLag",
+    "electrical_lag",
     "HardwareWitness",
     "HardwareResult",
     "sampling_term",
@@ -123,6 +142,107 @@ _CONTOUR = 64
 
 def _he(a: np.ndarray) -> np.ndarray:
     return (a + np.conj(np.swapaxes(a, -1, -2))) / 2
+
+
+# ---------------------------------------------------------------------- the motors' electrical lag
+def electrical_lag(tau: float, dt: float) -> tuple[float, float]:
+    """The exact step of the first-order lag ``tau x' = m - x`` with ``m`` held over a step ``dt``:
+    ``(a, beta)`` with ``x_{k+1} = a x_k + (1 - a) m_k``, ``a = exp(-dt / tau)``, and the mean of ``x``
+    over the step ``m_k + beta (x_k - m_k)``, ``beta = (tau / dt) (1 - a)``; ``(0, 0)`` for ``tau = 0``
+    (no lag)."""
+    if tau <= 0.0:
+        return 0.0, 0.0
+    a = float(np.exp(-dt / tau))
+    return a, float(tau / dt * -np.expm1(-dt / tau))
+
+
+@dataclass(frozen=True)
+class MotorLag:
+    """The motors' electrical lag at the port DOFs: the torque follows the held command ``u_c[k]`` as
+    ``t_e u' = u_c - u`` (``t_e = L / R`` per DOF, ``0``: no lag), so within sample ``k``
+
+    ``u(kT + s) = u_c[k] + w[k] e^{-s / t_e}``, ``w[k] = u(kT) - u_c[k]``.
+
+    Against the zero-order hold this changes two things (module docstring, "The electrical lag"): the
+    torque's mean over the sample is ``m(z) u_c`` with ``m = (1 - beta) + beta (1 - a) / (z - a)``
+    (:func:`electrical_lag`), and a hand can take the intersample transient ``w[k] psi(s)``
+    (``psi = e^{-s / t_e}`` less its mean) at a viscous cost: at best ``w^T Q w / 4`` per sample,
+    ``Q = D_s^-1 o G`` (Hadamard product) with ``G_ij = int_0^T psi_i psi_j ds``.
+
+    Attributes
+    ----------
+    tau
+        ``(n,)`` electrical time constants (s).
+    dt
+        Sample period ``T`` (s).
+    """
+
+    tau: np.ndarray
+    dt: float
+
+    @classmethod
+    def of(cls, tau: np.ndarray | float | None, dt: float, n: int) -> MotorLag | None:
+        """The lag of ``n`` DOFs (a scalar broadcasts), or ``None`` where no DOF has one."""
+        if tau is None:
+            return None
+        t = np.broadcast_to(np.asarray(tau, dtype=float), (n,)).copy()
+        if np.any(~np.isfinite(t)) or np.any(t < 0):
+            raise UserError("the electrical time constants must be finite and >= 0 s")
+        return cls(t, float(dt)) if np.any(t > 0) else None
+
+    @property
+    def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(a, beta)`` per DOF (:func:`electrical_lag`)."""
+        ab = np.array([electrical_lag(float(t), self.dt) for t in self.tau]).reshape(-1, 2)
+        return ab[:, 0], ab[:, 1]
+
+    @property
+    def poles(self) -> np.ndarray:
+        """The lag's own poles ``a`` (inside the unit circle), of the DOFs that have one."""
+        return self.coefficients[0][self.tau > 0].astype(complex)
+
+    def mean(self, h: TransferFn) -> TransferFn:
+        """``m(z) H(z)``: sampled positions to the torque's mean over each sample."""
+        a, beta = self.coefficients
+
+        def hm(z: np.ndarray) -> np.ndarray:
+            z = np.atleast_1d(np.asarray(z, dtype=complex))
+            m = (1.0 - beta) + beta * (1.0 - a) / (z[:, None] - a)
+            return m[:, :, None] * np.asarray(h(z), dtype=complex)
+
+        return hm
+
+    def gram(self) -> np.ndarray:
+        """``G_ij = int_0^T psi_i(s) psi_j(s) ds`` (``(n, n)``; rows of DOFs without lag are zero)."""
+        T, t = self.dt, self.tau
+        on = t > 0
+        ti = np.where(on, t, 1.0)
+        mean = np.where(on, ti * -np.expm1(-T / ti), 0.0)  # int_0^T e^{-s / t_e} ds
+        tij = ti[:, None] * ti[None, :] / (ti[:, None] + ti[None, :])
+        both = np.outer(on, on)
+        g = np.where(both, tij * -np.expm1(-T / tij), 0.0) - np.outer(mean, mean) / T
+        return (g + g.T) / 2
+
+    def profile(self, substeps: int) -> np.ndarray:
+        """``(substeps, n)``: the mean of ``e^{-s / t_e}`` over each of ``substeps`` equal parts of a
+        sample (``0`` where a DOF has no lag; less ``beta`` it is ``psi``'s mean over the part)."""
+        T, t = self.dt, self.tau
+        on = t > 0
+        ti = np.where(on, t, 1.0)
+        h = T / substeps
+        s = h * np.arange(substeps)[:, None]
+        return np.where(on, np.exp(-s / ti) * ti * -np.expm1(-h / ti) / h, 0.0)
+
+    def harvest(self, h: TransferFn, ds: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """``(F, n, n)``: ``T / 4 W^H Q W`` at ``e^{j theta}``, ``W(z) = H(z) / (z - a)`` (per output
+        DOF): the damping a hand's best intersample motion takes from the torque's transient."""
+        theta = np.atleast_1d(np.asarray(theta, dtype=float))
+        z = np.exp(1j * theta)
+        a, _ = self.coefficients
+        w = np.asarray(h(z), dtype=complex) / (z[:, None] - a)[:, :, None]
+        q = np.linalg.inv(ds) * self.gram()
+        out = np.conj(np.swapaxes(w, -1, -2)) @ q @ w
+        return self.dt / 4.0 * _he(out)
 
 
 # ---------------------------------------------------------------------- the sampling term
@@ -416,6 +536,7 @@ def hardware_passivity(
     quantization: np.ndarray | float | None = None,
     coulomb: np.ndarray | float | None = None,
     stiffness: np.ndarray | None = None,
+    lag: np.ndarray | float | None = None,
 ) -> HardwareResult:
     """Passivity of the continuous port of a device with damping ``D`` under the sampled law ``H(z)``.
 
@@ -442,6 +563,9 @@ def hardware_passivity(
     stiffness
         ``(n, n)`` the device's own stiffness ``K_d`` at the ports (gravity, springs; continuous, so it
         stores exactly): the static condition becomes ``H(1) + K_d`` symmetric positive semidefinite.
+    lag
+        The motors' electrical time constants ``t_e`` per DOF (s; scalars broadcast, ``0``: none): the
+        condition of :class:`MotorLag` (module docstring, "The electrical lag").
 
     Returns
     -------
@@ -453,10 +577,28 @@ def hardware_passivity(
     D = np.atleast_2d(np.asarray(D, dtype=float))
     ds = (D + D.T) / 2
     n = ds.shape[0]
-    h0, skew, phi0 = static_limit(h, dt)
 
     def outside(why: str) -> HardwareResult:
         return HardwareResult("hardware", "inconclusive", sufficient_only, float("nan"), 0.0, None, why, dt)
+
+    motor = MotorLag.of(lag, dt, n)
+    h_cmd = h
+    if motor is not None:
+        if float(np.linalg.eigvalsh(ds)[0]) <= _TOL * max(float(np.abs(ds).max(initial=0.0)), 1e-300):
+            return outside(
+                "the motors' electrical lag acts where a port direction has no damping: a hand takes the "
+                "torque's intersample transient at no cost (outside this model)"
+            )
+        h = motor.mean(h)  # what the device feels on average over a sample
+        poles = motor.poles if poles is None else np.concatenate([np.atleast_1d(poles), motor.poles])
+
+    def phi_of(theta: np.ndarray) -> np.ndarray:
+        out = sampling_term(h, dt, theta)
+        return out if motor is None else out + motor.harvest(h_cmd, ds, theta)
+
+    h0, skew, phi0 = static_limit(h, dt)
+    harvest0 = np.zeros((n, n)) if motor is None else motor.harvest(h_cmd, ds, np.zeros(1))[0].real
+    phi0_mean, phi0 = phi0, phi0 + harvest0
 
     if not np.all(np.isfinite(h0)):
         return outside("the law has a pole at z = 1 (integral action on position): outside this model")
@@ -473,17 +615,22 @@ def hardware_passivity(
         circle = circle_poles(h, dt, poles, float(np.abs(ds).max(initial=0.0)))
         if any(not c.simple for c in circle):
             return outside("the law has a repeated pole on the unit circle (a growing internal mode)")
+        if circle and motor is not None:
+            return outside(
+                "the law has a lossless mode (a pole on the unit circle) and the motors an electrical lag: "
+                "outside this model"
+            )
     grid = _theta_grid(points, max_delay)
     if circle:  # resolve each resonance: He Z has an A / delta term beside a non-Hermitian residue
         near = np.concatenate([c.theta + s * np.logspace(-7, -1, 25) for c in circle for s in (-1.0, 1.0)])
         grid = np.unique(np.concatenate([grid, near[(near > 0) & (near <= np.pi)]]))
-    phi = sampling_term(h, dt, grid)
+    phi = phi_of(grid)
     scale = max(float(np.abs(ds).max(initial=0.0)), float(np.abs(phi).max(initial=0.0)), 1e-300)
     tol = _TOL * scale
     vals = _margins(ds, phi)
 
     def f(w: np.ndarray) -> np.ndarray:
-        return _margins(ds, sampling_term(h, dt, np.minimum(w * dt, np.pi)))
+        return _margins(ds, phi_of(np.minimum(w * dt, np.pi)))
 
     w_ref, v_ref = refine_minima(f, grid / dt, vals)
     allw = np.concatenate([grid / dt, w_ref])
@@ -494,6 +641,11 @@ def hardware_passivity(
     if m0 < margin:
         margin, w_peak = m0, 0.0
     required = float(ds[0, 0] - margin) if n == 1 and np.isfinite(margin) else None
+    if required is not None and motor is not None:  # b >= Phi_m + c / b (the harvest is c / b): its root
+        th = np.minimum(allw * dt, np.pi)
+        pm = np.append(sampling_term(h, dt, th)[:, 0, 0].real, phi0_mean[0, 0])
+        c = np.append(motor.harvest(h_cmd, ds, th)[:, 0, 0].real, harvest0[0, 0]) * ds[0, 0]
+        required = float(np.max((pm + np.sqrt(pm**2 + 4.0 * c)) / 2.0))
     kd = np.zeros((n, n)) if stiffness is None else np.asarray(stiffness, dtype=float)
     skew = skew + (kd - kd.T) / 2
     skew_size = float(np.abs(skew).max(initial=0.0))
@@ -514,7 +666,7 @@ def hardware_passivity(
         extra["circle_poles"] = [c.to_json() for c in circle]
     common = dict(dt=dt, required=required, dither=dither, extra=extra)
     if skew_size > 1e-9 * hscale:
-        wit = _sinusoid_witness(h, dt, ds, _observable_theta(grid, vals))
+        wit = _sinusoid_witness(phi_of, dt, ds, _observable_theta(grid, vals))
         return HardwareResult(
             "hardware",
             "inconclusive" if sufficient_only else "not_passive",
@@ -542,7 +694,7 @@ def hardware_passivity(
         )
     bad = [c for c in circle if not c.ok]
     if bad:
-        return _circle_verdict(h, dt, ds, bad, grid, vals, circle, sufficient_only, common)
+        return _circle_verdict(phi_of, dt, ds, bad, grid, vals, circle, sufficient_only, common)
     if dither is not None:
         fc = extra["coulomb"]
         short = fc - dither
@@ -587,7 +739,7 @@ def hardware_passivity(
     theta = min(w_peak * dt, np.pi)
     if theta < _MIN_THETA:  # the worst is a very slow cycle: the most drawing one of at most 400 samples
         theta = _observable_theta(grid, vals)
-    wit = _sinusoid_witness(h, dt, ds, theta)
+    wit = _sinusoid_witness(phi_of, dt, ds, theta)
     return HardwareResult(
         "hardware",
         "not_passive",
@@ -601,7 +753,7 @@ def hardware_passivity(
     )
 
 
-def _periodic_theta(h: TransferFn, dt: float, ds: np.ndarray, theta: float) -> float:
+def _periodic_theta(phi: Callable[[np.ndarray], np.ndarray], ds: np.ndarray, theta: float) -> float:
     """``theta`` moved to ``2 pi p / q`` (``q <= 400`` samples a period) where ``D_s - Phi`` is most
     negative among the fractions nearest ``theta``: a witness of whole periods returns its stored energy
     exactly, so a simulation of it can be compared with the prediction without a tail."""
@@ -616,16 +768,20 @@ def _periodic_theta(h: TransferFn, dt: float, ds: np.ndarray, theta: float) -> f
     cand = cand[near]
     if not cand.size:
         return float(theta)
-    vals = _margins(ds, sampling_term(h, dt, cand))
+    vals = _margins(ds, phi(cand))
     if vals.min() >= 0:
         return float(theta)
     good = np.flatnonzero(vals <= 0.9 * vals.min())  # within 10 % of the most drawing: the shortest
     return float(cand[good[0]])
 
 
-def _sinusoid_witness(h: TransferFn, dt: float, ds: np.ndarray, theta: float) -> HardwareWitness:
-    theta = _periodic_theta(h, dt, ds, theta)
-    phi = sampling_term(h, dt, np.array([theta]))[0]
+def _sinusoid_witness(
+    phi_of: Callable[[np.ndarray], np.ndarray], dt: float, ds: np.ndarray, theta: float
+) -> HardwareWitness:
+    """The most drawing sinusoid at (a whole-period fraction near) ``theta``; ``phi_of(theta)`` the
+    damping the controller costs (``Phi``, with the lag's harvest where it acts)."""
+    theta = _periodic_theta(phi_of, ds, theta)
+    phi = phi_of(np.array([theta]))[0]
     lam, vec = np.linalg.eigh(ds - phi)
     w = vec[:, 0]
     if np.isclose(theta, np.pi):
@@ -681,7 +837,7 @@ def _dither_witness(h: TransferFn, dt: float, i: int, q: np.ndarray, short: floa
 
 
 def _circle_verdict(
-    h: TransferFn,
+    phi_of: Callable[[np.ndarray], np.ndarray],
     dt: float,
     ds: np.ndarray,
     bad: list[CirclePole],
@@ -710,7 +866,7 @@ def _circle_verdict(
         else:  # the grid's points beside the resonance (down to 1e-7 rad off it): the most drawing
             beside = np.abs(grid - theta_c) <= 0.1 * max(theta_c, _MIN_THETA)
             theta = float(grid[beside][np.argmin(vals[beside])])
-        wit = _sinusoid_witness(h, dt, ds, theta)
+        wit = _sinusoid_witness(phi_of, dt, ds, theta)
         why = (
             f"the law's lossless pole at {theta_c / dt:.6g} rad/s has a residue that is not Hermitian "
             f"(N = T Res H / ((p - 1) p), anti-Hermitian part {c.skew:.3g}): beside the resonance a hand "

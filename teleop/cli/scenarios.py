@@ -82,7 +82,8 @@ def _print_hardware(hw: Any) -> None:
         if hw.margin == hw.margin
         else ""
     )
-    print(f"hardware basis     {word} ({margin}continuous devices around the sampled law; not gated on)")
+    lag = " through the motors' electrical lag" if "electrical_lag" in hw.extra else ""
+    print(f"hardware basis     {word} ({margin}continuous devices around the sampled law{lag}; not gated on)")
     w = hw.witness
     if w is not None:
         checked = {

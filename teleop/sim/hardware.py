@@ -54,7 +54,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from analysis.hardware import dither_condition
+from analysis.hardware import MotorLag, dither_condition, electrical_lag
 from teleop.errors import UserError
 from teleop.sim.plan import StepPlan
 from teleop.system import System
@@ -103,17 +103,6 @@ class Actuator:
     continuous: float
     thermal: float
     electrical: float = 0.0
-
-
-def electrical_lag(tau: float, dt: float) -> tuple[float, float]:
-    """The exact step of the first-order lag ``tau x' = m - x`` with ``m`` held over a step ``dt``:
-    ``(a, beta)`` with ``x_{k+1} = a x_k + (1 - a) m_k``, ``a = exp(-dt / tau)``, and the mean of ``x``
-    over the step ``m_k + beta (x_k - m_k)``, ``beta = (tau / dt) (1 - a)``; ``(0, 0)`` for ``tau = 0``
-    (no lag)."""
-    if tau <= 0.0:
-        return 0.0, 0.0
-    a = float(np.exp(-dt / tau))
-    return a, float(tau / dt * -np.expm1(-dt / tau))
 
 
 def _motor_limit(model: mujoco.MjModel, jid: int) -> float:
@@ -207,28 +196,20 @@ def port_lag(system: System) -> np.ndarray:
 
 def dither_friction(system: System) -> tuple[np.ndarray, np.ndarray] | None:
     """Abbott & Okamura's encoder-dither condition for the scenario's sampled law, per port DOF: the
-    dry friction it needs (:func:`analysis.hardware.dither_condition`, with ``H(z) = -L(z) (H_x + H_v
-    (1 - z^-1) / dt)`` the map from sampled positions to held forces, velocity by backward difference,
-    ``L`` the motors' electrical lag where it acts, per output DOF ``(1 - beta) + beta (1 - a) z^-1 /
-    (1 - a z^-1)`` of :func:`electrical_lag`) and the friction the device has; ``None`` without
+    dry friction it needs (:func:`analysis.hardware.dither_condition`, with ``H(z)`` the map from sampled
+    positions to the torque's mean over each sample: the law with backward-difference velocities,
+    :func:`teleop.sim.hardware_basis.law_position_transfer`, through the motors' electrical lag where it
+    acts, :meth:`analysis.hardware.MotorLag.mean`) and the friction the device has; ``None`` without
     encoders."""
+    from teleop.sim.hardware_basis import law_position_transfer
+
     res, fc = port_hardware(system)
     if not np.any(res):
         return None
-    dt = system.scenario.dt
-    law = system.law.discretize(dt)
-    n = system.law.n
-    lags = [electrical_lag(t, dt) for t in port_lag(system)]
-    la, lb = np.array([x[0] for x in lags]), np.array([x[1] for x in lags])
-
-    def h(z: np.ndarray) -> np.ndarray:
-        ch = law.channel_transfer(z)
-        hz = -(ch[..., :n] + ch[..., n : 2 * n] * ((1.0 - 1.0 / z) / dt)[:, None, None])
-        zi = (1.0 / z)[:, None]
-        lag = (1.0 - lb) + lb * (1.0 - la) * zi / (1.0 - la * zi)  # (nz, n), the output DOF's lag
-        return lag[:, :, None] * hz
-
-    return dither_condition(h, res, n), fc
+    dt, n = system.scenario.dt, system.law.n
+    h, _, _ = law_position_transfer(system.law, dt)
+    motor = MotorLag.of(port_lag(system), dt, n)
+    return dither_condition(h if motor is None else motor.mean(h), res, n), fc
 
 
 def hardware_notes(system: System) -> list[str]:

@@ -31,12 +31,14 @@ import numpy as np
 from analysis.hardware import (
     HardwareResult,
     HardwareWitness,
+    MotorLag,
     TransferFn,
     effective_damping,
     hardware_passivity,
 )
 from analysis.linearize import Linearization
 from controllers.linear import LinearLaw
+from teleop.sim.hardware import port_lag
 from teleop.sim.plan import StepPlan
 from teleop.system import System
 
@@ -126,9 +128,11 @@ def hardware_condition(
     substeps: int = SUBSTEPS,
     quantization: float | np.ndarray | None = None,
     coulomb: float | np.ndarray | None = None,
+    lag: float | np.ndarray | None = None,
 ) -> HardwareResult:
     """The hardware verdict of ``law`` at ``dt`` on the devices ``blocks`` (see the module docstring);
-    a witness is checked by :func:`verify_witness` when ``verify``."""
+    a witness is checked by :func:`verify_witness` when ``verify``. ``lag``: the motors' electrical
+    time constants per port DOF (s), :class:`analysis.hardware.MotorLag`."""
     n = law.n
     if law.has_force_channel:
         return HardwareResult(
@@ -143,25 +147,32 @@ def hardware_condition(
             dt,
         )
     M, D, K, partial = port_dynamics(blocks, n)
-    h, poles, lag = law_position_transfer(law, dt)
+    h, poles, delay = law_position_transfer(law, dt)
     res = hardware_passivity(
         h,
         dt,
         D,
         poles=poles,
         sufficient_only=partial,
-        max_delay=lag,
+        max_delay=delay,
         quantization=quantization,
         coulomb=coulomb,
         stiffness=None if partial else K,
+        lag=lag,
     )
     if res.witness is not None and verify:
         if res.witness.kind == "dither":
             wit = verify_dither(
-                law, dt, res.witness, np.broadcast_to(quantization, (n,)), np.broadcast_to(coulomb, (n,)), D
+                law,
+                dt,
+                res.witness,
+                np.broadcast_to(quantization, (n,)),
+                np.broadcast_to(coulomb, (n,)),
+                D,
+                lag=lag,
             )
         else:
-            rig = FineStepRig(law, dt, blocks, substeps=substeps)
+            rig = FineStepRig(law, dt, blocks, substeps=substeps, lag=lag)
             wit = verify_witness(rig, res.witness)
         res = replace(res, witness=wit)
         if not wit.verified:
@@ -218,13 +229,25 @@ def hardware_check(system: System, plan: StepPlan | None = None, *, verify: bool
         positions, :func:`verify_dither`).
 
     Where the scenario's encoders are on (``[hardware] quantization``), the port joints' resolution
-    and dry friction add Abbott & Okamura's dither condition (:func:`encoder_data`).
+    and dry friction add Abbott & Okamura's dither condition (:func:`encoder_data`); where the motors'
+    electrical lag is on (``[hardware] electrical``), the condition takes the torque's lag
+    (:class:`analysis.hardware.MotorLag`, the time constants of :func:`teleop.sim.hardware.port_lag`).
     """
     dt = float(plan.dt if plan is not None else system.scenario.dt)
     blocks = _blocks(system)
     enc = encoder_data(system, blocks)
     q, fc = (None, None) if enc is None else enc
-    return hardware_condition(system.law, dt, blocks, verify=verify, quantization=q, coulomb=fc)
+    lag = port_lag(system)
+    if not np.any(lag):
+        return hardware_condition(system.law, dt, blocks, verify=verify, quantization=q, coulomb=fc)
+    res = hardware_condition(system.law, dt, blocks, verify=verify, quantization=q, coulomb=fc, lag=lag)
+    lagged = sorted({float(t) for t in lag if t > 0})
+    times = ", ".join(f"{t * 1e3:.3g} ms" for t in lagged)
+    return replace(
+        res,
+        detail=f"{res.detail}; with the motors' electrical lag (t_e = {times})",
+        extra={**res.extra, "electrical_lag": lag},
+    )
 
 
 # ---------------------------------------------------------------------- the fine-step rig
@@ -289,13 +312,27 @@ class FineStepRig:
         The devices and their global port DOFs.
     substeps
         Fine steps per sample.
+    lag
+        The motors' electrical time constants per port DOF (s), or ``None``: the held force then reaches
+        the device through the lag ``t_e u' = u_c - u``, its mean over each fine step applied
+        (:class:`analysis.hardware.MotorLag`); :attr:`transient` is the current sample's ``w[k] =
+        u(kT) - u_c[k]``.
     """
 
-    def __init__(self, law: LinearLaw, dt: float, blocks: Sequence[DeviceBlock], substeps: int = SUBSTEPS):
+    def __init__(
+        self,
+        law: LinearLaw,
+        dt: float,
+        blocks: Sequence[DeviceBlock],
+        substeps: int = SUBSTEPS,
+        lag: float | np.ndarray | None = None,
+    ):
         self.law, self.dt, self.substeps = law, float(dt), int(substeps)
         self.h = self.dt / self.substeps
         self.n = law.n
         self.blocks = tuple(blocks)
+        self.motor = MotorLag.of(lag, self.dt, self.n)
+        self.transient = np.zeros(self.n)
         self._io: list[_PortIO] = []
         for b in self.blocks:
             lin = b.lin
@@ -349,7 +386,8 @@ class FineStepRig:
         from sample ``measure_from`` on (J), and its running value at every sample end (``(samples,)``).
 
         ``hand(k, j, x, v, u)`` -> port forces ``F`` (``(n,)``) for fine step ``j`` of sample ``k`` from
-        the port positions and velocities and the held law force ``u``.
+        the port positions and velocities and the law force ``u`` acting over the fine step (the held
+        force, or with a lag its mean over the fine step).
 
         The energy is the continuous balance on MuJoCo's trajectory, ``Delta(kinetic + potential)``
         (MuJoCo's own energies) ``+`` the dampers' dissipation (``-qvel . qfrc_damper``) ``-`` the work of
@@ -362,6 +400,12 @@ class FineStepRig:
         x, v, xprev = np.zeros(n), np.zeros(n), np.zeros(n)
         u, zero = np.zeros(n), np.zeros(n)
         xa, va = np.zeros(n), np.zeros(n)
+        if self.motor is None:
+            shape, decay = np.zeros((self.substeps, n)), np.zeros(n)
+        else:
+            shape, decay = self.motor.profile(self.substeps), self.motor.coefficients[0]
+        torque, applied = np.zeros(n), np.zeros(n)  # the motors' torque at the sample instant; this step's
+        self.transient[:] = 0.0
         energy, trace = 0.0, np.zeros(samples)
         for io in self._io:
             io.reset()
@@ -377,16 +421,18 @@ class FineStepRig:
                 io.read(x, v)
             dl.step(x, (x - xprev) / dt, zero, u)
             xprev[:] = x
+            self.transient[:] = np.where(decay > 0, torque - u, 0.0)
             if k == measure_from:
                 energy, e_mech = 0.0, mech()
             for j in range(self.substeps):
                 for io in self._io:
                     io.read(xa, va)
-                f = np.asarray(hand(k, j, xa, va, u), dtype=float)
+                applied[:] = u + self.transient * shape[j]
+                f = np.asarray(hand(k, j, xa, va, applied), dtype=float)
                 before = xa.copy()
                 loss = 0.0
                 for io in self._io:
-                    io.drive(f + u)
+                    io.drive(f + applied)
                     q0 = io.data.qpos.copy()
                     mujoco.mj_step(io.model, io.data)
                     mujoco.mj_forward(io.model, io.data)  # energies and damper forces at the new state
@@ -395,7 +441,8 @@ class FineStepRig:
                     loss += float(-io.data.qvel @ io.data.qfrc_damper) * h - float(io.hold @ dq)
                 for io in self._io:
                     io.read(xa, va)
-                energy += loss - float(u @ (xa - before))
+                energy += loss - float(applied @ (xa - before))
+            torque[:] = u + self.transient * decay
             e_now = mech()
             trace[k] = energy + e_now - e_mech
         return float(trace[-1]) if samples else 0.0, trace
@@ -407,7 +454,11 @@ def verify_witness(
     """Drive the rig's ports along ``witness`` (velocity constant within each sample, forces from the
     rigid port model: an impulse at the sample instant, then ``D v + K x - u``) and compare the mean
     power the ports take in with the prediction (:data:`WITNESS_RTOL`); for a ``resonance`` witness the
-    coefficient ``c`` of ``E(N) = c N^2 + b N`` (from the energies after ``N`` and ``N / 2`` samples)."""
+    coefficient ``c`` of ``E(N) = c N^2 + b N`` (from the energies after ``N`` and ``N / 2`` samples).
+
+    With the motors' electrical lag the velocity within a sample is the hand's best against the
+    torque's transient, ``Delta x / T + D_s^-1 (psi(s) o w[k]) / 2`` (:class:`analysis.hardware.MotorLag`;
+    ``w[k]`` the rig's :attr:`FineStepRig.transient`), so that the prediction's harvest is realized."""
     n, dt, hstep = rig.n, rig.dt, rig.h
     M, D, K, partial = port_dynamics(rig.blocks, n)
     if partial:
@@ -437,9 +488,15 @@ def verify_witness(
         lead, total = 0, witness.samples
         steps = np.tile(amp * w.real / witness.samples, (total, 1))
     vt = steps / dt
+    if rig.motor is None:
+        best = np.zeros((rig.substeps, n, n))
+    else:  # v gains D_s^-1 (psi_j o w) / 2: the matrix of w per fine step
+        psi = rig.motor.profile(rig.substeps) - rig.motor.coefficients[1]
+        best = 0.5 * np.linalg.inv((D + D.T) / 2)[None] * psi[:, None, :]
 
     def hand(k: int, j: int, x: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return M @ (vt[k] - v) / hstep + D @ vt[k] + K @ x - u
+        target = vt[k] + best[j] @ rig.transient
+        return M @ (target - v) / hstep + D @ target + K @ x - u
 
     energy, _ = rig.run(hand, total, measure_from=lead)
     measured = energy / (witness.samples * dt) / amp**2
@@ -457,14 +514,20 @@ def verify_dither(
     quantization: np.ndarray,
     coulomb: np.ndarray,
     D: np.ndarray,
+    lag: float | np.ndarray | None = None,
 ) -> HardwareWitness:
     """Step the scenario's :class:`DiscreteLaw` on encoder-quantized positions dithering across an edge at
     0 (the witness's DOF by ``1e-6`` of a count, the others by ``1e-12`` of theirs, in its signs; the
     velocity the backward difference of the quantized positions) and sum the energy the ports take in:
     ``f_c |Delta x| + Delta x^T D Delta x / T - u . Delta x`` per sample. Agrees with ``witness.power``
-    (per unit amplitude) within :data:`WITNESS_RTOL` when the dither draws energy as predicted."""
+    (per unit amplitude) within :data:`WITNESS_RTOL` when the dither draws energy as predicted. With
+    the motors' electrical ``lag`` (s per DOF) ``u`` is the torque's mean over the sample, the lag
+    stepped exactly (:func:`analysis.hardware.electrical_lag`)."""
     n = law.n
     dl = law.discretize(dt)
+    motor = MotorLag.of(lag, dt, n)
+    a, beta = (np.zeros(n), np.zeros(n)) if motor is None else motor.coefficients
+    torque = np.zeros(n)
     q = np.asarray(quantization, dtype=float)
     fc = np.broadcast_to(np.asarray(coulomb, dtype=float), (n,))
     sgn = witness.direction.real
@@ -480,9 +543,11 @@ def verify_dither(
         xq = np.where(q > 0, q * np.floor(x / safe), x)
         dl.step(xq, (xq - xq_prev) / dt if k else zero, zero, u)
         xq_prev = xq
+        mean = u + beta * (torque - u)  # the held command, or its lagged torque's mean over the sample
+        torque = np.where(a > 0, u + a * (torque - u), u)
         dx = -2.0 * x  # to the other side of the edge
         if k >= lead:
-            energy += float(fc @ np.abs(dx)) + float(dx @ D @ dx) / dt - float(u @ dx)
+            energy += float(fc @ np.abs(dx)) + float(dx @ D @ dx) / dt - float(mean @ dx)
     measured = energy / (witness.samples * dt) / amp[i]
     ok = measured < 0 and abs(measured - witness.power) <= WITNESS_RTOL * abs(witness.power)
     return replace(witness, verified=bool(ok), measured=float(measured))
