@@ -85,7 +85,8 @@ mu_upper_batch = mumod.mu_upper_batch
 closed_loop_poles = cl.closed_loop_poles
 
 _REFINE_ITERS = 14  # golden-section steps per margin dip
-_REFINE_LEVELS = 5  # zoom levels of 15 samples per mu peak (final bracket 3e-5 of the first)
+_REFINE_LEVELS = 3  # zoom levels per mu peak, each of _REFINE_POINTS samples in one call
+_REFINE_POINTS = 63  # final bracket (2 / 64)^3 = 3e-5 of the first, as 5 levels of 15 in 5 sequential calls
 _ROUNDING = 1e-13  # rounding allowance of eps(w), relative to ||Z(jw)||_F
 _EXTRAP = 10.0
 
@@ -240,12 +241,26 @@ class _Sweep:
                 )
         return vals, xs, np.where(finite, scale, np.inf), np.where(finite, allow, np.inf)
 
+    def start(self, omega: np.ndarray) -> np.ndarray:
+        """Warm starts at ``omega`` inside the grid: the optimal log-scalings interpolated linearly in
+        ``log w`` between the two grid points around each (the nearest one's where either is not
+        finite); beyond the grid, the end point's."""
+        near = self.x[_nearest(self.grid, omega)]
+        if self.x.shape[1] == 0 or self.grid.size < 2:
+            return near
+        lg, lo = np.log(self.grid), np.log(np.maximum(omega, 1e-300))
+        k = np.clip(np.searchsorted(lg, lo), 1, self.grid.size - 1)
+        t = np.clip((lo - lg[k - 1]) / (lg[k] - lg[k - 1]), 0.0, 1.0)[:, None]
+        both = np.isfinite(self.values[k - 1]) & np.isfinite(self.values[k])
+        mid = (1.0 - t) * self.x[k - 1] + t * self.x[k]
+        return np.where(both[:, None], mid, near)
+
     def objective(self) -> Callable[[np.ndarray], np.ndarray]:
         """A warm-started function to minimize over frequency: eps, or -mu."""
         sign = 1.0 if self.kind == "eps" else -1.0
 
         def f(omega: np.ndarray) -> np.ndarray:
-            return sign * self.evaluate(omega, self.x[_nearest(self.grid, omega)])[0]
+            return sign * self.evaluate(omega, self.start(omega))[0]
 
         return f
 
@@ -268,7 +283,9 @@ class _Sweep:
             return np.zeros(0)
         tri = (keep[:, None] + np.arange(-1, 2)[None, :]).ravel()
         if self.kind == "mu":
-            wr, _ = zoom_minima(self.objective(), self.grid[tri], v[tri], levels=_REFINE_LEVELS)
+            wr, _ = zoom_minima(
+                self.objective(), self.grid[tri], v[tri], levels=_REFINE_LEVELS, points=_REFINE_POINTS
+            )
         else:
             wr, _ = refine_minima(self.objective(), self.grid[tri], v[tri], iters=_REFINE_ITERS)
         return wr
@@ -293,12 +310,17 @@ class _Sweep:
         limits = {}
         if extrapolate:
             wr = self._refine()
-            if wr.size:
-                v, _, sc, a = self.evaluate(wr, self.x[_nearest(self.grid, wr)])
-                ws, vs, ss, al = ws + [wr], vs + [v], ss + [sc], al + [a]
             outward = _EXTRAP ** np.arange(3)
-            for label, pts in (("0", band[0] / outward), ("inf", band[1] * outward)):
-                v, _, sc, a = self.evaluate(pts, self.x[_nearest(self.grid, pts)])
+            ends = (("0", band[0] / outward), ("inf", band[1] * outward))
+            # the refined extrema and the limit samples: one batched evaluation (pointwise, warm-started)
+            pts_all = np.concatenate([wr, ends[0][1], ends[1][1]])
+            v_all, _, sc_all, a_all = self.evaluate(pts_all, self.x[_nearest(self.grid, pts_all)])
+            if wr.size:
+                k = wr.size
+                ws, vs, ss, al = ws + [wr], vs + [v_all[:k]], ss + [sc_all[:k]], al + [a_all[:k]]
+            for e, (label, pts) in enumerate(ends):
+                sl = slice(wr.size + 3 * e, wr.size + 3 * e + 3)
+                v, sc, a = v_all[sl], sc_all[sl], a_all[sl]
                 if label == "inf" and self.net.has_delay:  # exp(-jwT) oscillates: no limit to extrapolate
                     lim = sign * float(np.min(sign * v))
                 else:

@@ -35,7 +35,7 @@ the pole.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -155,12 +155,17 @@ def termination_sizes(entries: Entries, frequency_unit: float = 1.0) -> dict[str
             den = strip_leading_zeros(np.asarray(entries[i][j].get("den", [1.0]), dtype=float))
             if num.size == 0:
                 continue
-            quo, _ = np.polydiv(num, den)
+            quo = _quotient(num, den)
             if quo.size >= 2:
                 mass[i, j] = quo[-2]
             if den.size >= 2 and den[-1] == 0.0:
                 stiff[i, j] = np.polyval(num, 0.0) / np.polyval(np.polyder(den), 0.0)
-    vals = _block_eval(entries, 1j * _SIZE_GRID / frequency_unit)
+    sg = 1j * _SIZE_GRID / frequency_unit
+    vals = np.empty((sg.size, m, m), dtype=complex)
+    for i in range(m):
+        for j in range(m):
+            e = entries[i][j]
+            vals[:, i, j] = np.polyval(e["num"], sg) / np.polyval(e.get("den", [1.0]), sg)
     herm = 0.5 * (vals + np.conj(np.swapaxes(vals, -1, -2)))
     damp = float(np.max(np.linalg.eigvalsh(herm)[:, -1]))
     return {
@@ -168,6 +173,20 @@ def termination_sizes(entries: Entries, frequency_unit: float = 1.0) -> dict[str
         "damping": max(damp, 0.0),
         "stiffness": float(np.linalg.norm(stiff, 2)) * frequency_unit,
     }
+
+
+def _quotient(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """Polynomial part of ``num / den`` (highest power first; ``den[0] != 0``): long division, as
+    :func:`numpy.polydiv` without its checks (a witness search divides short polynomials often)."""
+    k = num.size - den.size + 1
+    if k <= 0:
+        return np.zeros(1)
+    rem = np.array(num, dtype=float)
+    quo = np.zeros(k)
+    for i in range(k):
+        quo[i] = rem[i] / den[0]
+        rem[i : i + den.size] -= quo[i] * den
+    return quo
 
 
 def assess(w: Witness, names: Sequence[str] | None = None, frequency_unit: float = 1.0) -> dict[str, Any]:
@@ -253,34 +272,37 @@ def pr_realization(t0: np.ndarray, omega: float, delta: float = 0.0, resonant: f
     scale = max(float(np.max(np.abs(t0))), 1e-300)
     small = 1e-14 * scale
     factors = []
-    if np.any(np.abs(bminus) > small):
+    bminus_on, skew_on = bool(np.any(np.abs(bminus) > small)), bool(np.any(np.abs(bk) > small))
+    if bminus_on:
         factors.append(np.array([1.0, 0.0]))  # B- w / s
-    if np.any(np.abs(bk) > small):
+    if skew_on:
         factors.append(np.array([1.0, omega]))  # skew(B) (s - w) / (s + w)
     if resonant > 0:
         factors.append(np.array([1.0, omega, omega**2]))  # c (r(s) - 1)
     den = np.array([1.0])
     for fac in factors:
-        den = np.polymul(den, fac)
+        den = np.convolve(den, fac)
+    size = den.size + 1  # every numerator term has degree <= deg(den) + 1
 
-    def others(skip: np.ndarray) -> np.ndarray:
-        return np.polydiv(den, skip)[0]
+    def padded(c: np.ndarray) -> np.ndarray:
+        out = np.zeros(size)
+        out[size - c.size :] = c
+        return out
 
-    out: Entries = []
-    for i in range(m):
-        row = []
-        for j in range(m):
-            num = np.polyadd(a[i, j] * den, (bplus[i, j] / omega) * np.polymul(den, [1.0, 0.0]))
-            if abs(bminus[i, j]) > small:
-                num = np.polyadd(num, bminus[i, j] * omega * others(np.array([1.0, 0.0])))
-            if abs(bk[i, j]) > small:
-                num = np.polyadd(num, bk[i, j] * np.polymul([1.0, -omega], others(np.array([1.0, omega]))))
-            if resonant > 0 and i == j:
-                rest = others(np.array([1.0, omega, omega**2]))
-                num = np.polyadd(num, resonant * np.polymul([-1.0, 0.0, -(omega**2)], rest))
-            row.append({"num": _clean(np.asarray(num), omega), "den": [float(v) for v in den]})
-        out.append(row)
-    return out
+    # the numerator of each term over the common denominator, highest power first
+    p_a = padded(den)
+    p_plus = padded(np.convolve(den, [1.0, 0.0]) / omega)
+    p_minus = padded(omega * _quotient(den, np.array([1.0, 0.0]))) if bminus_on else np.zeros(size)
+    p_skew = padded(np.convolve([1.0, -omega], _quotient(den, np.array([1.0, omega])))) if skew_on else 0.0
+    p_res = 0.0
+    if resonant > 0:
+        p_res = padded(resonant * np.convolve([-1.0, 0.0, -(omega**2)], _quotient(den, factors[-1])))
+    nums = a[:, :, None] * p_a + bplus[:, :, None] * p_plus
+    nums = nums + np.where(np.abs(bminus) > small, bminus, 0.0)[:, :, None] * p_minus
+    nums = nums + np.where(np.abs(bk) > small, bk, 0.0)[:, :, None] * p_skew
+    nums[np.arange(m), np.arange(m)] += p_res
+    dl = [float(v) for v in den]
+    return [[{"num": _clean(nums[i, j], omega), "den": list(dl)} for j in range(m)] for i in range(m)]
 
 
 def pr_descriptor(t0: np.ndarray, omega: float, delta: float = 0.0, resonant: float = 0.0) -> cl.Descriptor:
@@ -724,32 +746,45 @@ def frequency_witness(
         def terms_at(delta: float, c: float = resonant) -> list[Entries]:
             return [pr_realization(t, omega, delta, c) for t in blocks]
 
-        def realized_at(delta: float, c: float = resonant) -> list[cl.Descriptor]:
-            return [pr_descriptor(t, omega, delta, c) for t in blocks]
+        unshifted = [pr_descriptor(t, omega, 0.0, resonant) for t in blocks]
+
+        def realized_at(delta: float, rs: list[cl.Descriptor] = unshifted) -> list[cl.Descriptor]:
+            return [replace(r, d=r.d + delta * np.eye(r.d.shape[0])) for r in rs]  # delta I: feedthrough only
 
         base = realized_at(0.0)
 
-        def lm(terms: list[cl.Descriptor], s: complex) -> np.ndarray:
-            pt = np.array([s])
-            return _loop_of(net, net(pt), [t(pt) for t in terms])[0][0]
-
-        u_, _, vh = np.linalg.svd(lm(base, jw))
-        left, right = u_[:, -1], vh[-1].conj()
         hs = 1e-6 * omega
         hd = 1e-6 * mu0
-        dl_ds = (lm(base, jw + hs) - lm(base, jw - hs)) / (2 * hs)
-        dl_dd = (lm(realized_at(hd), jw) - lm(realized_at(-hd), jw)) / (2 * hd)
+        # the loop matrix at j w* and its central differences in s and in delta (delta I enters the
+        # terminations' feedthrough only: T +- hd I at j w*), from one evaluation at three points
+        pts = np.array([jw, jw + hs, jw - hs])
+        tv = [t(pts) for t in base]
+        loops = _loop_of(net, net(pts), tv)[0]
+        eye = [np.eye(t.shape[-1]) for t in tv]
+        at = [t[:1] for t in tv]
+        m0 = net(pts[:1])
+        lp = _loop_of(net, m0, [t + hd * e for t, e in zip(at, eye, strict=True)])[0][0]
+        lmn = _loop_of(net, m0, [t - hd * e for t, e in zip(at, eye, strict=True)])[0][0]
+        u_, _, vh = np.linalg.svd(loops[0])
+        left, right = u_[:, -1], vh[-1].conj()
+        dl_ds = (loops[1] - loops[2]) / (2 * hs)
+        dl_dd = (lp - lmn) / (2 * hd)
         den = np.vdot(left, dl_ds @ right)
         sens = complex(-np.vdot(left, dl_dd @ right) / den) if den != 0 else 0j
         sign = 1.0 if sens.real >= 0 else -1.0
         for sgn in (sign, -sign):
             deltas = [sgn * frac * mu0 for frac in (0.3, 0.1, 0.03, 0.01, 1e-3)]
             realized = [realized_at(delta) for delta in deltas]
-            # one batched pencil solve for the whole ladder (state-space networks: the pencil decides
-            # alone, so a shift without an RHP eigenvalue needs no entries and no confirmation)
-            ladder = _poles_batch(net, system, realized) if net.statespace is not None else None
+            # state-space networks: the pencil decides alone, so a shift without an RHP eigenvalue
+            # needs no entries and no confirmation; the first shift's pencil alone (it usually
+            # verifies), the rest of the ladder in one batch
+            ladder = None
+            if net.statespace is not None:
+                ladder = _poles_batch(net, system, realized[:1])
             for i, delta in enumerate(deltas):
                 tried.append((resonant, delta))
+                if i == 1 and ladder is not None:
+                    ladder = ladder + (_poles_batch(net, system, realized[1:]) or [None] * (len(deltas) - 1))
                 poles = None if ladder is None else ladder[i]
                 if poles is not None and not np.any(poles.real > _axis_tol(poles)):
                     continue
