@@ -27,13 +27,18 @@ STEPS = 400
 RECORDS = ("demand", "torque", "limit", "saturated", "peak_demand", "peak_torque", "theta", "current")
 
 
-def reference(sim: Simulation, steps: int) -> None:
-    """Steps ``0 .. steps - 1`` of ``sim``'s history by the plain loop (joint ports, no delay lines)."""
+def reference(sim: Simulation, steps: int, operator=None) -> None:
+    """Steps ``0 .. steps - 1`` of ``sim``'s history by the plain loop (joint ports, no delay lines),
+    with the ``operator``'s forces as :meth:`Simulation.advance` documents them."""
     plan, W, hw = sim.plan, sim.history, sim.hardware
     assert not plan.delays and all(not dv.sites for dv in plan.devices)
-    R = plan.columns.R
+    R, cin = plan.columns.R, plan.columns.input
     devices = [(dv, *sim.device_data(dv.name)) for dv in plan.devices]
     for k in range(steps):
+        if operator is not None:
+            out = W[k, cin].copy()
+            operator.step(k * sim.dt, W[k, plan.xcol] + plan.xoff, W[k, plan.vcol], out)
+            W[k, cin] = out
         if hw is not None:
             hw.sense(W[k : k + 1], k)
         W[k + 1, :R] = np.dot(plan.G, W[k])
@@ -126,3 +131,25 @@ def test_force_sensor_noise_steps_as_the_reference_loop(tmp_path: Path) -> None:
     sim = Simulation(build_system(load_scenario(path, ALL_ON)))
     assert sim.hardware is not None and sim.hardware.noisy and sim.hardware.quantized and sim.hardware.active
     assert_same(str(path), ALL_ON)
+
+
+def test_operated_peg_in_hole_steps_as_the_reference_loop() -> None:
+    """The scripted insertion (its operator and the slave's stick-slip switch every step) into the first
+    contact (at about 2.5 s), through the encoders, compensation and saturation of the slave."""
+    from teleop.peg import PegTask
+
+    system = build_system(load_scenario("peg-in-hole", ["duration=3"]))
+    fast, ref = Simulation(system, stream=False), Simulation(system, stream=False)
+    tasks = [PegTask.attach(system, s) for s in (fast, ref)]
+    for t in tasks:
+        t.operator.reset()
+    steps = 2800
+    assert fast.advance(0, steps, tasks[0].operator) == steps
+    reference(ref, steps, tasks[1].operator)
+    np.testing.assert_array_equal(fast.history, ref.history)
+    assert tasks[0].operator.contact_log[:steps].any()  # it did touch
+    np.testing.assert_array_equal(tasks[0].operator.contact_log, tasks[1].operator.contact_log)
+    for field in RECORDS:
+        np.testing.assert_array_equal(
+            getattr(fast.hardware, field), getattr(ref.hardware, field), err_msg=field
+        )

@@ -606,6 +606,9 @@ class HardwareStage:
             )
             for i in range(len(self.actuators))
         )
+        # gravity compensation: a device whose every coordinate the encoders give sees the same
+        # configuration while no count changes; its torques are then the last ones (the same bits in,
+        # the same computation): kept, with the configuration's bytes, ``None`` before the first step
         self._comp1 = tuple(
             (
                 models[0],
@@ -614,12 +617,15 @@ class HardwareStage:
                 qcols.start,
                 qcols.stop,
                 tt,
-                memoryview(buf),
+                memoryview(buf1 := np.zeros_like(buf)),  # its own: the vector path's is left alone
                 rne,
-                buf,
+                buf1,
                 sl.start,
                 qsub,
                 xoff,
+                memoryview(datas[0].qpos).cast("B"),
+                memoryview(bytearray(datas[0].qpos.nbytes)),
+                [False] if {qa for _, qa in qsub} == set(range(models[0].nq)) else None,
             )
             for models, datas, qcols, tt, buf, rne, sl, qsub, xoff in self._comp
         )
@@ -636,13 +642,16 @@ class HardwareStage:
             sx, prev, rate = self._mv["_sx"], self._mv["_prev"], 1.0 / self.dt
             for g, xc, vc, inv, res, mask, xoff, sxc, svc in self._sense_dofs:
                 xa = flat[o + xc]
-                t = xa * inv
-                try:  # np.rint: round half to even; the sign of a zero kept; inf and NaN as they are
-                    r = float(round(t))
-                    t = r if r else math.copysign(0.0, t)
-                except (OverflowError, ValueError):
-                    pass
-                t = (t * res - xa) * mask + xa + xoff
+                if mask:
+                    t = xa * inv
+                    try:  # np.rint: round half to even; the sign of a zero kept; inf and NaN as they are
+                        r = float(round(t))
+                        t = r if r else math.copysign(0.0, t)
+                    except (OverflowError, ValueError):
+                        pass
+                    t = (t * res - xa) * mask + xa + xoff
+                else:  # (rint(xa) - xa) 0 + xa + xoff: rint(xa) - xa is +0 at xa = +-0, so it reads as
+                    t = (xa - xa) * 0.0 + xa + xoff  # this: xa + 0 for a finite xa, NaN otherwise
                 ve = flat[o + vc]
                 flat[o + sxc] = t
                 flat[o + svc] = ((t - prev[g]) * rate - ve) * mask + ve
@@ -668,14 +677,18 @@ class HardwareStage:
             us[i] = u
             dem[i] = u
         sx = mvs["_sx"]
-        for m, d, mq, q0, q1, tt, mbuf, rne, buf, s0, qsub, xoff in self._comp1:
+        for m, d, mq, q0, q1, tt, mbuf, rne, buf, s0, qsub, xoff, now, last, held in self._comp1:
             mq[:] = flat[os + q0 : os + q1]
             for g, qa in qsub:
                 mq[qa] = sx[g] - xoff[g]
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            mujoco.mj_rne(m, d, 0, rne)
-            np.dot(tt, rne, out=buf)
+            if held is None or not held[0] or now != last:
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_comPos(m, d)
+                mujoco.mj_rne(m, d, 0, rne)
+                np.dot(tt, rne, out=buf)
+                if held is not None:
+                    last[:] = now
+                    held[0] = True
             for j in range(len(mbuf)):
                 dem[s0 + j] += mbuf[j]
         lim_v, theta, cur = mvs["_lim"], mvs["theta"], mvs["current"]

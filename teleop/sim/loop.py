@@ -215,6 +215,21 @@ class Simulation:
                         flat[o + v0 : o + v1] = v
                     o += width
                 return stop
+            if hw is not None and not (before or wave is not None or guard is not None or with_sites):
+                # the hardware path: sensing, the law, actuation, every device
+                sense, actuate = hw.sense_at, hw.actuate_at
+                for row, out in zip(W[start:stop], self._outs[start + 1 : stop + 1], strict=True):
+                    sense(k)
+                    gdot(row, out)
+                    actuate(k)
+                    for m, d, f, q, v, f0, f1, q0, q1, v0, v1 in fast:
+                        f[:] = flat[o + f0 : o + f1]
+                        step(m, d)
+                        flat[o + q0 : o + q1] = q
+                        flat[o + v0 : o + v1] = v
+                    k += 1
+                    o += width
+                return stop
             row = W[start]
             for nxt in W[start + 1 : stop + 1]:
                 if before:  # delay lines, then the operator, write into the row of step k
