@@ -80,6 +80,21 @@ JAM_PHASES: tuple[str, ...] = PHASES
 
 _PRE, _APPROACH, _ALIGN, _INSERT, _BACKOFF, _DONE = range(6)
 _T, _ZC, _Z0, _PH, _PA, _LEAD = range(6)  # slots of the scalar state: phase start, contact z, drift
+
+
+def _div(a: float, b: float) -> float:
+    """``a / b`` as numpy's scalars divide: ``inf`` or NaN (with numpy's warning) where ``b`` is zero."""
+    return a / b if b else float(np.float64(a) / b)
+
+
+def _floats(a: Any) -> Any:
+    """A memoryview of a contiguous float64 vector (its items read and written as Python floats), else
+    the array itself."""
+    if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 1 and a.flags.c_contiguous:
+        return memoryview(a)
+    return a
+
+
 # origin z, held phi, phi at the start of align, z lead
 
 
@@ -157,6 +172,7 @@ class JamDetector:
     def __init__(self, window: int, force: float, progress: float, turn: float) -> None:
         self.window, self.force, self.progress, self.turn = int(window), float(force), progress, turn
         self._s = np.zeros(2)  # consecutive steps above the force, the event flag (1.0: in a jam)
+        self._sm = memoryview(self._s)  # its items as Python floats (numpy's scalars cost ~3x)
 
     def reset(self) -> None:
         """No history: the next ``window`` steps cannot jam."""
@@ -165,7 +181,7 @@ class JamDetector:
     def update(self, force: float, depth_gain: float, turn: float) -> bool:
         """One step: ``force`` (N) now, ``depth_gain`` (m) and ``turn`` (rad, towards the axis) over the
         last ``window`` steps. Returns True at the first step of a jam event."""
-        s = self._s
+        s = self._sm
         s[0] = s[0] + 1.0 if force > self.force else 0.0
         jammed = s[0] >= self.window and depth_gain < self.progress and turn < self.turn
         start = jammed and s[1] == 0.0
@@ -277,6 +293,25 @@ class PegOperator:
         self._tgt = np.zeros(3)
         self._rate = np.array([procedure.max_rate_phi, procedure.max_rate, procedure.max_rate]) * dt
         self._prev = np.zeros(3)
+        self._dof_list = tuple(int(i) for i in self._dofs)
+        self._mv = {
+            "f": memoryview(self._f),
+            "step": memoryview(self._step),
+            "tgt": memoryview(self._tgt),
+            "ref": memoryview(self._ref),
+            "prev": memoryview(self._prev),
+            "home": memoryview(self._home),
+            "k": memoryview(self._k),
+            "b": memoryview(self._b),
+            "rate": memoryview(self._rate),
+            "tip": memoryview(self.tip_log.reshape(-1)),
+            "phi": memoryview(self.phi_log),
+            "contact": memoryview(self.contact_log.reshape(-1)),
+            "phase_log": memoryview(self.phase_log),
+            "qfrc_constraint": memoryview(slave_data.qfrc_constraint),
+        }
+        self._vkey: tuple[Any, Any, Any] = (None, None, None)
+        self._vval: tuple[Any, Any, Any] = (None, None, None)
         self.reset()
 
     def reset(self) -> None:
@@ -311,43 +346,60 @@ class PegOperator:
         self.phase = phase
         self._f[_T] = t
 
+    def _views(self, x: np.ndarray, v: np.ndarray, out: np.ndarray) -> tuple[Any, Any, Any]:
+        """Memoryviews of the step's arrays (cached: the loop passes the same ones every step), or the
+        arrays themselves where they are not contiguous float vectors."""
+        key = self._vkey
+        if key[0] is not x or key[1] is not v or key[2] is not out:
+            self._vkey = (x, v, out)
+            self._vval = tuple(_floats(a) for a in (x, v, out))
+        return self._vval
+
     def step(self, t: float, x: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
         """Write the hands' ``F*`` on the master DOFs into ``out`` (the slave's entries untouched)."""
         if self._friction is not None:
             self._friction.update()
-        p, g, ref = self.p, self.geometry, self._tgt
+        # the arrays through memoryviews: Python floats, the same IEEE arithmetic as numpy's scalars at a
+        # fraction of their cost (a division by a parameter that may be zero keeps numpy's inf, _div)
+        x, v, out = self._views(x, v, out)
+        mv = self._mv
+        sf, tip_log, phi_log, clog = mv["f"], mv["tip"], mv["phi"], mv["contact"]
+        p, g, ref = self.p, self.geometry, mv["tgt"]
         sp, sy, sz = self._s
-        h = self._home
+        h = mv["home"]
         phi, qy, qz = h[0] + x[sp], h[1] + x[sy], h[2] + x[sz]
         tip_y = qy * g.cos_a + g.length * math.sin(phi)
         tip_z = g.wrist_height + qz + qy * g.sin_a - g.length * math.cos(phi)
-        k = int(self._step[0])
-        if k < self.n_steps:
-            self.tip_log[k, 0] = tip_y
-            self.tip_log[k, 1] = tip_z
-            self.phi_log[k] = phi
-            self._data.qfrc_constraint.take(self._dofs, out=self.contact_log[k])
-        c = self.contact_log[k] if k < self.n_steps else self.contact_log[-1]
-        force = math.hypot(c[1], c[2])
+        k = mv["step"][0]
+        n = self.n_steps
+        if k < n:
+            tip_log[2 * k] = tip_y
+            tip_log[2 * k + 1] = tip_z
+            phi_log[k] = phi
+            qc = mv["qfrc_constraint"]
+            for i, dof in enumerate(self._dof_list):
+                clog[3 * k + i] = qc[dof]
+        c = 3 * k if k < n else 3 * (n - 1)
+        force = math.hypot(clog[c + 1], clog[c + 2])
         touching = self._data.ncon > 0
         follow_y = follow_phi = False
-        tau = t - self._f[_T]
+        tau = t - sf[_T]
         w = self._window
-        if k >= w and k < self.n_steps:  # progress over the window in the hand's direction
-            gain = self.tip_log[k - w, 1] - tip_z
+        if k >= w and k < n:  # progress over the window in the hand's direction
+            gain = tip_log[2 * (k - w) + 1] - tip_z
             if self.phase == _BACKOFF:
                 gain = -gain
-            turn = abs(self.phi_log[k - w]) - abs(phi)
+            turn = abs(phi_log[k - w]) - abs(phi)
         else:
             gain = turn = math.inf
         resting = tip_z <= -(p.depth - p.tolerance)  # on the bottom: not a wedge
         jam = self.detector.update(0.0 if resting else force, gain, turn)
-        if jam and k < self.n_steps:
+        if jam and k < n:
             self.jams += 1
             self.jam_log[k] = True
             self.jams_by_phase[self.phase] += 1
         if self.phase == _PRE:
-            s = min(tau / p.pre_time, 1.0)
+            s = min(_div(tau, p.pre_time), 1.0)
             w = 0.5 - 0.5 * math.cos(math.pi * s)
             ref[0] = h[0] + w * (p.tilt - h[0])
             ref[1] = h[1] + w * (g.joint_y(p.tip_y, p.tilt) - h[1])
@@ -363,36 +415,36 @@ class PegOperator:
         elif self.phase == _APPROACH:
             ref[2] = h[2] - p.approach_speed * tau
             if touching:
-                self._f[_ZC] = qz
-                self._f[_Z0] = ref[2]
-                self._f[_PA] = ref[0]
+                sf[_ZC] = qz
+                sf[_Z0] = ref[2]
+                sf[_PA] = ref[0]
                 self._enter(_ALIGN, t)
         elif self.phase == _ALIGN:
-            ref[0] = max(self._f[_PA] - p.rotate_rate * tau, 0.0)
-            ref[2] = max(self._f[_Z0] - p.approach_speed * tau, self._f[_ZC] - p.press_z)
+            ref[0] = max(sf[_PA] - p.rotate_rate * tau, 0.0)
+            ref[2] = max(sf[_Z0] - p.approach_speed * tau, sf[_ZC] - p.press_z)
             ref[1] = g.joint_y(p.tip_y, ref[0]) - p.press_y
             if self.mode == "single":
-                ref[0] += p.crosstalk * (ref[2] - self._f[_Z0])
-            turned = ref[0] - (p.crosstalk * (ref[2] - self._f[_Z0]) if self.mode == "single" else 0.0)
+                ref[0] += p.crosstalk * (ref[2] - sf[_Z0])
+            turned = ref[0] - (p.crosstalk * (ref[2] - sf[_Z0]) if self.mode == "single" else 0.0)
             if turned <= 0.0 and abs(phi) < p.align_tol + self._slot_tilt(tip_z) and tip_z < -p.inside:
                 self._begin_insert(t, qz)
         elif self.phase == _INSERT:
-            ref[2] = max(ref[2] - p.insert_speed * self.dt, qz - self._f[_LEAD])
+            ref[2] = max(ref[2] - p.insert_speed * self.dt, qz - sf[_LEAD])
             follow_y = True
             if self.mode == "single":
-                ref[0] = self._f[_PH] + p.crosstalk * (ref[2] - self._f[_Z0])
+                ref[0] = sf[_PH] + p.crosstalk * (ref[2] - sf[_Z0])
             else:
                 follow_phi = True
             if tip_z <= -(p.depth - p.tolerance):
                 self._enter(_DONE, t)
             elif jam:
-                self._f[_LEAD] = max(0.5 * self._f[_LEAD], p.min_lead)  # push more gently from now on
+                sf[_LEAD] = max(0.5 * sf[_LEAD], p.min_lead)  # push more gently from now on
                 ref[2] = qz + p.backoff
                 self._enter(_BACKOFF, t)
         elif self.phase == _BACKOFF:
             follow_y = True
             if self.mode == "single":
-                ref[0] = self._f[_PH] = 0.0  # the operator re-aligns after the jam
+                ref[0] = sf[_PH] = 0.0  # the operator re-aligns after the jam
             else:
                 follow_phi = True
             if tau >= p.backoff_time:
@@ -400,25 +452,25 @@ class PegOperator:
         else:  # done: hold the peg at the bottom without pushing
             follow_y = follow_phi = True
             ref[2] = qz
-        if k < self.n_steps:
-            self.phase_log[k] = self.phase
-        self._step[0] = k + 1
+        if k < n:
+            mv["phase_log"][k] = self.phase
+        mv["step"][0] = k + 1
         mp, my, mz = self._m
         inv_dt = 1.0 / self.dt
-        cur, prev = self._ref, self._prev
+        cur, prev, kk, bb, rate = mv["ref"], mv["prev"], mv["k"], mv["b"], mv["rate"]
         for i, (j, follow) in enumerate(((mp, follow_phi), (my, follow_y), (mz, False))):
             if follow:
-                out[j] = self._k[i] * x[j] + self._b[i] * v[j]
+                out[j] = kk[i] * x[j] + bb[i] * v[j]
                 cur[i] = ref[i] = h[i] + x[j]
             else:  # the hand moves its set point towards the target at a bounded rate
-                cur[i] += min(max(ref[i] - cur[i], -self._rate[i]), self._rate[i])
-                out[j] = self._k[i] * (cur[i] - h[i]) + self._b[i] * (cur[i] - prev[i]) * inv_dt
+                cur[i] += min(max(ref[i] - cur[i], -rate[i]), rate[i])
+                out[j] = kk[i] * (cur[i] - h[i]) + bb[i] * (cur[i] - prev[i]) * inv_dt
             prev[i] = cur[i]
 
     def _slot_tilt(self, tip_z: float) -> float:
         """The largest tilt the slot's clearance leaves a peg whose tip is ``-tip_z`` below the mouth
         (``2 c / depth``, ``c`` the clearance per side; the mouth's own tilt is the approach's)."""
-        return 2.0 * self.geometry.clearance / max(-tip_z, self.p.inside)
+        return _div(2.0 * self.geometry.clearance, max(-tip_z, self.p.inside))
 
     def _begin_insert(self, t: float, qz: float) -> None:
         self._f[_Z0] = self._tgt[2] = max(self._ref[2], qz - self._f[_LEAD])

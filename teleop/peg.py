@@ -132,6 +132,8 @@ class StickSlip:
         """Choose the reference for the next step (allocates nothing)."""
         d = self._data
         stuck = d.ncon > 0
+        if not stuck and not self._state[0]:  # no contact, the pairs' own reference in force: nothing to do
+            return
         typ, vel, n, r = d.efc_type, d.efc_vel, d.nefc, 0
         while stuck and r < n:
             if typ[r] == self._elliptic:  # normal, then the two tangential rows

@@ -294,7 +294,10 @@ def test_constant_operator_equals_the_same_step_input() -> None:
 
 def test_operated_path_allocates_nothing() -> None:
     """Nothing is allocated per step: a call of 2000 steps allocates what a call of 500 does (a call's
-    own set-up, the hardware stages' views, is a constant)."""
+    own set-up, the hardware stages' views, is a constant). The operator and the hardware stages compute
+    on Python floats: CPython keeps up to 100 freed floats for reuse, so their free list is filled
+    before tracing (its memory is a bounded cache that a new branch of the script, such as the first
+    contact, may otherwise grow once, not a per-step allocation)."""
     system = build_system(load_scenario("peg-in-hole", ["duration=3"]))
     sim = Simulation(system)
     task = PegTask.attach(system, sim)
@@ -302,6 +305,8 @@ def test_operated_path_allocates_nothing() -> None:
     sim.advance(0, 200, task.operator)
     grown = []
     for start, stop in ((200, 700), (700, 2700)):
+        floats = [i + 0.5 for i in range(200)]  # freed into the free list, allocated untraced
+        del floats
         tracemalloc.start()
         try:
             before = tracemalloc.get_traced_memory()[0]
