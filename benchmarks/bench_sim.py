@@ -11,6 +11,10 @@ rerun encoding on its own threads) are timed; medians are printed:
 * ``loop``: :meth:`teleop.sim.Simulation.run` (the per-step path plus the divergence checks);
 * ``loop+rrd``: the same run followed by :func:`teleop.record.write_recording` to a temporary file.
 
+A scenario with a ``[task]`` (peg-in-hole) has a second row, ``NAME +task``: the run as ``teleop run``
+makes it, :func:`teleop.peg.run_task` (the scripted operator and the contact's stick-slip switch every
+step; built outside the timing as the plain run), against the same bare loop.
+
 OpenBLAS runs one thread unless ``OPENBLAS_NUM_THREADS`` says otherwise, as in ``teleop`` itself
 (:func:`teleop.cli.main`). Targets: ``loop`` at least 0.6x the speed of ``bare`` in wall and CPU
 time on every scenario; recording adds less than 30 %.
@@ -32,6 +36,7 @@ import mujoco  # noqa: E402
 
 from teleop.catalog import list_scenarios  # noqa: E402
 from teleop.outputs import check_output  # noqa: E402
+from teleop.peg import PegTask  # noqa: E402
 from teleop.record import write_recording  # noqa: E402
 from teleop.scenario import load_scenario, scenario_digest  # noqa: E402
 from teleop.sim import Simulation  # noqa: E402
@@ -59,22 +64,33 @@ def bare(models: list[mujoco.MjModel], steps: int) -> tuple[float, float]:
     return _since(t0)
 
 
-def measure(name: str, duration: float, repeats: int, out: Path) -> dict[str, tuple[float, float]]:
-    """Median (wall, CPU) seconds per step of ``bare``, ``loop`` and ``loop+rrd``."""
+def measure(
+    name: str, duration: float, repeats: int, out: Path, task: bool = False
+) -> dict[str, tuple[float, float]]:
+    """Median (wall, CPU) seconds per step of ``bare``, ``loop`` and ``loop+rrd`` (``task``: the loop
+    with the scenario's scripted task, as ``teleop run`` runs it)."""
     system = build_system(load_scenario(name, [f"duration={duration}"]))
-    first = Simulation(system).run()
+
+    def prepared():  # noqa: ANN202 -- built outside the timing, as the bare loop's data
+        sim = Simulation(system, stream=False if task else None)
+        if not task:
+            return sim.run
+        op = PegTask.attach(system, sim).operator  # what teleop.peg.run_task does
+        return lambda: sim.run(operator=op)
+
+    first = prepared()()
     steps = first.steps  # a diverging scenario stops early: compare the same number of steps
     models = list(first.models)
     rows: dict[str, list[tuple[float, float]]] = {"bare": [], "loop": [], "loop+rrd": []}
     for _ in range(repeats):
         rows["bare"].append(bare(models, steps))
-        sim = Simulation(system)
+        run = prepared()
         t0 = _clocks()
-        sim.run()
+        run()
         rows["loop"].append(_since(t0))
-        sim = Simulation(system)
+        run = prepared()
         t0 = _clocks()
-        write_recording(check_output(out, "--record"), sim.run(), scenario_digest(system.scenario))
+        write_recording(check_output(out, "--record"), run(), scenario_digest(system.scenario))
         rows["loop+rrd"].append(_since(t0))
     return {
         k: (statistics.median(w for w, _ in v) / steps, statistics.median(c for _, c in v) / steps)
@@ -95,8 +111,11 @@ def main() -> None:
     print(f"{head}{'loop/bare wall':>16}{'CPU':>6}{'rrd cost':>10}")
     worst = [float("inf"), float("inf")]
     with tempfile.TemporaryDirectory() as tmp:
-        for name in names:
-            r = measure(name, args.duration, args.repeats, Path(tmp) / "bench.rrd")
+        cases = [(n, False) for n in names]
+        cases += [(n, True) for n in names if load_scenario(n).task]
+        for name, task in cases:
+            r = measure(name, args.duration, args.repeats, Path(tmp) / "bench.rrd", task)
+            name = f"{name} +task" if task else name
             ratio = [r["bare"][i] / r["loop"][i] for i in (0, 1)]
             worst = [min(a, b) for a, b in zip(worst, ratio, strict=True)]
             cell = {k: f"{1e6 * w:6.2f}/{1e6 * c:<6.2f}" for k, (w, c) in r.items()}

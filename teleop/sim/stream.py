@@ -243,13 +243,14 @@ class RunStats:
                 self.total_min, self.k_total_min = float(tot[kt]), base + 1 + kt
             self.total_peak = max(self.total_peak, float(tot.max()))
             self.total_final = float(tot[-1])
-        if f.shape[0]:  # per port the largest |f| and |u| (a NaN in a port leaves its peak, as max() does)
-            for peak, a in ((self.peak_force, f), (self.peak_control, u)):
-                port = np.maximum.reduceat(np.abs(a).max(axis=0), self.offsets[:-1])
-                np.fmax(peak, port, out=peak)
+        if f.shape[0]:  # per port the largest |f| and |u| (numpy's max along a short axis is slow)
+            for peak, a in ((self.peak_force, np.abs(f)), (self.peak_control, np.abs(u))):
+                for i in range(len(self.sizes)):
+                    peak[i] = max(peak[i], float(a[:, self.offsets[i] : self.offsets[i + 1]].max()))
         if x.shape[0]:
             for i, d in self.maps.items():
-                err = np.linalg.norm(x @ d.T, axis=1)
+                y = x @ d.T
+                err = np.sqrt(np.add.reduce(y * y, axis=1))  # np.linalg.norm(y, axis=1), without its checks
                 k = int(np.argmax(err))
                 if err[k] > self.error_max[i]:
                     self.error_max[i], self.k_error_max[i] = float(err[k]), base + 1 + k
