@@ -1,11 +1,10 @@
-"""Benchmark: the README's gain map as ``teleop sweep`` computes it, against ``control.ispassive``.
+"""Benchmark: the README's gain map as ``teleop sweep`` computes it, against its peers.
 
-``teleop sweep dual-user-peb --grid controller.Kp.1=0.5:100:N --grid controller.Kv.1=0.5:40:N
---basis continuous`` varies master 2's position and velocity gains of paper 001's dual-user PEB
-system; every cell gets the exact absolute-stability verdict and damping margin of the continuous
-teleoperator (the batched map of :func:`teleop.design.maps.stability_map`). ``--basis sampled``
-times the command's default basis instead (every cell's discrete n-port as simulated, one cell at a
-time, each cell only its verdict and margin: no witness search, no published criteria). Timed,
+``teleop sweep dual-user-peb --grid controller.Kp.1=0.5:100:N --grid controller.Kv.1=0.5:40:N``
+varies master 2's position and velocity gains of paper 001's dual-user PEB system.
+
+``--basis continuous``: every cell gets the exact absolute-stability verdict and damping margin of the
+continuous teleoperator (the batched map of :func:`teleop.design.maps.stability_map`). Timed,
 interleaved, ``--rounds`` times:
 
 1. **command**: the whole process (interpreter start, imports, scenario, linearization, map),
@@ -17,20 +16,33 @@ interleaved, ``--rounds`` times:
    *every* cell of the same grid, on the admittance ``V = Y F`` of the same system (paper 001
    eq. (50) with the model's masses 0.7, 0.9, 0.5 kg).
 
-Printed: medians of each, and the ratios ``ispassive / command`` and ``ispassive / passivity``
-(both with wall and CPU time), and the agreement of the passivity verdicts cell by cell.
+``--basis sampled`` (the command's default basis, what the gate decides on; the README's map, with
+``--set 'controller.Bd=[1,1,1]'`` unless other ``--set`` are given): every cell gets the gate's
+sampled verdict and margin (:func:`teleop.design.sampled_map.sampled_map`). Timed, interleaved:
+
+1. **command**: the whole process, as above (``teleop sweep ... --basis sampled``);
+2. **in-process**: :func:`teleop.design.sweep.sweep` with ``basis="sampled"``, the very function the
+   command calls (scenario loading, linearization, the batched map), in this process;
+3. **per-cell** (``--per-cell``): the gate's own route cell by cell over *every* cell
+   (:func:`teleop.design.sampled_map.per_cell_map`: each cell's scenario built, its plans compiled,
+   :func:`teleop.sim.sampled.nport_exact` and the own loop), the route the map replaced; the
+   agreement of the two maps' verdicts is printed.
+
+Printed: medians of each, and the ratios (both with wall and CPU time).
 
 Run by hand: ``python benchmarks/bench_gainmap.py [--size 50] [--rounds 3] [--no-peer]
-[--basis continuous|sampled] [--set KEY=VALUE ...] [--baseline CHECKOUT]``. The README's default
-(sampled) map is ``--basis sampled --set 'controller.Bd=[1,1,1]' --size 25``; ``--baseline`` times
-the same command with another checkout's code in the same rounds (before/after ratio). The machine
-is shared: compare the CPU-time ratios of one run.
+[--basis continuous|sampled] [--per-cell] [--set KEY=VALUE ...] [--baseline CHECKOUT]``.
+``--baseline`` times the same command with another checkout's code in the same rounds
+(before/after ratio). The machine is shared: compare the CPU-time ratios of one run.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the command runs (teleop.cli.main), before numpy
+
+import argparse  # noqa: E402
 import resource
 import statistics
 import subprocess
@@ -133,6 +145,23 @@ def ispassive_cell(kp2: float, kv2: float) -> bool:
     return bool(control.ispassive(control.ss(a, b, c, np.zeros((3, 3)))))
 
 
+def sampled_in_process(size: int, sets: Sequence[str]) -> np.ndarray:
+    """The command's own function, in this process: the sampled map's verdicts."""
+    from teleop.design.sweep import sweep
+
+    return sweep("dual-user-peb", list(sets), axes(size), basis="sampled").map.verdict
+
+
+def sampled_per_cell(size: int, sets: Sequence[str]) -> np.ndarray:
+    """The gate's own route cell by cell over every cell: the per-cell map's verdicts."""
+    from teleop.design.sampled_map import per_cell_map
+    from teleop.pipeline import load
+
+    ax = axes(size)
+    scn = load("dual-user-peb", list(sets))
+    return per_cell_map(scn, [a.key for a in ax], [a.values for a in ax]).verdict
+
+
 def ispassive_loop(size: int) -> list[bool]:
     kp, kv = (a.values for a in axes(size))
     return [ispassive_cell(x, y) for x in kp for y in kv]
@@ -166,23 +195,39 @@ def main() -> None:
         metavar="CHECKOUT",
         help="also time the same command with another checkout's code (e.g. main), interleaved",
     )
+    ap.add_argument(
+        "--per-cell",
+        action="store_true",
+        help="with --basis sampled: also time the gate's per-cell route over every cell",
+    )
     args = ap.parse_args()
-    rows: dict[str, list[tuple[float, float]]] = {"command": [], "passivity": [], "ispassive": []}
+    sampled = args.basis == "sampled"
+    if sampled and not args.set:
+        args.set = ["controller.Bd=[1,1,1]"]  # the README's sampled map
+    names = ["command", "in-process", "per-cell"] if sampled else ["command", "passivity", "ispassive"]
+    rows: dict[str, list[tuple[float, float]]] = {k: [] for k in names}
     if args.baseline is not None:
         rows = {"baseline": [], **rows}
-    passive = verdicts = None
+    passive = verdicts = fast = slow = None
     for r in range(args.rounds):
         if args.baseline is not None:
             wall, cpu, base_line = run_command(args.size, args.basis, args.set, args.baseline.resolve())
             rows["baseline"].append((wall, cpu))
         wall, cpu, line = run_command(args.size, args.basis, args.set)
         rows["command"].append((wall, cpu))
-        wall, cpu, pas = _timed(passivity_margins, args.size)
-        rows["passivity"].append((wall, cpu))
-        passive = pas >= -1e-9 * 100.0  # N s/m: the gains are O(1..100)
-        if not args.no_peer:
-            wall, cpu, verdicts = _timed(ispassive_loop, args.size)
-            rows["ispassive"].append((wall, cpu))
+        if sampled:
+            wall, cpu, fast = _timed(sampled_in_process, args.size, args.set)
+            rows["in-process"].append((wall, cpu))
+            if args.per_cell:
+                wall, cpu, slow = _timed(sampled_per_cell, args.size, args.set)
+                rows["per-cell"].append((wall, cpu))
+        else:
+            wall, cpu, pas = _timed(passivity_margins, args.size)
+            rows["passivity"].append((wall, cpu))
+            passive = pas >= -1e-9 * 100.0  # N s/m: the gains are O(1..100)
+            if not args.no_peer:
+                wall, cpu, verdicts = _timed(ispassive_loop, args.size)
+                rows["ispassive"].append((wall, cpu))
         print(
             f"round {r + 1}: "
             + ", ".join(f"{k} {v[-1][0]:.2f} s ({v[-1][1]:.2f} s CPU)" for k, v in rows.items() if v)
@@ -201,6 +246,14 @@ def main() -> None:
             f"  baseline / command: {med['baseline'][0] / med['command'][0]:7.1f}x wall, "
             f"{med['baseline'][1] / med['command'][1]:7.1f}x CPU"
         )
+    if "per-cell" in med:
+        for k in ("command", "in-process"):
+            print(
+                f"  per-cell / {k}: {med['per-cell'][0] / med[k][0]:7.1f}x wall, "
+                f"{med['per-cell'][1] / med[k][1]:7.1f}x CPU"
+            )
+        agree = int(np.sum(fast == slow))
+        print(f"  sampled verdicts agree on {agree} / {fast.size} cells")
     if "ispassive" in med:
         for k in ("command", "passivity"):
             print(

@@ -51,6 +51,12 @@ from analysis import mu as mumod
 from analysis.frequency import base_range, frequency_grid
 from analysis.sampled import RESIDUE_SYMMETRY, UNIT_SNAP, theta_of
 from teleop.design.maps import CELLS_PER_BLOCK, VERDICTS, MapResult
+from teleop.limits import (
+    SWEEP_BYTES_PER_CELL_FREQUENCY,
+    SWEEP_BYTES_PER_VALUE,
+    SWEEP_FREQUENCIES,
+    check_job,
+)
 from teleop.pipeline import build
 from teleop.scenario import Scenario, with_overrides
 from teleop.sim.linear import DeviceTransition, LinearStep
@@ -69,6 +75,10 @@ _REFINE_ITERS = 14  # golden-section steps per margin dip (the exact test's)
 _CANDIDATES = 8  # genuine local minima refined per cell
 _SAFETY = 100.0  # decisions within this factor of their threshold go the gate's own way
 _COND = 1e8  # eigenvector condition beyond which a cell goes the gate's own way
+_STEP_COPIES = (
+    3  # copies of a cell's steps held (measured: 510 MB resident for 40000 cells of 15 + 18 states)
+)
+_CHUNK = 2000  # cells decided at once (bounds the (cells, F) arrays)
 
 
 # ---------------------------------------------------------------------- 1. the steps of every cell
@@ -150,6 +160,15 @@ def cell_steps(
     base = _cell_system(scn, keys, first, linearized)
     x0, trans = _steps(base, None)
     built = 1
+    n = int(sum(base.port_sizes))
+    check_job(  # the steps of every cell (stacked, the modal form, temporaries), a chunk's arrays
+        f"{int(np.prod(shape))} cells of {x0[0].shape[0]} + {x0[-1].shape[0]} sampled states",
+        "--grid",
+        memory=float(np.prod(shape)) * _STEP_COPIES * sum(x.nbytes for x in x0)
+        + _CHUNK * SWEEP_FREQUENCIES * SWEEP_BYTES_PER_CELL_FREQUENCY
+        + CELLS_PER_BLOCK * SWEEP_FREQUENCIES * n * n * SWEEP_BYTES_PER_VALUE,
+        lower="use fewer grid points",
+    )
 
     def at(idx: Sequence[int]) -> list[np.ndarray]:
         nonlocal built
@@ -317,16 +336,19 @@ class _Modal:
         big = np.max(np.abs(self.res), axis=(1, 2), initial=0.0)
         seen = np.max(np.abs(self.res), axis=2) > 1e-12 * np.maximum(big, 1e-300)[:, None]
         p = _cayley(lam.astype(complex))
-        self.poles_seen = [p[i][seen[i] & np.isfinite(p[i])] for i in range(N)]
+        # characteristic frequencies (as NPort.characteristic_frequencies: |p| and |Im p| of the
+        # image's poles, those with a residue), sorted per cell, NaN-padded
+        w = np.concatenate([np.abs(p), np.abs(p.imag)], axis=1)
+        ok = np.concatenate([seen, seen], axis=1) & np.isfinite(w) & (w > 0)
+        self.char_table = np.sort(np.where(ok, w, np.nan), axis=1)
         self.net_rhp, close = _rhp(_cayley(raw))
         self.bad |= close | self.net_rhp  # an RHP pole of Z': its witness decides (the gate's own way)
         self.n = n
 
     def chars(self, i: int) -> np.ndarray:
         """Cell ``i``'s characteristic frequencies (as ``NPort.characteristic_frequencies``)."""
-        p = self.poles_seen[i]
-        w = np.concatenate([np.abs(p), np.abs(p.imag)])
-        return np.unique(w[np.isfinite(w) & (w > 0)])
+        c = self.char_table[i]
+        return np.unique(c[np.isfinite(c)])
 
     def values(self, cells: np.ndarray, w: np.ndarray) -> np.ndarray:
         """``Z'(j w')`` of ``cells`` at ``w`` (``(len(cells), F)`` or ``(F,)``) -> ``(..., F, n, n)``."""
@@ -380,23 +402,32 @@ def _golden(
 def _grid(modal: _Modal, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The shared grid (the exact test's grid where every cell's poles are the first's, else over
     their union merged to 1/20 decade) and each cell's band ``(N, 2)`` (:func:`base_range`)."""
-    chars = [modal.chars(int(i)) for i in cells]
-    ref = chars[0] if chars else np.zeros(0)
-    same = all(c.shape == ref.shape and np.allclose(c, ref, rtol=1e-9, atol=0.0) for c in chars)
+    table = modal.char_table[cells]
+    ref = modal.chars(int(cells[0]))
+    first = table[:1]
+    same = bool(
+        np.all(np.isnan(table) == np.isnan(first))
+        and np.all(np.isnan(table) | (np.abs(table - first) <= 1e-9 * np.abs(first)))
+    )
     if same:
         grid = frequency_grid(ref)
     else:
-        allc = np.concatenate(chars) if chars else np.zeros(0)
+        allc = table[np.isfinite(table)]
         grid = frequency_grid(
             10.0 ** np.unique(np.round(np.log10(allc) * 20.0) / 20.0) if allc.size else None
         )
-    band = np.array([base_range(c) for c in chars]).reshape(-1, 2)
-    lo, hi = np.maximum(band[:, 0], grid[0]), np.minimum(band[:, 1], grid[-1])
+    # base_range per cell: 4 decades beyond its outermost frequency, at least the default range
+    dlo, dhi = base_range(None)
+    with np.errstate(all="ignore"):
+        lo = np.fmin(
+            np.nanmin(np.where(np.isfinite(table), table, np.nan), axis=1, initial=np.inf) / 1e4, dlo
+        )
+        hi = np.fmax(
+            np.nanmax(np.where(np.isfinite(table), table, np.nan), axis=1, initial=-np.inf) * 1e4, dhi
+        )
+    lo, hi = np.maximum(lo, grid[0]), np.minimum(hi, grid[-1])
     bad = lo >= hi
     return grid, np.stack([np.where(bad, grid[0], lo), np.where(bad, grid[-1], hi)], axis=1)
-
-
-_CHUNK = 2000  # cells decided at once (bounds the (cells, F) arrays)
 
 
 def _margins(
