@@ -251,25 +251,45 @@ def readme_sampled_map():
     return axes, sweep("dual-user-peb", SAMPLED_OVER, axes).map
 
 
-def _gate_sampled(sets: list[str]):
-    """The gate's sampled verdict of one cell, built and analysed on its own (``sampled_verdict``:
-    the verdict does not depend on the witness search, which only attaches a witness), its
-    margin tolerance (the exact test's zero tolerance, 1e-9 of the image's smallest port) and
-    where the margin is attained (rad/s)."""
+def _gate_sampled(sets: list[str], *, full: bool = True):
+    """The gate's sampled verdict of one cell, built and analysed on its own, its margin tolerance
+    (the exact test's zero tolerance: 1e-9 of the image's smallest port) and where the margin is
+    attained (rad/s). ``full``: :func:`teleop.sim.sampled.sampled_verdict`, the gate's own function
+    (its verdict does not depend on the witness search, which only attaches a witness); else its
+    parts, cheaper: ``nport_exact`` (the same margin and verdict class without the mu sweep and the
+    witnesses; the gain map's per-cell route uses it too, but not the batch), the hidden modes' and
+    the own loop's growth (``own_loop_radius`` of the cell's plan)."""
     from analysis.exact import port_scale
     from teleop.pipeline import build, load
-    from teleop.sim.sampled import sampled_verdict
+    from teleop.sim.plan import compile_plan
+    from teleop.sim.sampled import (
+        HIDDEN_TOL,
+        RHO_TOL,
+        nport_exact,
+        own_loop_radius,
+        sampled_nport,
+        sampled_verdict,
+    )
 
     system = build(load("dual-user-peb", SAMPLED_OVER + sets))
-    disc = sampled_verdict(system, search=False)
-    want = "unstable" if disc.verdict == "inconclusive" else disc.verdict
-    tol = 1e-9 * port_scale(disc.analysis.network.cayley())
-    return want, disc.damping_margin, tol, disc.analysis.theta_margin / system.scenario.dt
+    if full:
+        disc = sampled_verdict(system, search=False)
+        verdict, margin, theta = disc.verdict, disc.damping_margin, disc.analysis.theta_margin
+        image = disc.analysis.network.cayley()
+    else:
+        ex, hidden, _ = nport_exact(system)
+        verdict, margin = ex.verdict, ex.damping_margin
+        theta = float(2.0 * np.arctan(ex.omega_margin))
+        if hidden > 1 + HIDDEN_TOL or own_loop_radius(compile_plan(system)) > 1 + RHO_TOL:
+            verdict = "unstable"
+        image = sampled_nport(system).impedance().cayley()
+    want = "unstable" if verdict == "inconclusive" else verdict
+    return want, margin, 1e-9 * port_scale(image), theta / system.scenario.dt
 
 
-def _assert_cell(res, axes, i: int, j: int) -> None:
+def _assert_cell(res, axes, i: int, j: int, *, full: bool = True) -> None:
     sets = [setting(a.key, float(a.values[k])) for a, k in zip(axes, (i, j), strict=True)]
-    want, margin, tol, omega = _gate_sampled(sets)
+    want, margin, tol, omega = _gate_sampled(sets, full=full)
     assert res.verdict[i, j] == want, sets
     if np.isfinite(margin):
         assert abs(res.margin[i, j] - margin) <= tol, (sets, res.margin[i, j], margin)
@@ -289,10 +309,11 @@ def test_sampled_map_matches_the_gate_on_50_random_cells(readme_sampled_map) -> 
     assert res.extra["gate_cells"] < res.verdict.size // 10  # decided in the batch, not cell by cell
     rng = np.random.default_rng(1712)
     for cell in rng.choice(res.verdict.size, size=50, replace=False):
-        _assert_cell(res, axes, *np.unravel_index(int(cell), res.verdict.shape))
+        _assert_cell(res, axes, *np.unravel_index(int(cell), res.verdict.shape), full=False)
 
 
 def test_sampled_map_matches_the_gate_on_every_cell_of_a_small_grid() -> None:
+    """Every cell of a 5 x 4 map against the gate's own ``sampled_verdict``."""
     axes = _readme_axes(5, 4)
     res = sweep("dual-user-peb", SAMPLED_OVER, axes).map
     assert {"stable", "unstable"} <= set(res.verdict.ravel())

@@ -317,6 +317,12 @@ class _Modal:
         vec = np.where(self.bad[:, None, None], np.eye(vec.shape[-1]), vec)
         win = np.linalg.inv(vec)
         unit, zero = np.abs(lam - 1.0) <= UNIT_SNAP, np.abs(lam) <= UNIT_SNAP
+        # the snapped clusters must be simple (a Jordan block, or nearly one, goes the gate's way):
+        # the part of (A - I) on the unit eigenspace and of A on the origin's within UNIT_SNAP
+        eye = np.eye(lam.shape[1])
+        for sel, at in ((unit, 1.0), (zero, 0.0)):
+            proj = (vec * sel[:, None, :]) @ win
+            self.bad |= np.linalg.norm((self.az - at * eye) @ proj, axis=(-1, -2)) > UNIT_SNAP
         near = lambda x: (x > UNIT_SNAP / _SAFETY) & (x <= UNIT_SNAP * _SAFETY)  # noqa: E731
         self.bad |= np.any(near(np.abs(lam - 1.0)) | near(np.abs(lam)), axis=1)
         self.bad |= np.any(np.abs(lam + 1.0) <= 1e-6, axis=1)  # a pole near the Nyquist frequency
@@ -399,35 +405,44 @@ def _golden(
     return np.exp(xs), e, al
 
 
-def _grid(modal: _Modal, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The shared grid (the exact test's grid where every cell's poles are the first's, else over
-    their union merged to 1/20 decade) and each cell's band ``(N, 2)`` (:func:`base_range`)."""
+def _grid(modal: _Modal, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every cell's own grid, the exact test's (:func:`analysis.frequency.frequency_grid` of its
+    characteristic frequencies), as ``(N, F)`` rows padded at their end by repeating their last
+    frequency (one shared row, broadcast, where every cell's frequencies are the first's); the pad
+    mask ``(N, F)``; each cell's band ``(N, 2)`` (:func:`base_range`, clipped to its grid)."""
     table = modal.char_table[cells]
-    ref = modal.chars(int(cells[0]))
     first = table[:1]
     same = bool(
         np.all(np.isnan(table) == np.isnan(first))
         and np.all(np.isnan(table) | (np.abs(table - first) <= 1e-9 * np.abs(first)))
     )
+    N = cells.size
     if same:
-        grid = frequency_grid(ref)
-    else:
-        allc = table[np.isfinite(table)]
-        grid = frequency_grid(
-            10.0 ** np.unique(np.round(np.log10(allc) * 20.0) / 20.0) if allc.size else None
-        )
+        g = frequency_grid(modal.chars(int(cells[0])))
+        grids = np.broadcast_to(g, (N, g.size))
+        pad = np.broadcast_to(np.zeros(g.size, dtype=bool), (N, g.size))
+    else:  # one grid per distinct set of frequencies
+        made: dict[bytes, np.ndarray] = {}
+        rows = []
+        for i in range(N):
+            c = modal.chars(int(cells[i]))
+            key = c.tobytes()
+            if key not in made:
+                made[key] = frequency_grid(c)
+            rows.append(made[key])
+        width = max(r.size for r in rows)
+        sizes = np.array([r.size for r in rows])
+        grids = np.array([np.concatenate([r, np.full(width - r.size, r[-1])]) for r in rows])
+        pad = np.arange(width)[None, :] >= sizes[:, None]
     # base_range per cell: 4 decades beyond its outermost frequency, at least the default range
     dlo, dhi = base_range(None)
     with np.errstate(all="ignore"):
-        lo = np.fmin(
-            np.nanmin(np.where(np.isfinite(table), table, np.nan), axis=1, initial=np.inf) / 1e4, dlo
-        )
-        hi = np.fmax(
-            np.nanmax(np.where(np.isfinite(table), table, np.nan), axis=1, initial=-np.inf) * 1e4, dhi
-        )
-    lo, hi = np.maximum(lo, grid[0]), np.minimum(hi, grid[-1])
+        lo = np.fmin(np.nanmin(table, axis=1, initial=np.inf) / 10**4.0, dlo)
+        hi = np.fmax(np.nanmax(table, axis=1, initial=-np.inf) * 10**4.0, dhi)
+    lo, hi = np.maximum(lo, grids[:, 0]), np.minimum(hi, grids[:, -1])
     bad = lo >= hi
-    return grid, np.stack([np.where(bad, grid[0], lo), np.where(bad, grid[-1], hi)], axis=1)
+    band = np.stack([np.where(bad, grids[:, 0], lo), np.where(bad, grids[:, -1], hi)], axis=1)
+    return grids, pad, band
 
 
 def _margins(
@@ -444,27 +459,29 @@ def _margins(
             "close": empty.astype(bool),
             "grid_points": np.array(0),
         }
-    grid, band = _grid(modal, cells)
+    grids, pad, band = _grid(modal, cells)
     parts = []
     for i in range(0, max(cells.size, 1), _CHUNK):
         sl = slice(i, i + _CHUNK)
-        parts.append(_decide(modal, cells[sl], grid, band[sl]))
+        parts.append(_decide(modal, cells[sl], grids[sl], pad[sl], band[sl]))
         if progress is not None:
             progress(min(i + _CHUNK, cells.size))
     out = {k: np.concatenate([p[k] for p in parts]) for k in ("negative", "zero", "eps", "omega", "close")}
-    out["grid_points"] = np.array(grid.size)
+    out["grid_points"] = np.array(int(np.max(np.sum(~pad, axis=1))))
     return out
 
 
-def _decide(modal: _Modal, cells: np.ndarray, grid: np.ndarray, band: np.ndarray) -> dict[str, np.ndarray]:
-    """:func:`_margins` for one chunk of cells on the shared ``grid`` with their ``band``."""
-    N, F, ports = cells.size, grid.size, modal.ports
+def _decide(
+    modal: _Modal, cells: np.ndarray, grid: np.ndarray, pad: np.ndarray, band: np.ndarray
+) -> dict[str, np.ndarray]:
+    """:func:`_margins` for one chunk of cells on their grids ``(N, F)`` (``pad``: padding)."""
+    N, F, ports = cells.size, grid.shape[1], modal.ports
     eps, allow = np.empty((N, F)), np.empty((N, F))
     zero_scale, close = np.empty(N), np.zeros(N, dtype=bool)
     blocks = mumod.block_index(ports)
     for i in range(0, N, CELLS_PER_BLOCK):
         sl = slice(i, i + CELLS_PER_BLOCK)
-        z = modal.values(cells[sl], grid)
+        z = modal.values(cells[sl], grid[sl])
         finite = np.all(np.isfinite(z), axis=(-1, -2))
         zz = np.where(finite[..., None, None], z, 0.0)
         scale = np.linalg.norm(zz, axis=(-1, -2))
@@ -472,14 +489,19 @@ def _decide(modal: _Modal, cells: np.ndarray, grid: np.ndarray, band: np.ndarray
         eps[sl] = np.where(finite, e, -np.inf)
         allow[sl] = np.where(finite, _ROUNDING * scale, np.inf)
         # the zero scale: the smallest port's median |Z_kk|_F (the whole median where all are zero)
+        real = ~pad[sl]
+
+        def median(x: np.ndarray, real: np.ndarray = real) -> np.ndarray:
+            return np.nanmedian(np.where(real, x, np.nan), axis=1)
+
         sizes = np.stack(
             [
-                np.median(np.linalg.norm(z[:, :, blocks == k][:, :, :, blocks == k], axis=(-1, -2)), axis=1)
+                median(np.linalg.norm(z[:, :, blocks == k][:, :, :, blocks == k], axis=(-1, -2)))
                 for k in range(len(ports))
             ],
             axis=1,
         )
-        whole = np.median(np.linalg.norm(z, axis=(-1, -2)), axis=1)
+        whole = median(np.linalg.norm(z, axis=(-1, -2)))
         nonzero = (sizes > 0) & np.isfinite(sizes)
         smallest = np.min(np.where(nonzero, sizes, np.inf), axis=1)
         fine = np.all(finite, axis=1)
@@ -498,10 +520,11 @@ def _decide(modal: _Modal, cells: np.ndarray, grid: np.ndarray, band: np.ndarray
     close |= np.sum(genuine, axis=1) > _CANDIDATES  # more dips than refined: the gate's own way
     row, col = np.nonzero(ok)
     k = pick[row, col] + 1
-    lg = np.log(grid)
-    w_r, e_r, a_r = _golden(modal, cells[row], lg[k - 1], lg[k + 1])
+    lg = np.log(grid[row])
+    at = np.arange(row.size)
+    w_r, e_r, a_r = _golden(modal, cells[row], lg[at, k - 1], lg[at, k + 1])
     keep = e_r <= eps[row, k]  # never worse than the grid point it started from
-    w_r = np.where(keep, w_r, grid[k])
+    w_r = np.where(keep, w_r, grid[row, k])
     e_r, a_r = np.where(keep, e_r, eps[row, k]), np.where(keep, a_r, allow[row, k])
     # three samples a factor 10 outward from each end of the band, and the limits
     out = 10.0 ** np.arange(3)
@@ -512,10 +535,10 @@ def _decide(modal: _Modal, cells: np.ndarray, grid: np.ndarray, band: np.ndarray
         for s in (slice(0, 3), slice(3, 6))
     ]
     # the decision over the candidates: grid inside the band, refined, outward, limits
-    inside = (grid[None, :] >= band[:, :1]) & (grid[None, :] <= band[:, 1:])
+    inside = (grid >= band[:, :1]) & (grid <= band[:, 1:]) & ~pad
     ev = np.where(inside, eps, np.inf)
     ea = np.where(inside, allow, 0.0)
-    cand_w = [np.broadcast_to(grid, (N, F)), pts, np.zeros((N, 1)), np.full((N, 1), np.inf)]
+    cand_w = [grid, pts, np.zeros((N, 1)), np.full((N, 1), np.inf)]
     cand_e = [ev, e_o, lims[0][:, None], lims[1][:, None]]
     cand_a = [ea, a_o, a_o[:, 2:3], a_o[:, 5:6]]
     R = _CANDIDATES

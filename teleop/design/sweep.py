@@ -55,10 +55,10 @@ __all__ = [
 BASES: tuple[str, ...] = ("continuous", "sampled", "hardware")
 """The bases a sweep or a design can be decided on (docs/conventions.md, "Sampled data"):
 ``continuous`` (the papers' idealization, batched over cells), ``sampled`` (the discrete n-port as
-simulated at the scenario's ``dt``, :func:`teleop.sim.sampled.nport_verdict`, one cell at a time) and
-``hardware`` (the continuous devices around the sampled law, passive at their ports:
-:func:`teleop.sim.hardware_basis.hardware_check`, the verdict ``teleop check`` reports as
-``hardware``; :mod:`teleop.design.hardware_map`)."""
+simulated at the scenario's ``dt``, the gate's sampled verdict: :mod:`teleop.design.sampled_map`,
+batched over cells for controller keys) and ``hardware`` (the continuous devices around the sampled
+law, passive at their ports: :func:`teleop.sim.hardware_basis.hardware_check`, the verdict
+``teleop check`` reports as ``hardware``; :mod:`teleop.design.hardware_map`)."""
 
 _CONFIRM = 4  # random cells built directly to confirm an assembled stack (besides the far corner)
 _UNITS = {
@@ -370,8 +370,10 @@ def sweep(
     one law (:func:`sweep_stack`) closed around them, all analysed in one batch
     (:func:`teleop.design.maps.stability_map`). ``basis="sampled"`` (the default, what the gate
     decides on): every cell's discrete n-port as simulated at its ``dt`` (a ``dt`` axis maps where a
-    design stops being stable as the rate drops), one cell at a time. ``basis="hardware"``: every
-    cell's hardware-basis passivity (:func:`teleop.design.hardware_map.hardware_map`).
+    design stops being stable as the rate drops), batched over cells for controller keys
+    (:func:`teleop.design.sampled_map.sampled_map`), cell by cell for the others.
+    ``basis="hardware"``: every cell's hardware-basis passivity
+    (:func:`teleop.design.hardware_map.hardware_map`).
     ``progress(done, total)`` is called as cells finish.
     """
     t0 = time.perf_counter()
