@@ -492,7 +492,13 @@ def _decide(
         real = ~pad[sl]
 
         def median(x: np.ndarray, real: np.ndarray = real) -> np.ndarray:
-            return np.nanmedian(np.where(real, x, np.nan), axis=1)
+            """Per row, the median over its real points (as ``np.median`` of those)."""
+            if real.all():
+                return np.median(x, axis=1)
+            srt = np.sort(np.where(real, x, np.inf), axis=1)
+            c = np.sum(real, axis=1)
+            rows = np.arange(x.shape[0])
+            return 0.5 * (srt[rows, (c - 1) // 2] + srt[rows, c // 2])
 
         sizes = np.stack(
             [
