@@ -492,22 +492,27 @@ def _decide(
         real = ~pad[sl]
 
         def median(x: np.ndarray, real: np.ndarray = real) -> np.ndarray:
-            """Per row, the median over its real points (as ``np.median`` of those)."""
+            """Per row of ``(B, F, K)``, the median over its real points (as ``np.median``)."""
             if real.all():
                 return np.median(x, axis=1)
-            srt = np.sort(np.where(real, x, np.inf), axis=1)
-            c = np.sum(real, axis=1)
-            rows = np.arange(x.shape[0])
-            return 0.5 * (srt[rows, (c - 1) // 2] + srt[rows, c // 2])
+            srt = np.sort(np.where(real[..., None], x, np.inf), axis=1)
+            c = np.sum(real, axis=1)[:, None]
+            lo = np.take_along_axis(srt, ((c - 1) // 2)[:, None], axis=1)[:, 0]
+            hi = np.take_along_axis(srt, (c // 2)[:, None], axis=1)[:, 0]
+            return 0.5 * (lo + hi)
 
-        sizes = np.stack(
-            [
-                median(np.linalg.norm(z[:, :, blocks == k][:, :, :, blocks == k], axis=(-1, -2)))
-                for k in range(len(ports))
-            ],
-            axis=1,
-        )
-        whole = median(np.linalg.norm(z, axis=(-1, -2)))
+        if all(m == 1 for m in ports):  # scalar ports: |Z_kk| are the diagonal's magnitudes
+            diag = np.abs(np.diagonal(z, axis1=-2, axis2=-1))
+        else:
+            diag = np.stack(
+                [
+                    np.linalg.norm(z[:, :, blocks == k][:, :, :, blocks == k], axis=(-1, -2))
+                    for k in range(len(ports))
+                ],
+                axis=-1,
+            )
+        both = median(np.concatenate([diag, scale[..., None]], axis=-1))
+        sizes, whole = both[:, :-1], both[:, -1]
         nonzero = (sizes > 0) & np.isfinite(sizes)
         smallest = np.min(np.where(nonzero, sizes, np.inf), axis=1)
         fine = np.all(finite, axis=1)
