@@ -38,10 +38,12 @@ from __future__ import annotations
 
 import inspect
 import shlex
+import socket
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
+from urllib.parse import urlsplit
 
 import numpy as np
 
@@ -368,6 +370,28 @@ def _failed_try(
     return True
 
 
+def _probe(scheduler: str) -> None:
+    """Fail at once where nothing listens at a ``tcp://host:port`` scheduler address: Dask's client
+    retries a refused connection until its 5 s timeout. Other addresses are left to the client.
+
+    Raises
+    ------
+    UserError
+        The address refuses the connection or does not answer within 5 s.
+    """
+    parts = urlsplit(scheduler if "://" in scheduler else f"tcp://{scheduler}")
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:  # a port that is not a number: the client says what is wrong
+        return
+    if parts.scheme != "tcp" or not host or port is None:
+        return
+    try:
+        socket.create_connection((host, port), timeout=5.0).close()
+    except OSError as exc:
+        raise UserError(f"--scheduler: no scheduler at {scheduler} ({type(exc).__name__})") from None
+
+
 @contextmanager
 def dask_client(workers: int = 1, scheduler: str | None = None) -> Iterator[Any]:
     """A Dask ``distributed.Client`` for ``workers`` processes or a running ``scheduler``, closed on exit;
@@ -387,6 +411,7 @@ def dask_client(workers: int = 1, scheduler: str | None = None) -> Iterator[Any]
         raise UserError("--workers/--scheduler need Dask distributed (pip install distributed)") from None
     cluster = None
     if scheduler is not None:
+        _probe(scheduler)
         try:
             client = Client(scheduler, timeout="5s")
         except (OSError, TimeoutError, ValueError) as exc:

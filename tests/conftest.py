@@ -36,3 +36,18 @@ def bundled_gate() -> Callable[[str], Any]:
         return cache[name]
 
     return get
+
+
+SHARED_FIXTURES = frozenset({"out", "unstable_runs", "resonant_runs", "wall_runs", "cmp"})
+"""Module-scoped fixtures that take seconds (the reproduction, the guards' 20 s runs, the comparison):
+under pytest-xdist (``--dist loadgroup``) every test that reads one is sent to the same worker, so each
+is computed once per session as without xdist; every other test is distributed one by one."""
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Group the readers of each :data:`SHARED_FIXTURES` fixture (one xdist group per module and
+    fixture; the mark is inert without ``--dist loadgroup``)."""
+    for item in items:
+        used = sorted(SHARED_FIXTURES.intersection(getattr(item, "fixturenames", ())))
+        if used:
+            item.add_marker(pytest.mark.xdist_group(f"{item.path.stem}:{used[0]}"))

@@ -110,6 +110,24 @@ def test_a_missing_scheduler_fails_fast_in_one_line(capsys: pytest.CaptureFixtur
     assert "--scheduler: no scheduler at tcp://127.0.0.1:1" in one_line_error(capsys, argv)
 
 
+def test_the_scheduler_probe_passes_a_listening_address_on_to_dask() -> None:
+    """The refusal above comes from a plain TCP connect (at once, not after Dask's 5 s of retries); an
+    address where something listens, and any other kind of address, is left to Dask's client."""
+    import socket
+
+    from teleop.errors import UserError
+    from teleop.study import _probe
+
+    with socket.create_server(("127.0.0.1", 0)) as srv:
+        port = srv.getsockname()[1]
+        assert _probe(f"tcp://127.0.0.1:{port}") is None and _probe(f"127.0.0.1:{port}") is None
+    with pytest.raises(
+        UserError, match=f"no scheduler at tcp://127.0.0.1:{port} \\(ConnectionRefusedError\\)"
+    ):
+        _probe(f"tcp://127.0.0.1:{port}")
+    assert _probe("inproc://10.0.0.1/1/1") is None and _probe("tcp://host:notaport") is None
+
+
 # ---------------------------------------------------------------------- resource limits
 @pytest.mark.parametrize(
     ("argv", "limit"),
