@@ -290,7 +290,11 @@ def test_energy_guards_do_not_see_the_sampled_instability_of_triple_user_ve() ->
 @pytest.mark.parametrize("name", ["dual-user-peb", "two-handed-3dof-fixed"])
 def test_guards_are_inactive_on_stable_designs(name) -> None:
     """Every guard that applies to an undelayed design, the per-port forms included (forced: the
-    per-channel TDPA and per-port tanks); the wave channels need a delay (refused here)."""
+    per-channel TDPA and per-port tanks); the wave channels need a delay (refused here). The design is
+    gated once (``run``: the gate passes it); a guard does not change the law the gate analyses, so
+    the guarded variants are simulated without gating the same law again."""
+    from teleop.summary import summarize
+
     base = run(name, ["duration=10.0"]).summary()
     for g in (
         {"type": "tdpa"},
@@ -298,7 +302,8 @@ def test_guards_are_inactive_on_stable_designs(name) -> None:
         {"type": "tdpa", "form": "channel"},
         {"type": "tank", "tanks": "port"},
     ):
-        s = run(name, ["duration=10.0", ("guard", g)]).summary()
+        system = build_system(load_scenario(name, ["duration=10.0", ("guard", g)]))
+        s = summarize(Simulation(system).run(), system.law)
         assert s["guard"]["active_fraction"] < 0.01
         err, ref = s["max_position_error"], base["max_position_error"]
         assert abs(err - ref) <= 0.01 * ref
