@@ -8,6 +8,7 @@ MuJoCo under the passive terminations that destabilize a gain beyond the boundar
 
 # %%
 import os
+from functools import cache
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -22,6 +23,7 @@ BASE = {"controller.Bd": [1.0, 1.0, 1.0]}
 TARGET = 0.5  # N s/m
 
 
+@cache  # each gain is checked once, however often it is printed or compared below
 def margin(kp: float) -> float:
     """Damping margin (N s/m) of the design with master 2's position gain ``kp`` (N/m)."""
     return teleop.check(teleop.load("dual-user-peb", **BASE, **{"controller.Kp.1": kp})).damping_margin
