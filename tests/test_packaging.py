@@ -35,3 +35,17 @@ def test_the_assets_are_found_and_listed() -> None:
     assert ASSETS == ROOT / "assets" and SCENARIOS == ASSETS / "scenarios"
     names = [n for n, _ in list_scenarios()]
     assert names == [p.stem for p in sorted(SCENARIOS.glob("*.toml"))] and "dual-user-peb" in names
+
+
+def test_ci_runs_the_readmes_test_command() -> None:
+    """CI's last line is the README's test command (after its venv step), and so is the getting-started
+    page's; the command runs pytest under pytest-xdist, which the test extras install (pinned)."""
+    fence = "python3 -m venv .venv && . .venv/bin/activate && "
+    readme = [ln for ln in (ROOT / "README.md").read_text().splitlines() if "'.[test]'" in ln]
+    docs = [ln for ln in (ROOT / "docs" / "getting-started.md").read_text().splitlines() if "'.[test]'" in ln]
+    assert len(readme) == 1 and readme == docs and readme[0].startswith(fence)
+    ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1]
+    assert ci == readme[0].removeprefix(fence)
+    assert " -n auto " in f"{ci} " and "--dist loadgroup" in ci
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["test"]
+    assert any(e.startswith("pytest-xdist==") for e in extras)
