@@ -128,12 +128,17 @@ def test_the_command_line_streams_a_long_run_and_stops_on_sigint(tmp_path: Path)
     out = tmp_path / "long.json"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     main = "import sys; from teleop.cli import main; sys.exit(main(sys.argv[1:]))"
-    cmd = [sys.executable, "-c", main, "run", "dual-user-peb", "--duration", "1e6"]
+    cmd = [sys.executable, "-c", main, "run", "dual-user-peb", "--duration", "1e6", "--progress"]
     proc = subprocess.Popen([*cmd, "--summary", str(out)], env=env, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)
+    assert proc.stderr is not None
+    # the interrupt once the loop runs (its bar, drawn after 2 s of the run's wall time), not after a
+    # fixed sleep that a loaded machine can spend in start-up and the gate (no summary is written then)
+    deadline, seen = time.monotonic() + 120, ""
+    while "real time" not in seen and time.monotonic() < deadline:
+        seen += proc.stderr.read(1)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130, seen + err
     s = json.loads(out.read_text())
     assert s["status"] == "interrupted" and s["partial"] and 0 < s["steps"] < s["n_steps"] == 10**9
 
