@@ -36,9 +36,13 @@ unreduced realization (second route); if neither confirms a pole the verdict is
 network pole counts only where the network's values have a residue there; an ``unstable``
 verdict never carries a positive damping margin, and an inconclusive one carries ``nan`` rather
 than a positive margin.
-A sample ``eps(w)`` counts as zero when ``|eps(w)| <= max(tol * median_w ||Z||_F, 1e-13
-||Z(jw)||_F)``: the first term is the user's tolerance on the network's typical size, the second
-the rounding of ``eps`` where ``|Z|`` is large. The minimum is chosen rounding-pessimistically
+A sample ``eps(w)`` counts as zero when ``|eps(w)| <= max(tol * median_w ||Z||_F, (1e-13 +
+eps_mach kappa(w)) ||Z(jw)||_F)``: the first term is the user's tolerance on the network's typical
+size, the second the rounding of ``eps`` where ``|Z|`` is large, with ``kappa(w)`` the condition
+number of the values next to the impedance's known poles (:meth:`analysis.network.NPort.pole_condition`):
+at relative distance ``delta`` from a lossless pole the Hermitian part of the computed ``Z`` carries
+rounding that grows like ``1 / delta`` relative to ``|Z|`` (``1 / delta^2`` absolute), while a genuine
+loss or gain there grows like ``|Z|`` alone. The minimum is chosen rounding-pessimistically
 (smallest ``eps + allowance``).
 
 The damping margin is the largest ``eps`` with ``Z - eps I`` absolutely stable: ``min_w eps(w)``
@@ -87,6 +91,7 @@ closed_loop_poles = cl.closed_loop_poles
 _REFINE_ITERS = 14  # golden-section steps per margin dip
 _REFINE_LEVELS = 5  # zoom levels of 15 samples per mu peak (final bracket 3e-5 of the first)
 _ROUNDING = 1e-13  # rounding allowance of eps(w), relative to ||Z(jw)||_F
+_POLE_ROUNDING = np.finfo(float).eps  # ... plus this times the pole condition kappa(w) (module docstring)
 _EXTRAP = 10.0
 
 
@@ -203,8 +208,9 @@ def _nearest(grid: np.ndarray, omega: np.ndarray) -> np.ndarray:
 class _Sweep:
     """eps(w) (on Z) or mu(w) (on S) over a grid, with warm-started evaluation anywhere.
 
-    ``allow`` is the rounding allowance of each value (eps: ``1e-13 ||Z||_F``; mu: see
-    :func:`_scattering`); ``scale`` is ``||Z(jw)||_F``.
+    ``allow`` is the rounding allowance of each value (eps: ``(1e-13 + eps_mach kappa(w)) ||Z||_F``
+    with the pole condition ``kappa`` of an impedance-form network; mu: see :func:`_scattering`);
+    ``scale`` is ``||Z(jw)||_F``.
     """
 
     def __init__(self, net: NPort, grid: np.ndarray, kind: str, ports: tuple[int, ...]) -> None:
@@ -223,7 +229,8 @@ class _Sweep:
                 z = m
             mats = z
             scale = np.linalg.norm(z, axis=(-1, -2))
-            allow = _ROUNDING * scale
+            kappa = self.net.pole_condition(omega) if self.net.form == "impedance" else 1.0
+            allow = (_ROUNDING + _POLE_ROUNDING * kappa) * scale
         else:
             mats, allow = _scattering(self.net, m)
             scale = np.ones(omega.shape)
@@ -417,7 +424,8 @@ def absolute_stability(
         ``frequency_grid(net.characteristic_frequencies())``, or the sampled frequencies.
     tol
         Relative tolerance of the zero decision: ``eps(w)`` counts as zero when
-        ``|eps(w)| <= max(tol * median_w ||Z(jw)||_F, 1e-13 ||Z(jw)||_F)``.
+        ``|eps(w)| <= max(tol * median_w ||Z(jw)||_F, (1e-13 + eps_mach kappa(w)) ||Z(jw)||_F)``
+        (``kappa``: the pole condition, module docstring).
     margin_only
         Only what the verdict class and the damping margin need, for callers that show nothing else
         (the sampled gain map, which counts ``inconclusive`` as ``unstable``): a negative structured

@@ -629,6 +629,29 @@ class NPort:
             return self.statespace.poles()
         return None
 
+    def pole_condition(self, omega: np.ndarray | float) -> np.ndarray:
+        """Condition number of the values at ``s = j omega`` next to the known poles of this form.
+
+        ``kappa(omega) = max(1, max_p |p| / |j omega - p|)`` over the entries' poles (1 where none
+        are known): evaluating a rational function at relative distance ``delta`` from a simple pole
+        amplifies the rounding of its realization by ``1 / delta``, so values next to a lightly
+        damped or lossless pole carry a relative rounding of about ``eps * kappa`` rather than
+        ``eps``. Shape of ``omega``.
+        """
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        p = self._known_poles
+        if p.size == 0:
+            return np.ones(w.shape)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k = np.abs(p) / np.abs(1j * w[..., None] - p)
+        return np.maximum(1.0, np.max(np.nan_to_num(k, nan=np.inf), axis=-1))
+
+    @cached_property
+    def _known_poles(self) -> np.ndarray:
+        """:meth:`poles`, computed once; non-zero ones only (empty when unknown)."""
+        p = self.poles()
+        return np.zeros(0, complex) if p is None else p[p != 0]
+
     def characteristic_frequencies(self) -> np.ndarray:
         """Magnitudes (rad/s) of known poles and zeros, for frequency-grid design."""
         return self._characteristic_frequencies.copy()
