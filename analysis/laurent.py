@@ -3,7 +3,8 @@
 Every entry ``n(s)/d(s)`` of a :class:`~analysis.network.RationalMatrix` is analysed from its
 exact coefficients:
 
-* the roots of ``n`` and ``d`` (``numpy.roots``, isolated roots polished by Newton steps) are
+* the roots of ``n`` and ``d`` (:func:`analysis.polymatrix.roots`: balanced companion
+  eigenvalues, isolated roots polished by Newton steps, split multiple roots at their mean) are
   grouped into clusters: two roots belong to one cluster when they are closer than
   :data:`RTOL_ROOT` times their magnitude (a multiple root computed in floating point splits by
   about ``eps ** (1/m)``), or when both are smaller than :data:`ZERO_RTOL` times the entry's
@@ -32,6 +33,7 @@ from math import factorial
 
 import numpy as np
 
+from analysis import polymatrix
 from analysis.errors import TeleopError
 from analysis.network import RationalMatrix
 
@@ -51,7 +53,7 @@ __all__ = [
     "exact_values",
 ]
 
-RTOL_ROOT = 1e-6
+RTOL_ROOT = polymatrix.MULTIPLE_RTOL
 """Relative distance below which roots are one (multiple) root."""
 
 ZERO_RTOL = 1e-7
@@ -85,38 +87,12 @@ def _trim(c: np.ndarray) -> np.ndarray:
     return c if c.size else np.zeros(1)
 
 
-def _roots(c: np.ndarray, steps: int = 2) -> np.ndarray:
-    """Roots of ``c`` (highest power first), isolated ones polished by Newton steps on ``c``.
-
-    ``numpy.roots`` (companion eigenvalues) has absolute errors of order ``eps * max|root|``, so
-    small roots of a polynomial with widely spread roots (more than three decades) lose relative
-    accuracy; a few Newton steps restore it. Roots within :data:`RTOL_ROOT` of another
-    (numerically multiple) are left as they are: Newton is ill-conditioned there and the cluster
-    mean is used instead.
-    """
-    if c.size < 2:
-        return np.zeros(0, complex)
-    r = np.roots(c).astype(complex)
-    mags = np.abs(r)
-    if r.size < 2 or mags.max() <= 1e3 * mags.min():
-        return r
-    gap = np.abs(r[:, None] - r[None, :]) + np.diag(np.full(r.size, np.inf))
-    alone = np.min(gap, axis=1) > 10 * RTOL_ROOT * np.maximum(mags, np.finfo(float).tiny)
-    dc = np.polyder(c)
-    for _ in range(steps):
-        f, df = np.polyval(c, r), np.polyval(dc, r)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            new = r - f / df
-        better = alone & np.isfinite(new) & (np.abs(np.polyval(c, new)) <= np.abs(f))
-        r = np.where(better, new, r)
-    return r
-
-
 def _roots_cached(c: np.ndarray, cache: dict[bytes, np.ndarray]) -> np.ndarray:
-    """:func:`_roots`, computed once per distinct coefficient vector (entries share denominators)."""
+    """:func:`analysis.polymatrix.roots`, computed once per distinct coefficient vector (entries
+    share denominators)."""
     key = c.tobytes()
     if key not in cache:
-        cache[key] = _roots(c)
+        cache[key] = polymatrix.roots(c)
     return cache[key]
 
 

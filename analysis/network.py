@@ -165,9 +165,10 @@ class RationalMatrix:
         return out
 
     def entry_poles(self) -> list[np.ndarray]:
-        """Poles of every entry (roots of its denominator), flattened over the batch."""
+        """Poles of every entry (roots of its denominator, :func:`analysis.polymatrix.roots`), flattened
+        over the batch."""
         dens = self.den.reshape(-1, self.den.shape[-1])
-        return [np.roots(polymatrix.strip_leading_zeros(d)) for d in dens]
+        return [polymatrix.roots(d) for d in dens]
 
     def poles(self) -> np.ndarray:
         """Union of the entry poles (with duplicates merged to 1e-9 relative)."""
@@ -175,9 +176,9 @@ class RationalMatrix:
         return _unique_complex(allp)
 
     def zeros(self) -> np.ndarray:
-        """Union of the entry zeros (roots of every numerator)."""
+        """Union of the entry zeros (roots of every numerator, :func:`analysis.polymatrix.roots`)."""
         nums = self.num.reshape(-1, self.num.shape[-1])
-        z = [np.roots(polymatrix.strip_leading_zeros(c)) for c in nums if np.any(c != 0)]
+        z = [polymatrix.roots(c) for c in nums if np.any(c != 0)]
         return _unique_complex(np.concatenate(z + [np.zeros(0, complex)]))
 
     def relative_degree(self) -> np.ndarray:

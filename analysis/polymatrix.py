@@ -1,5 +1,5 @@
-"""Polynomial matrices: products, determinants and adjugates, common-factor cancellation, and the
-controller-form realization of ``c(s) P(s)^-1 b``.
+"""Polynomial matrices: products, determinants and adjugates, common-factor cancellation, the roots
+of scalar polynomials, and the controller-form realization of ``c(s) P(s)^-1 b``.
 
 A polynomial matrix is an array of ascending coefficients ``(K, n, m)``: ``P(s) = sum_k P[k] s^k``
 (the layout of :mod:`numpy.polynomial.polynomial`), and so are the scalar entries of determinants and
@@ -7,6 +7,12 @@ adjugates. :func:`trim` and :func:`cancel` take one ratio's coefficients highest
 layout of :class:`analysis.network.RationalMatrix` and :func:`numpy.roots`).
 Determinants and adjugates are exact polynomial arithmetic (Laplace expansion along the first row,
 sub-determinants shared), so structural zeros of the entries stay exact.
+
+:func:`roots` is the one root finder of the analysis (entry poles and zeros, Laurent expansions,
+cancellation): ``numpy.roots`` alone takes the eigenvalues of the companion matrix of the
+coefficients as given, whose backward error is relative to the largest coefficient ratio, so the
+roots of a high-degree polynomial with a wide coefficient range are far off (``s^100 - 2^100``:
+radii from 1.56 to 5.14 instead of 2). :func:`roots` balances the variable first.
 """
 
 from __future__ import annotations
@@ -16,7 +22,11 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.polynomial import polynomial as npp
 
-__all__ = ["matmul", "scale", "det_adj", "trim", "cancel", "controller_form"]
+__all__ = ["MULTIPLE_RTOL", "matmul", "scale", "det_adj", "trim", "cancel", "roots", "controller_form"]
+
+MULTIPLE_RTOL = 1e-6
+"""Relative distance below which computed roots are one multiple root (a double root computed in
+floating point splits by about ``sqrt(eps)`` relative, ``1.5e-8``)."""
 
 
 def matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -112,11 +122,11 @@ def cancel(num: np.ndarray, den: np.ndarray, rtol: float = 1e-8) -> tuple[np.nda
 
 def _common_root(num: np.ndarray, den: np.ndarray, rtol: float) -> complex | None:
     """A root of ``den`` (a cluster's centre) at which ``num`` vanishes to ``rtol``, or ``None``."""
-    roots = list(np.roots(den))
-    while roots:
-        r = roots[0]
-        near = [z for z in roots if abs(z - r) <= 1e-4 * max(1.0, abs(r))]
-        roots = [z for z in roots if abs(z - r) > 1e-4 * max(1.0, abs(r))]
+    roots_ = list(roots(den))
+    while roots_:
+        r = roots_[0]
+        near = [z for z in roots_ if abs(z - r) <= 1e-4 * max(1.0, abs(r))]
+        roots_ = [z for z in roots_ if abs(z - r) > 1e-4 * max(1.0, abs(r))]
         c = complex(np.mean(near))
         if abs(c.imag) <= 1e-9 * max(1.0, abs(c)):
             c = complex(c.real, 0.0)
@@ -125,6 +135,73 @@ def _common_root(num: np.ndarray, den: np.ndarray, rtol: float) -> complex | Non
         if abs(np.polyval(num, c)) <= rtol * np.polyval(np.abs(num), abs(c)):
             return c
     return None
+
+
+def roots(c: np.ndarray, steps: int = 2) -> np.ndarray:
+    """Roots of the real polynomial ``c`` (coefficients highest power first), with multiplicities.
+
+    1. Leading zeros are dropped; trailing zeros are roots at ``s = 0``, returned exactly.
+    2. The variable is balanced: ``s = sigma t`` with ``sigma`` the power of two nearest
+       ``|c_n / c_0|^(1/n)`` (the geometric mean of the root magnitudes), so that the scaled monic
+       polynomial has a constant coefficient of size one. A power of two scales exactly. Its roots
+       are the eigenvalues of its companion matrix (``numpy.roots``), whose backward error is
+       relative to the coefficients' range, which the scaling has made as small as one factor can.
+    3. Isolated roots are polished by ``steps`` Newton steps on the scaled polynomial (the rounding
+       of Horner's rule on ``c`` itself, without overflow), a step kept only where it lowers the
+       residual: that restores the relative accuracy of the small roots when the roots spread over
+       many decades.
+    4. Computed roots within :data:`MULTIPLE_RTOL` (relative) of another, a multiple root split by
+       rounding (by about ``eps^(1/m)`` for multiplicity ``m``), are replaced by the mean of their
+       cluster, repeated: the mean is accurate where the pieces are not, and a double root on the
+       imaginary axis stays on the axis instead of splitting into a pair on either side of it.
+
+    Parameters
+    ----------
+    c
+        Real coefficients, highest power first.
+    steps
+        Newton steps for the isolated roots.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex roots, as many as the degree of ``c`` (none for a constant or zero polynomial).
+    """
+    c = np.asarray(c, dtype=float)
+    nz = np.flatnonzero(c)
+    if nz.size == 0 or c.size - nz[0] < 2:
+        return np.zeros(0, complex)
+    at_zero = np.zeros(c.size - 1 - nz[-1], complex)
+    c = c[nz[0] : nz[-1] + 1]
+    n = c.size - 1
+    if n == 0:
+        return at_zero
+    m, e = np.frexp(c)
+    q = int(np.round((np.log2(abs(m[-1] / m[0])) + float(e[-1] - e[0])) / n))
+    t = np.ldexp(m / m[0], e - e[0] - q * np.arange(n + 1))  # monic, s = 2**q t
+    r = np.roots(t).astype(complex)
+    mags = np.abs(r)
+    close = np.abs(r[:, None] - r[None, :]) <= MULTIPLE_RTOL * np.maximum(mags[:, None], mags[None, :])
+    alone = close.sum(axis=1) == 1
+    if steps and np.any(alone):
+        dt = np.polyder(t)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            for _ in range(steps):
+                f = np.polyval(t, r)
+                new = r - f / np.polyval(dt, r)
+                better = alone & np.isfinite(new) & (np.abs(np.polyval(t, new)) < np.abs(f))
+                r = np.where(better, new, r)
+    if not np.all(alone):
+        label = np.arange(n)
+        while True:  # single-linkage clusters: the smallest index each root is connected to
+            nxt = np.where(close, label[None, :], n).min(axis=1)
+            if np.array_equal(nxt, label):
+                break
+            label = nxt
+        sums = np.zeros(n, complex)
+        np.add.at(sums, label, r)
+        r = (sums / np.bincount(label, minlength=n).clip(1))[label]
+    return np.concatenate([np.ldexp(r.real, q) + 1j * np.ldexp(r.imag, q), at_zero])
 
 
 def strip_leading_zeros(c: np.ndarray) -> np.ndarray:
