@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from analysis.criteria.passivity import nport_passivity
 from analysis.exact import absolute_stability, analysis_grid
 from analysis.network import NPort, RationalMatrix
 from teleop.scenario import load_scenario
@@ -64,3 +65,32 @@ def test_pole_condition_does_not_hide_a_small_genuine_loss(mesh: NPort) -> None:
     res = absolute_stability(lossy, margin_only=True)
     assert res.verdict == "inconclusive"  # margin_only: a negative margin without the witness search
     np.testing.assert_allclose(res.damping_margin, -delta, rtol=0.05)
+
+
+def test_passivity_of_the_lossless_mesh_does_not_depend_on_where_the_grid_meets_its_poles(
+    mesh: NPort,
+) -> None:
+    """Condition C of the passivity test (He Z >= 0 over frequency) on the same points: its noise floor
+    1e-12 ||Z|| was exceeded next to the poles (-1.8e-5 N s/m at 4.8e-7 relative from j27.0647, where
+    ||Z|| = 1.2e7: the tolerance was 1.25e-5), so the errata's 'passive' hung on the grid too. A
+    loss of 3e-6 N s/m at every DOF is still found."""
+    w0 = 27.0647372054491
+    ulps = 1 + np.arange(4) * 2.0**-48
+    near = np.concatenate([w0 * (1 + d) * ulps for d in (-2.3e-6, -4.8e-7, 4.8e-7, 2.3e-6)])
+    grid = np.unique(np.concatenate([analysis_grid(mesh), near]))
+    res = nport_passivity(mesh, grid=grid)
+    assert res.verdict == "passive" and res.margin == 0.0
+    delta = 3e-6
+    lossy = NPort(
+        form="impedance",
+        ports=mesh.ports,
+        evaluator=lambda s: mesh(s) - delta * np.eye(3),
+        rational=RationalMatrix(
+            mesh.rational.num - delta * np.eye(3)[:, :, None] * mesh.rational.den,
+            mesh.rational.den,
+            mesh.rational.delay,
+        ),
+    )
+    res = nport_passivity(lossy, grid=analysis_grid(lossy))
+    assert res.verdict == "not_passive" and res.failed == "C"
+    assert res.margin <= -0.9 * delta

@@ -97,7 +97,7 @@ def block_two_port(net: NPort, *, grid: np.ndarray | None = None) -> CriterionRe
     if len(ports) < 2:
         return not_applicable(name, "Theorem 9 needs at least two port blocks.")
     st = setup(net, grid)
-    net, exact, ev, w, noise = st.net, st.exact, st.ev, st.grid, st.noise
+    net, exact, ev, w = st.net, st.exact, st.ev, st.grid
     offsets = np.concatenate([[0], np.cumsum(ports)]).astype(int)
     z = ev(w)
     finite = np.all(np.isfinite(z), axis=(-2, -1))
@@ -146,7 +146,7 @@ def block_two_port(net: NPort, *, grid: np.ndarray | None = None) -> CriterionRe
         tol = tolerance(
             np.linalg.norm(np.where(good[..., None, None], sym, 0.0), axis=(-2, -1)),
             np.linalg.norm(m, axis=(-2, -1)),
-            noise,
+            st.noise_at(om),
         )
         return np.where(good, lam, np.nan), tol
 

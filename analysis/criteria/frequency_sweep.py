@@ -4,14 +4,18 @@ Every frequency condition of a criterion is written as one real function ``v(ome
 ``>= 0`` exactly where the condition holds (a smallest eigenvalue, Llewellyn's damping margin,
 ...), together with a tolerance ``tol(omega)`` (:func:`tolerance`):
 
-``tol = RTOL * ||H(j omega)||_F + noise * ||M(j omega)||_F``,
+``tol = RTOL * ||H(j omega)||_F + (noise + eps_mach kappa(omega)) * ||M(j omega)||_F``,
 
 where ``H`` is the tested Hermitian (or real symmetric) matrix -- ``He Z``, ``Re Z_eq``, ... --
 and ``M`` the immittance matrix. The first term is the documented relative tolerance
 :data:`RTOL` (1e-9 of the scale of the tested real part); the second is a floor for the
 rounding noise of evaluating ``M``, so that a lossless network (``H = 0`` up to rounding) is
 recognised: :data:`NOISE_EXACT` for networks evaluated in reduced zero-pole-gain form from exact
-coefficients, :data:`NOISE_EVALUATED` for networks known only through an evaluator or samples.
+coefficients, :data:`NOISE_EVALUATED` for networks known only through an evaluator or samples,
+plus the growth of that rounding next to a pole (``kappa = |p| / |j omega - p|``, the pole
+condition of :meth:`analysis.network.NPort.pole_condition`: at relative distance ``delta`` from a
+lossless pole the rounding of ``H`` grows like ``||M|| eps / delta``, while a genuine loss or
+gain grows like ``||M||``; see :meth:`analysis.criteria.poles.Setup.noise_at`).
 With ``g = v / tol``:
 
 * ``g < -1`` somewhere: the condition **fails** there;

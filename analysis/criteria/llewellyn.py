@@ -131,11 +131,11 @@ def llewellyn(net: NPort, *, grid: np.ndarray | None = None) -> CriterionResult:
             "llewellyn", f"Llewellyn's criterion needs two scalar ports, not {list(net.ports)}."
         )
     st = setup(net, grid)
-    net, exact, ev, w, noise = st.net, st.exact, st.ev, st.grid, st.noise
+    net, exact, ev, w = st.net, st.exact, st.ev, st.grid
 
     def value(om: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = ev(om)
-        return llewellyn_eps(m), tolerance(_tested(m), np.linalg.norm(m, axis=(-2, -1)), noise)
+        return llewellyn_eps(m), tolerance(_tested(m), np.linalg.norm(m, axis=(-2, -1)), st.noise_at(om))
 
     notes: list[str] = []
     poles = check_poles(exact, _residue_test) if exact is not None else None
@@ -145,5 +145,5 @@ def llewellyn(net: NPort, *, grid: np.ndarray | None = None) -> CriterionResult:
     label = "3"
     if sweep.status == "fails":
         m = ev(np.array([sweep.omega]))[0]
-        label = _which(m, float(tolerance(_tested(m), np.linalg.norm(m), noise)))
+        label = _which(m, float(tolerance(_tested(m), np.linalg.norm(m), st.noise_at(sweep.omega))))
     return assemble("llewellyn", "stability", _LABELS, poles, sweep, label, notes, {"eps": sweep.margin})

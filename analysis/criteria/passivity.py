@@ -98,7 +98,9 @@ def nport_passivity(net: NPort, *, grid: np.ndarray | None = None) -> CriterionR
         m = ev(om)
         he = hermitian_part(m)
         lam = np.linalg.eigvalsh(he)[..., 0]
-        return lam, tolerance(np.linalg.norm(he, axis=(-2, -1)), np.linalg.norm(m, axis=(-2, -1)), noise)
+        return lam, tolerance(
+            np.linalg.norm(he, axis=(-2, -1)), np.linalg.norm(m, axis=(-2, -1)), st.noise_at(om)
+        )
 
     notes: list[str] = []
     limits: list[tuple[float, float, float]] = []

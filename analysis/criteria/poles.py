@@ -252,7 +252,8 @@ class Setup:
         Sweep frequencies (rad/s).
     noise
         Rounding-noise floor of the evaluation (:data:`~analysis.criteria.frequency_sweep.NOISE_EXACT` or
-        :data:`~analysis.criteria.frequency_sweep.NOISE_EVALUATED`).
+        :data:`~analysis.criteria.frequency_sweep.NOISE_EVALUATED`), away from poles; :meth:`noise_at`
+        adds the growth next to them.
     refine
         Whether minima may be refined between grid points (not for sampled data).
     """
@@ -263,6 +264,13 @@ class Setup:
     grid: np.ndarray
     noise: float
     refine: bool
+
+    def noise_at(self, omega: np.ndarray | float) -> np.ndarray | float:
+        """The rounding floor at ``omega`` (relative to ``||M||_F``): :attr:`noise` plus ``eps_mach``
+        times the pole condition ``kappa(omega)`` (:meth:`analysis.network.NPort.pole_condition`),
+        the growth of the values' rounding next to a lightly damped or lossless pole."""
+        k = self.noise + np.finfo(float).eps * self.net.pole_condition(omega)
+        return k if np.ndim(omega) else float(k[0])
 
 
 def setup(net: NPort, grid: np.ndarray | None) -> Setup:

@@ -97,7 +97,7 @@ def raisbeck(net: NPort, *, grid: np.ndarray | None = None) -> CriterionResult:
     def value(om: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = ev(om)
         lam, he = _he_2x2(m)
-        return lam, tolerance(he, np.linalg.norm(m, axis=(-2, -1)), noise)
+        return lam, tolerance(he, np.linalg.norm(m, axis=(-2, -1)), st.noise_at(om))
 
     notes: list[str] = []
     limits: list[tuple[float, float, float]] = []
@@ -118,6 +118,6 @@ def raisbeck(net: NPort, *, grid: np.ndarray | None = None) -> CriterionResult:
     if sweep.status == "fails":
         om = sweep.omega
         m = lim[om] if om in lim else ev(np.array([om]))[0]
-        label = _which(m, float(tolerance(_he_2x2(m)[1], np.linalg.norm(m), noise)))
+        label = _which(m, float(tolerance(_he_2x2(m)[1], np.linalg.norm(m), st.noise_at(om))))
     extra = {"min_eig": sweep.margin, "omega": sweep.omega}
     return assemble("raisbeck", "passivity", _LABELS, poles, sweep, label, notes, extra)

@@ -152,7 +152,7 @@ def three_port(net: NPort, *, grid: np.ndarray | None = None) -> CriterionResult
         condition; ``margin`` is ``min_omega lambda_min(Re Z_eq(j omega))``.
     """
     st = setup(net, grid)
-    net, exact, ev, w, noise = st.net, st.exact, st.ev, st.grid, st.noise
+    net, exact, ev, w = st.net, st.exact, st.ev, st.grid
     na = _applicability("three_port", net, w, ev)
     if na is not None:
         return na
@@ -160,7 +160,7 @@ def three_port(net: NPort, *, grid: np.ndarray | None = None) -> CriterionResult
     def value(om: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         z = ev(om)
         zr = symmetric_equivalent(z).real
-        tol = tolerance(np.linalg.norm(zr, axis=(-2, -1)), np.linalg.norm(z, axis=(-2, -1)), noise)
+        tol = tolerance(np.linalg.norm(zr, axis=(-2, -1)), np.linalg.norm(z, axis=(-2, -1)), st.noise_at(om))
         return np.linalg.eigvalsh(zr)[..., 0], tol
 
     notes: list[str] = []
@@ -172,7 +172,9 @@ def three_port(net: NPort, *, grid: np.ndarray | None = None) -> CriterionResult
     if sweep.status == "fails":
         z = ev(np.array([sweep.omega]))[0]
         zr = symmetric_equivalent(z).real
-        label = _minor_label(zr, float(tolerance(np.linalg.norm(zr), np.linalg.norm(z), noise)))
+        label = _minor_label(
+            zr, float(tolerance(np.linalg.norm(zr), np.linalg.norm(z), st.noise_at(sweep.omega)))
+        )
     return assemble("three_port", "stability", _LABELS, poles, sweep, label, notes, {"min_eig": sweep.margin})
 
 
@@ -227,7 +229,7 @@ def three_port_printed(net: NPort, *, grid: np.ndarray | None = None) -> Criteri
         :func:`_printed_conditions`); ``extra["conditions"]`` the minimum of each over the grid.
     """
     st = setup(net, grid)
-    net, ev, w, noise = st.net, st.ev, st.grid, st.noise
+    net, ev, w = st.net, st.ev, st.grid
     na = _applicability("three_port_printed", net, w, ev)
     if na is not None:
         return na
@@ -235,7 +237,7 @@ def three_port_printed(net: NPort, *, grid: np.ndarray | None = None) -> Criteri
     def value(om: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         z = ev(om)
         c, t = _printed_conditions(z)
-        return c.min(axis=-1), tolerance(t, np.linalg.norm(z, axis=(-2, -1)), noise)
+        return c.min(axis=-1), tolerance(t, np.linalg.norm(z, axis=(-2, -1)), st.noise_at(om))
 
     sweep = run_sweep(value, w, refine=st.refine)
     conds, _ = _printed_conditions(ev(np.asarray(w, dtype=float)))
@@ -244,7 +246,7 @@ def three_port_printed(net: NPort, *, grid: np.ndarray | None = None) -> Criteri
     if sweep.status == "fails":
         z = ev(np.array([sweep.omega]))[0]
         at, t = _printed_conditions(z)
-        bad = np.flatnonzero(at < -float(tolerance(t, np.linalg.norm(z), noise)))
+        bad = np.flatnonzero(at < -float(tolerance(t, np.linalg.norm(z), st.noise_at(sweep.omega))))
         label = _PRINTED[int(bad[0])] if bad.size else _PRINTED[int(np.argmin(at))]
     extra = {"conditions": dict(zip(_PRINTED, mins.tolist(), strict=True))}
     return assemble(
