@@ -141,15 +141,18 @@ def roots(c: np.ndarray, steps: int = 2) -> np.ndarray:
     """Roots of the real polynomial ``c`` (coefficients highest power first), with multiplicities.
 
     1. Leading zeros are dropped; trailing zeros are roots at ``s = 0``, returned exactly.
-    2. The variable is balanced: ``s = sigma t`` with ``sigma`` the power of two nearest
-       ``|c_n / c_0|^(1/n)`` (the geometric mean of the root magnitudes), so that the scaled monic
-       polynomial has a constant coefficient of size one. A power of two scales exactly. Its roots
-       are the eigenvalues of its companion matrix (``numpy.roots``), whose backward error is
-       relative to the coefficients' range, which the scaling has made as small as one factor can.
+    2. The variable is balanced: ``s = sigma t`` with ``sigma = |c_n / c_0|^(1/n)`` (the geometric
+       mean of the root magnitudes), so that the scaled monic polynomial has a constant coefficient
+       of magnitude one (the power-of-two part of ``sigma`` scales exactly, the rest rounds each
+       coefficient by a few ulps: a relative perturbation, which well-conditioned roots tolerate).
+       Its roots are the eigenvalues of its companion matrix (``numpy.roots``), whose backward error
+       is relative to the coefficients' range, which the scaling has made as small as one factor
+       can; a power of two alone would leave up to ``sqrt(2)^n`` between the end coefficients.
     3. Isolated roots are polished by ``steps`` Newton steps on the scaled polynomial (the rounding
        of Horner's rule on ``c`` itself, without overflow), a step kept only where it lowers the
-       residual: that restores the relative accuracy of the small roots when the roots spread over
-       many decades.
+       residual: the eigenvalues' absolute error grows with the degree and is of order ``eps``
+       times the largest root, which the steps remove (the small roots of widely spread ones
+       regain their relative accuracy).
     4. Computed roots within :data:`MULTIPLE_RTOL` (relative) of another, a multiple root split by
        rounding (by about ``eps^(1/m)`` for multiplicity ``m``), are replaced by the mean of their
        cluster, repeated: the mean is accurate where the pieces are not, and a double root on the
@@ -176,9 +179,14 @@ def roots(c: np.ndarray, steps: int = 2) -> np.ndarray:
     n = c.size - 1
     if n == 0:
         return at_zero
+    if not np.all(np.isfinite(c)):
+        return np.roots(c)  # numpy's own error for non-finite coefficients
     m, e = np.frexp(c)
-    q = int(np.round((np.log2(abs(m[-1] / m[0])) + float(e[-1] - e[0])) / n))
-    t = np.ldexp(m / m[0], e - e[0] - q * np.arange(n + 1))  # monic, s = 2**q t
+    k = np.arange(n + 1)
+    log2_sigma = (np.log2(abs(m[-1] / m[0])) + float(e[-1] - e[0])) / n
+    q = int(np.round(log2_sigma))
+    rho = 2.0 ** (log2_sigma - q)  # sigma = rho 2**q, rho in [0.7, 1.42]
+    t = np.ldexp(m / m[0] * rho ** (-k.astype(float)), e - e[0] - q * k)  # monic, |t_n| = 1, s = sigma t
     r = np.roots(t).astype(complex)
     mags = np.abs(r)
     close = np.abs(r[:, None] - r[None, :]) <= MULTIPLE_RTOL * np.maximum(mags[:, None], mags[None, :])
@@ -201,6 +209,7 @@ def roots(c: np.ndarray, steps: int = 2) -> np.ndarray:
         sums = np.zeros(n, complex)
         np.add.at(sums, label, r)
         r = (sums / np.bincount(label, minlength=n).clip(1))[label]
+    r = r * rho
     return np.concatenate([np.ldexp(r.real, q) + 1j * np.ldexp(r.imag, q), at_zero])
 
 

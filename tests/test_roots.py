@@ -57,10 +57,13 @@ def test_exact_zero_roots_and_split_multiple_roots() -> None:
     np.testing.assert_array_equal(polymatrix.roots(np.array([0.0, 2.0, 0.0])), [0j])
 
 
-def test_small_roots_spread_over_twelve_decades_keep_their_relative_accuracy() -> None:
-    want = np.array([1e-4, 1e-1, 1e2, 1e5, 1e8])
-    r = np.sort(polymatrix.roots(np.poly(want)).real)
-    np.testing.assert_allclose(r, want, rtol=1e-12)
+def test_small_roots_spread_over_sixteen_decades_keep_their_relative_accuracy() -> None:
+    # the companion eigenvalues err by ~eps * 1e8 absolute: 4e-12 relative on the root 1e-8
+    want = np.array([1e-8, 1e-4, 1.0, 1e4, 1e8])
+    c = np.poly(want)
+    r = np.sort(polymatrix.roots(c).real)
+    np.testing.assert_allclose(r, want, rtol=1e-14)
+    assert np.max(np.abs(np.sort(np.roots(c).real) - want) / want) > 1e-13  # what the polish removes
 
 
 @pytest.fixture(scope="module")
