@@ -94,3 +94,12 @@ def test_passivity_of_the_lossless_mesh_does_not_depend_on_where_the_grid_meets_
     res = nport_passivity(lossy, grid=analysis_grid(lossy))
     assert res.verdict == "not_passive" and res.failed == "C"
     assert res.margin <= -0.9 * delta
+
+
+@pytest.mark.parametrize("name", ["triple-user-ve", "triple-user-ve-b"])
+def test_the_gate_calls_both_lossless_meshes_marginal_and_passive(bundled_gate, name: str) -> None:
+    """ERRATA (paper 000): the physical system is lossless for every positive parameter set, hence
+    passive and marginally (absolutely) stable; Table 1 (A) and (B) alike."""
+    rep = bundled_gate(name)
+    assert rep.verdict == "marginal" and rep.damping_margin == 0.0
+    assert rep.passive and rep.analysis.passivity.verdict == "passive"
