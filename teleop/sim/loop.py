@@ -25,6 +25,9 @@ Speed and allocation
 --------------------
 One step is a matrix-vector product into preallocated history, a copy into ``qfrc_applied``,
 ``mj_step`` and two copies of the new state: no array is allocated (tested with :mod:`tracemalloc`).
+The copies go through memoryviews of the flat history and of MuJoCo's arrays (a ``memcpy`` each, about
+a third of the cost of numpy's slice assignment on a few numbers); without delays, an operator, hardware
+stages, a guard, wave variables or site ports the step runs in a tight loop of exactly these calls.
 The fused map is checked against ``DiscreteLaw.step`` and ``DiscreteTermination.step`` in the tests.
 
 Long runs
@@ -136,12 +139,23 @@ class Simulation:
             for dv, data in zip(plan.devices, self._datas, strict=True)
             if not dv.sites
         )
+        # the per-step copies of plain devices as memoryview slices of the flat history (a memcpy each,
+        # a third of what numpy's slice assignment costs on arrays of a few numbers): per device the
+        # model, data, its qfrc_applied, qpos and qvel as memoryviews, and the row offsets of the columns
+        self._flat = memoryview(self.history.reshape(-1))
+        self._outs = self.history[:, : cols.R]  # the fused map's outputs of every row
+        self._fast = tuple(
+            (m, d, memoryview(f), memoryview(q), memoryview(v), cf.start, cf.stop, cq.start, cq.stop)
+            + (cv.start, cv.stop)
+            for m, d, f, q, v, cf, cq, cv in self._plain
+        )
         self._with_sites = tuple(i for i, dv in enumerate(plan.devices) if dv.sites)
         self._warn0 = self._warning_counts()
         hw = HardwareStage([plan], record=self.n_steps, site_jacobians=self._jac)
         self._hw = hw if (hw.active or hw.quantized or hw.noisy) else None
         if self._hw is not None:
             self._hw.reset(self.history[0:1])
+            self._hw.bind(self.history)
         self.guard = make_guard([plan], self.n_steps, self._hw)  # [guard]: teleop.sim.guard
         self.wave = make_wave([plan], self.n_steps)  # [guard] type = "wave": teleop.sim.wave
 
@@ -170,15 +184,38 @@ class Simulation:
         """
         plan = self.plan
         W, R, gdot = self.history, plan.columns.R, plan.G.dot  # bound: skips numpy's dispatch
-        delays, plain, with_sites = self._delays, self._plain, self._with_sites
+        delays, fast, with_sites = self._delays, self._fast, self._with_sites
         xcol, vcol, xoff, cin, dt, add = plan.xcol, plan.vcol, plan.xoff, plan.columns.input, self.dt, np.add
         ox, ov, of = self._op
         before = bool(delays) or operator is not None
         hw = self._hw  # hardware stages (teleop.sim.hardware): sensing before the law, actuation after
         guard, restep, wave = self.guard, self._restep, self.wave
-        step = mujoco.mj_step
-        k, row = start, W[start]
+        step, flat, width = mujoco.mj_step, self._flat, W.shape[1]
+        k, o = start, (start + 1) * width  # o: offset of row k + 1 in the flat history
         try:
+            if not (before or hw is not None or wave is not None or guard is not None or with_sites):
+                # the plain path: the law, then every device (row k + 1 of the law's output, stepped)
+                rows = zip(W[start:stop], self._outs[start + 1 : stop + 1], strict=True)
+                if len(fast) == 1:  # one device: its loop unrolled
+                    ((m, d, f, q, v, f0, f1, q0, q1, v0, v1),) = fast
+                    for row, out in rows:
+                        gdot(row, out)
+                        f[:] = flat[o + f0 : o + f1]
+                        step(m, d)
+                        flat[o + q0 : o + q1] = q
+                        flat[o + v0 : o + v1] = v
+                        o += width
+                    return stop
+                for row, out in rows:
+                    gdot(row, out=out)
+                    for m, d, f, q, v, f0, f1, q0, q1, v0, v1 in fast:
+                        f[:] = flat[o + f0 : o + f1]
+                        step(m, d)
+                        flat[o + q0 : o + q1] = q
+                        flat[o + v0 : o + v1] = v
+                    o += width
+                return stop
+            row = W[start]
             for nxt in W[start + 1 : stop + 1]:
                 if before:  # delay lines, then the operator, write into the row of step k
                     for lag, line, ring in delays:
@@ -192,17 +229,17 @@ class Simulation:
                         operator.step(k * dt, ox, ov, of)
                         row[cin] = of
                 if hw is not None:
-                    hw.sense(W[k : k + 1], k)
+                    hw.sense_at(k)
                 if wave is not None:  # the delayed lines read from the wave channels' ends
                     wave.step(W[k, None], k)
                 gdot(row, out=nxt[:R])
                 if hw is not None:
-                    hw.actuate(W[k : k + 1], W[k + 1 : k + 2], k)
-                for m, d, qfrc, qpos, qvel, cf, cq, cv in plain:
-                    qfrc[:] = nxt[cf]
+                    hw.actuate_at(k)
+                for m, d, f, q, v, f0, f1, q0, q1, v0, v1 in fast:
+                    f[:] = flat[o + f0 : o + f1]
                     step(m, d)
-                    nxt[cq] = qpos
-                    nxt[cv] = qvel
+                    flat[o + q0 : o + q1] = q
+                    flat[o + v0 : o + v1] = v
                 if with_sites:
                     for i in with_sites:
                         self._site_step(i, nxt)
@@ -210,9 +247,10 @@ class Simulation:
                     guard.step(W[k, None], W[k + 1, None], k, restep)  # (1, width) views
                 row = nxt
                 k += 1
+                o += width
             return stop
         except KeyboardInterrupt:
-            return k
+            return o // width - 1
 
     def _restep(self, k: int) -> None:
         """Step the devices again from the state of row ``k`` with the forces of row ``k + 1`` (a
@@ -337,7 +375,7 @@ class Simulation:
                 upto = reached - done if bad is None else bad[0] - done
                 kept.add(done, chunk, rows, upto)
                 x_new, e_new = chunk.position[1 : upto + 1], chunk.energy[:upto]
-                stats.update(done, x_new, chunk.force[:upto], rows[:upto, ctl], e_new)
+                stats.update(done, x_new, chunk.force[:upto], rows[:upto, ctl], e_new, chunk.total[:upto])
                 x, v = chunk.position[upto], chunk.velocity[upto]
                 e = chunk.energy[upto - 1] if upto else e
                 if bad is not None:
@@ -362,7 +400,11 @@ class Simulation:
         wall = time.perf_counter() - start
         kept.finish(done, W[done - off], x, v, e)
         c, k = kept.count, kept.steps
-        energy = kept.energy[:c].copy()
+
+        def cut(a: np.ndarray, m: int) -> np.ndarray:  # the kept series are this run's own: a view
+            return a[:m] if 2 * m >= a.shape[0] else a[:m].copy()  # unless mostly unused (stopped early)
+
+        energy = cut(kept.energy, c)
         return SimResult(
             scenario=plan.scenario,
             dt=self.dt,
@@ -370,13 +412,13 @@ class Simulation:
             port_sizes=plan.port_sizes,
             labels=self.labels,
             time=kept.index[:c] * self.dt,
-            position=kept.position[:c].copy(),
-            velocity=kept.velocity[:c].copy(),
-            force=kept.force[:k].copy(),
-            control=kept.control[:k].copy(),
+            position=cut(kept.position, c),
+            velocity=cut(kept.velocity, c),
+            force=cut(kept.force, k),
+            control=cut(kept.control, k),
             energy=energy,
             total_energy=energy.sum(axis=1),
-            qpos=tuple(q[:c].copy() for q in kept.qpos),
+            qpos=tuple(cut(q, c) for q in kept.qpos),
             models=tuple(dv.model for dv in plan.devices),
             device_names=tuple(dv.name for dv in plan.devices),
             n_steps=N,
