@@ -969,6 +969,7 @@ def zwidth_kmax(
     max_delay: int = 0,
     points: int = 400,
     k_min: float = 0.0,
+    lag: float = 0.0,
 ) -> np.ndarray:
     """``K_max(B)``: the stiffest isotropic wall ``H = (K H_K + B H_B) I`` that keeps the port passive.
 
@@ -989,6 +990,10 @@ def zwidth_kmax(
         As :func:`hardware_passivity`.
     k_min
         A lower bound on ``K`` from elsewhere (a negative device stiffness: ``K >= -lambda_min(K_d)``).
+    lag
+        The motors' electrical time constant ``t_e`` (s; ``0``: none), with ``d`` the hardware basis's
+        constant ``lambda_min(D_s)``: the condition of :class:`MotorLag`, quadratic in ``K``
+        (:func:`_lagged_kmax`).
 
     Returns
     -------
@@ -997,6 +1002,8 @@ def zwidth_kmax(
         is ``d(theta) >= K phi_K(theta) + B phi_B(theta)``, linear in ``K``: the passive ``K`` form an
         interval, ``K_max`` is its top.
     """
+    if lag > 0:
+        return _lagged_kmax(device, hk, hb, dt, b_values, lag, dither, max_delay, points, k_min)
     grid = _theta_grid(points, max_delay)
     pk = sampling_term(hk, dt, grid)[:, 0, 0].real
     pb = sampling_term(hb, dt, grid)[:, 0, 0].real
@@ -1038,6 +1045,101 @@ def zwidth_kmax(
                 hi = min(hi, float(v_ref.min()))
         lo = float(np.max(rhs[neg] / k_all[neg])) if np.any(neg) else -np.inf
         lo = max(lo, 0.0, k_min)
+        if np.isfinite(hi) and hi >= lo - _TOL * max(abs(hi), 1.0):
+            out[i] = max(hi, 0.0)
+        elif not np.isfinite(hi):
+            out[i] = np.inf
+    return out
+
+
+def _lagged_kmax(
+    device: Callable[[np.ndarray], np.ndarray],
+    hk: TransferFn,
+    hb: TransferFn,
+    dt: float,
+    b_values: np.ndarray,
+    lag: float,
+    dither: tuple[float, float] | None,
+    max_delay: int,
+    points: int,
+    k_min: float,
+) -> np.ndarray:
+    """:func:`zwidth_kmax` through the motors' electrical lag ``t_e = lag``: at every frequency
+    ``d >= phi_m(K, B) + c |K w_K + B w_B|^2`` (``phi_m`` the sampling term of the lagged mean
+    ``m H``, ``w = H / (z - a)``, ``c = T G / (4 d)``; :class:`MotorLag`), a convex quadratic in
+    ``K`` whose passive set is an interval; ``K_max`` is the smallest upper root over frequency (the
+    grid's minima refined), ``theta -> 0`` included. On an isotropic wall the condition is a function
+    of ``D_s`` alone, so its smallest eigenvalue ``d`` binds."""
+    motor = MotorLag(np.array([float(lag)]), float(dt))
+    a = float(motor.coefficients[0][0])
+    g = float(motor.gram()[0, 0])
+    mk, mb = motor.mean(hk), motor.mean(hb)
+    d = float(np.asarray(device(np.array([np.pi])), dtype=float)[0])
+    if not d > 0:
+        return np.full(len(b_values), np.nan)
+    c = dt * g / (4.0 * d)
+
+    def terms(theta: np.ndarray) -> tuple[np.ndarray, ...]:
+        z = np.exp(1j * theta)
+        pk = sampling_term(mk, dt, theta)[:, 0, 0].real
+        pb = sampling_term(mb, dt, theta)[:, 0, 0].real
+        wk = np.asarray(hk(z), dtype=complex)[:, 0, 0] / (z - a)
+        wb = np.asarray(hb(z), dtype=complex)[:, 0, 0] / (z - a)
+        return pk, pb, wk, wb
+
+    grid = _theta_grid(points, max_delay)
+    pk, pb, wk, wb = terms(grid)
+    pk0 = static_limit(mk, dt)[2][0, 0]
+    pb0 = static_limit(mb, dt)[2][0, 0]
+    wk0 = np.asarray(hk(np.array([1.0 + 0j])), dtype=complex)[0, 0, 0] / (1.0 - a)
+    wb0 = np.asarray(hb(np.array([1.0 + 0j])), dtype=complex)[0, 0, 0] / (1.0 - a)
+
+    def roots(bv: float, pk, pb, wk, wb) -> tuple[np.ndarray, np.ndarray]:
+        """``(K_low, K_high)`` per frequency of ``qa K^2 + qb K + qc <= 0`` (``NaN``: none)."""
+        qa = c * np.abs(wk) ** 2
+        qb = pk + 2.0 * c * bv * (np.conj(wk) * wb).real
+        qc = bv * pb + c * bv**2 * np.abs(wb) ** 2 - d
+        disc = qb**2 - 4.0 * qa * qc
+        root = np.sqrt(np.maximum(disc, 0.0))
+        q = -0.5 * (qb + np.where(qb >= 0, root, -root))  # the stable pair q / qa, qc / q
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r1 = np.where(qa > 0, q / np.where(qa > 0, qa, 1.0), np.where(qb > 0, np.inf, -np.inf))
+            r2 = np.where(q != 0, qc / np.where(q != 0, q, 1.0), -qc / np.where(qb != 0, qb, np.inf))
+        lin = qa <= 0  # no harvest at this frequency: qb K + qc <= 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            one = -qc / qb
+        low = np.where(lin, np.where(qb < 0, one, -np.inf), np.minimum(r1, r2))
+        high = np.where(lin, np.where(qb > 0, one, np.inf), np.maximum(r1, r2))
+        bad = (~lin & (disc < 0)) | (lin & (qb == 0) & (qc > 0))
+        return np.where(bad, np.nan, low), np.where(bad, np.nan, high)
+
+    out = np.full(len(b_values), np.nan)
+    for i, bv in enumerate(np.asarray(b_values, dtype=float)):
+        low, high = roots(bv, pk, pb, wk, wb)
+        low0, high0 = roots(bv, np.array([pk0]), np.array([pb0]), np.array([wk0]), np.array([wb0]))
+        if np.any(np.isnan(high)) or np.isnan(high0[0]):
+            continue
+
+        def upper(w: np.ndarray, bv: float = bv) -> np.ndarray:
+            th = np.minimum(w * dt, np.pi)
+            hi_ = roots(bv, *terms(th))[1]
+            return np.where(np.isnan(hi_), -np.inf, hi_)
+
+        hi = min(float(high.min()), float(high0[0]))
+        _, v_ref = refine_minima(upper, grid / dt, high)
+        if v_ref.size:
+            hi = min(hi, float(v_ref.min()))
+        lo = max(float(low.max()), float(low0[0]), 0.0, k_min)
+        if dither is not None:  # linear: K m H_K(-1) q / 2 + B m H_B(-1) q / 2 <= f_c
+            fc, qd = dither
+            kd = float(np.asarray(mk(np.array([-1.0 + 0j])))[0, 0, 0].real) * qd / 2
+            bd = float(np.asarray(mb(np.array([-1.0 + 0j])))[0, 0, 0].real) * qd / 2
+            if kd > 0:
+                hi = min(hi, (fc - bv * bd) / kd)
+            elif kd < 0:
+                lo = max(lo, (fc - bv * bd) / kd)
+            elif bv * bd > fc:
+                continue
         if np.isfinite(hi) and hi >= lo - _TOL * max(abs(hi), 1.0):
             out[i] = max(hi, 0.0)
         elif not np.isfinite(hi):

@@ -14,8 +14,12 @@ samples. Two bases:
   in the simulator's port pairing (force held over a step times the step's displacement):
   ``d(theta) = lambda_min He Z_dev(e^{j theta})``.
 
-Encoder resolution and Coulomb friction add Abbott & Okamura's dither condition. The published closed
-forms are returned beside the map where they apply (:attr:`ZWidthResult.published`).
+Encoder resolution and Coulomb friction add Abbott & Okamura's dither condition. A motor's electrical
+time constant (``electrical``, joint ports) puts the wall's torque through the winding's lag: on the
+hardware basis the condition of :class:`analysis.hardware.MotorLag` (the lagged torque's mean and the
+intersample transient a hand can take), as simulated the mean alone (the simulator applies it held over
+the step). The published closed forms are returned beside the map where they apply
+(:attr:`ZWidthResult.published`; none with the lag).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import mujoco
 import numpy as np
 
 from analysis.hardware import (
+    MotorLag,
     abbott_okamura_kmax,
     brown_colgate_damping,
     colgate_schenkel_kmax,
@@ -72,7 +77,8 @@ class ZWidthResult:
     sufficient_only
         Hardware basis at a port that does not cover the device: ``K_max`` is a lower bound.
     options
-        ``delay`` (samples), ``filter_hz``, ``filter_form``, ``quantization``, ``coulomb``;
+        ``delay`` (samples), ``filter_hz``, ``filter_form``, ``quantization``, ``coulomb``,
+        ``electrical`` (s);
         ``device_stiffness_bound`` (hardware: ``K >= -lambda_min(K_d)`` where the device's own stiffness
         at the operating point is negative) and ``device_floor`` (sampled: ``{value, theta}``, the
         smallest ``lambda_min He Z_dev`` over frequency; negative where the simulated device alone is
@@ -240,6 +246,7 @@ def zwidth(
     basis: str = "hardware",
     qpos: Any = None,
     lin: Linearization | None = None,
+    electrical: float | None = None,
 ) -> ZWidthResult:
     """The Z-width map of ``model`` at ``port`` (see the module docstring).
 
@@ -257,6 +264,8 @@ def zwidth(
         Operating point (as :func:`analysis.linearize.linearize`).
     lin
         A linearization already made (skips loading).
+    electrical
+        The motor's electrical time constant ``L / R`` at a joint port (s), or ``None``.
 
     Raises
     ------
@@ -268,6 +277,14 @@ def zwidth(
     lin = lin if lin is not None else linearize_model(model, [port], qpos=qpos)
     if len(lin.ports) != 1:
         raise UserError("zwidth maps one port at a time")
+    lag = 0.0 if electrical is None else float(electrical)
+    if not (np.isfinite(lag) and lag >= 0):
+        raise UserError(f"--electrical must be a time constant >= 0 s, got {lag:g}")
+    if lag > 0 and lin.ports[0].kind != "joint":
+        raise UserError(
+            f"--electrical: port {lin.ports[0].name!r} is a site port; the lag acts on motor joints, "
+            "map a joint port"
+        )
     m = lin.ports[0].size
     exact = lin.form == "rigid"
     k_min = 0.0
@@ -286,12 +303,15 @@ def zwidth(
     if not 1 <= int(n) <= MAX_POINTS:
         raise UserError(f"--B: the number of points must be 1..{MAX_POINTS}, got {n}")
     bs = np.linspace(lo, hi, int(n)) if int(n) > 1 else np.array([float(lo)])
-    hk, _, lag = law_position_transfer(
+    hk, _, delays = law_position_transfer(
         wall_law(1, 1.0, 0.0, dt, delay=delay, filter_hz=filter_hz, filter_form=filter_form), dt
     )
     hb, _, _ = law_position_transfer(
         wall_law(1, 0.0, 1.0, dt, delay=delay, filter_hz=filter_hz, filter_form=filter_form), dt
     )
+    motor = MotorLag.of(lag, dt, 1)
+    if motor is not None and basis == "sampled":  # the simulator holds the lagged torque's mean
+        hk, hb = motor.mean(hk), motor.mean(hb)
     if basis == "hardware":
 
         def device(theta: np.ndarray) -> np.ndarray:
@@ -302,20 +322,20 @@ def zwidth(
     dither = None if quantization is None else (float(coulomb), float(quantization))
     floor = None
     if basis == "hardware":
-        kmax = zwidth_kmax(device, hk, hb, dt, bs, dither=dither, max_delay=lag, k_min=k_min)
+        kmax = zwidth_kmax(device, hk, hb, dt, bs, dither=dither, max_delay=delays, k_min=k_min, lag=lag)
     else:  # the device's own spring is in Z_dev here (explicit: -K_d T / 2 at low frequency)
-        kmax = zwidth_kmax(device, hk, hb, dt, bs, dither=dither, max_delay=lag)
+        kmax = zwidth_kmax(device, hk, hb, dt, bs, dither=dither, max_delay=delays)
         th = np.pi * np.logspace(-5, 0, 200)
         dv = device(th)
         floor = (float(dv.min()), float(th[np.argmin(dv)]))
     published: dict[str, np.ndarray] = {}
-    plain = delay == 0 and filter_hz is None
+    plain = delay == 0 and filter_hz is None and motor is None
     if basis == "hardware" and plain:
         published["colgate_schenkel"] = colgate_schenkel_kmax(b, bs, dt)
         if dither is not None:
             ao = np.where(bs == 0.0, abbott_okamura_kmax(b, dt, float(coulomb), float(quantization)), np.nan)
             published["abbott_okamura"] = ao
-    if basis == "hardware" and delay == 0 and filter_hz is not None:
+    if basis == "hardware" and delay == 0 and filter_hz is not None and motor is None:
         if filter_form == "backward":
             tau = 1.0 / (2 * np.pi * filter_hz)
             need = np.array([brown_colgate_damping(0.0, x, dt, tau) for x in bs])
@@ -336,6 +356,7 @@ def zwidth(
         "filter_form": filter_form if filter_hz is not None else None,
         "quantization": quantization,
         "coulomb": coulomb,
+        "electrical": electrical,
     }
     return ZWidthResult(
         str(model),
@@ -390,6 +411,11 @@ def format_table(result: ZWidthResult) -> str:
         f"  device damping {result.device_damping:.6g}"
         + (f", inertia {result.device_mass:.6g}" if result.device_mass is not None else "")
         + (" (ports do not cover the device: K_max is a lower bound)" if result.sufficient_only else ""),
+        *(
+            [f"  through the motor's electrical lag t_e = {result.options['electrical']:g} s"]
+            if result.options.get("electrical")
+            else []
+        ),
         f"  {'B':>12}  {'K_max':>12}" + "".join(f"  {k:>16}" for k in result.published),
     ]
     for i, bv in enumerate(result.B):

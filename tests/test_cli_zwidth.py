@@ -114,9 +114,20 @@ def test_png_and_table(capsys, tmp_path: Path) -> None:
         ["--port", "yaw", "--dt", "0.001", "--delay", "-1"],
         ["--port", "yaw", "--dt", "0.001", "--filter", "-3"],
         ["--port", "nope", "--dt", "0.001"],
+        ["--port", "yaw", "--dt", "0.001", "--electrical=-1e-4"],
+        ["--port", "yaw", "--dt", "0.001", "--electrical", "nan"],
     ],
 )
 def test_bad_input_is_one_line_exit_2(capsys, argv: list[str]) -> None:
     assert main(["zwidth", YAW, *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("teleop: error:") and err.count("\n") == 1
+
+
+def test_the_electrical_lag_needs_a_joint_port(capsys) -> None:
+    assert (
+        main(["zwidth", "assets/phantom/model.xml", "--port", "tip", "--dt", "0.001", "--electrical", "1e-4"])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert "site port" in err and err.count("\n") == 1

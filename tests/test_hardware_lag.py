@@ -115,3 +115,22 @@ def test_the_gate_takes_the_lag_where_the_scenario_switches_it_on() -> None:
     assert "electrical lag" in on.detail and "electrical lag" not in off.detail
     lag = on.to_json()["electrical_lag"]  # per port DOF: the Phantoms' 0.1 ms, the Rehab's 0.3 ms
     assert sorted(set(lag)) == [1e-4, 3e-4] and "electrical_lag" not in off.to_json()
+
+
+def test_zwidth_through_the_lag_is_the_boundary_of_the_general_condition(yaw) -> None:
+    """``teleop zwidth --electrical``: K_max(B) from the per-frequency quadratic equals the bisection of
+    the n-port condition's margin (hardware_passivity with the lag), and at t_e = 0 Colgate & Schenkel."""
+    from teleop.zwidth import zwidth
+
+    b = float(yaw.port_B[0, 0])
+    bs = np.array([0.0, 1e-4, 2e-4, 3e-4])
+    res = zwidth(
+        "assets/phantom/phantom_1dof.xml", "yaw", T, b_range=(0.0, 3e-4, 4), lin=yaw, electrical=1e-4
+    )
+    for B, k in zip(bs, res.K_max, strict=True):
+        assert k == pytest.approx(_k_max(b, float(B), 1e-4), rel=1e-9, abs=1e-12)
+    assert res.published == {} and res.options["electrical"] == 1e-4
+    none = zwidth(
+        "assets/phantom/phantom_1dof.xml", "yaw", T, b_range=(0.0, 3e-4, 4), lin=yaw, electrical=0.0
+    )
+    np.testing.assert_allclose(none.K_max, 2 * (b - bs) / T, rtol=1e-9)

@@ -51,6 +51,13 @@ def register(sub: Any) -> None:
         "--coulomb", type=float, metavar="F", help="Coulomb friction of the device at the port (N or N m)"
     )
     p.add_argument(
+        "--electrical",
+        type=float,
+        metavar="T_E",
+        help="the motor's electrical time constant L/R at a joint port (s): the wall's torque through the "
+        "winding's lag",
+    )
+    p.add_argument(
         "--B",
         dest="b_range",
         metavar="LO:HI:N",
@@ -106,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
         quantization=args.quantization,
         coulomb=args.coulomb,
         basis=args.basis,
+        electrical=args.electrical,
     )
     on_stdout = any(o is not None and o.target is None for o in (json_out, png_out))
     table = sys.stderr if on_stdout else sys.stdout
