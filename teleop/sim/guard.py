@@ -130,6 +130,7 @@ refused.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -471,6 +472,11 @@ class Guard:
             if self.per_port:
                 self._levels = np.repeat(self.Hp[None], K + 1, axis=0)
                 self._level[0] = self.Hp.sum(axis=1)
+        self.fast = S == 1 and n < 8 and not self.per_port and self._limits is None
+        """Whether :meth:`step` takes the scalar path (:meth:`_step1`; set ``False`` for the array
+        path, the reference it equals bit for bit)."""
+        if self.fast:
+            self._bind1()
 
     def reset(self) -> None:
         """Back to the start: energies zero, the tank at its initial level."""
@@ -490,12 +496,267 @@ class Guard:
                 a[:] = 0.0
             self._ptr[0] = 0
 
+    # ------------------------------------------------------------------ the scalar path (S = 1)
+    def _bind1(self) -> None:
+        """The single run's scalar path: the same operations as the array path in the same order,
+        on Python floats (a numpy call on a ``(1, n)`` array costs ~0.5-1 us, a float operation ~30
+        ns). Sums over the ``n < 8`` DOFs or the ports run left to right from ``+0`` (numpy's order
+        below 8 terms); ``max``/``min`` keep numpy's choice on ties and NaN (``b`` unless ``a`` wins
+        or is NaN); the port sums and the mobility product stay numpy's own calls (their BLAS order
+        and signed zeros), into preallocated arrays. State lives in the arrays the array path
+        uses (written through flat memoryviews), so :meth:`log`, :meth:`stats` and :meth:`reset`
+        are shared."""
+        n, P = self.n, self.P
+        self._cols1 = tuple(
+            zip(
+                self._xcol.tolist(),
+                self._qcol.tolist(),
+                self._fcol.tolist(),
+                self._ucol.tolist(),
+                strict=True,
+            )
+        )
+        self._pof1 = tuple(self._port_of.tolist())
+        self._sU, self._sdx, self._sd = [0.0] * n, [0.0] * n, [0.0] * n
+        self._sdU, self._sU0 = [0.0] * n, [0.0] * n
+        self._sw = [0.0] * P
+        self._sneed = False
+        self._inv_dt = 1.0 / self.dt
+        flat = memoryview  # the (1, .) arrays as flat memoryviews (views: written through)
+        self._mwd, self._mwp, self._mwpc = flat(self._wd[0]), flat(self._wp[0]), flat(self._wpc[0])
+        self._md, self._mYd = flat(self._d[0]), flat(self._Yd[0, :, 0])
+        self._d3 = self._d[:, :, None]
+        self._mE, self._mD, self._malpha = flat(self.E[0]), flat(self.D[0]), flat(self.alpha[0])
+        self._mdU = flat(self._dU[0])
+        self._mH = flat(self.H)
+        self._mstat = (
+            flat(self.energy_min), flat(self.level_min), flat(self.damping_peak),
+            flat(self.active_steps), flat(self.zeroed_steps), flat(self._steps),
+        )  # fmt: skip
+        if self.record:
+            self._mrec = (
+                flat(self._energy.reshape(-1)), flat(self._dissipated.reshape(-1)),
+                flat(self._damping.reshape(-1)), flat(self._refused.reshape(-1)),
+                flat(self._active.reshape(-1)), flat(self._level.reshape(-1)),
+            )  # fmt: skip
+
+    def _works1(self, pv: memoryview, nv: memoryview) -> None:
+        """:meth:`_works` on floats: ``U``, ``dx`` into lists, ``wd`` and (numpy's dot) ``wp``."""
+        U, dx, mwd = self._sU, self._sdx, self._mwd
+        i = 0
+        for xc, qc, fc, _ in self._cols1:
+            d = nv[0, xc] - pv[0, xc]
+            u = nv[0, qc] - nv[0, fc]
+            dx[i] = d
+            U[i] = u
+            mwd[i] = -(u * d)
+            i += 1
+        np.dot(self._wd, self._portsT, out=self._wp)
+
+    def _pre1(self, pv: memoryview, nv: memoryview) -> float:
+        """:meth:`_propose_check` on floats: the works, and the observed energy ``E^-`` (or tank
+        level) after the step."""
+        self._works1(pv, nv)
+        a = 0.0
+        for w in self._mwp:
+            a += w
+        if self.kind == "tdpa":
+            pre = 0.0
+            for e in self._mE:
+                pre += e
+            return pre + a
+        return self._mH[0] + a
+
+    def _propose1(self, pv: memoryview, nv: memoryview, first: bool) -> bool:
+        """:meth:`_propose` on floats (``S = 1``, no saturation)."""
+        pre = self._pre1(pv, nv)
+        n, dt = self.n, self.dt
+        U, dx, d, dU, w = self._sU, self._sdx, self._sd, self._sdU, self._sw
+        malpha = self._malpha
+        if first:
+            need = pre < 0.0
+            for i in range(n):
+                dU[i] = 0.0
+                self._sU0[i] = U[i]
+            for p in range(self.P):
+                malpha[p] = 0.0
+            self._sneed = need
+        else:
+            need = pre < _NEG_RESIDUAL
+        if not need:
+            return False
+        md, pof = self._md, self._pof1
+        if self.kind == "tdpa":
+            if self.spec.rule == "output":
+                s = 0.0
+                p = 0
+                for wp in self._mwp:
+                    x = -wp
+                    x = x if (x > 0.0 or x != x) else 0.0  # np.maximum(x, 0.0)
+                    w[p] = x
+                    s += x
+                    p += 1
+                if s <= 0.0:  # nothing flows out: equal damping at every port
+                    for p in range(self.P):
+                        w[p] = 1.0
+            else:
+                for p in range(self.P):
+                    w[p] = 1.0
+            inv = self._inv_dt
+            for i in range(n):
+                di = w[pof[i]] * dx[i] * inv  # d = w_p v_{k+1}: the damper's direction
+                d[i] = di
+                md[i] = di
+        else:
+            for i in range(n):
+                d[i] = md[i] = U[i]
+        np.matmul(self._Y, self._d3, out=self._Yd)
+        Yd = self._mYd
+        b = 0.0
+        t = 0.0
+        c = 0.0
+        for i in range(n):
+            b += U[i] * Yd[i]
+        b = b * dt
+        for i in range(n):
+            t += d[i] * dx[i]
+        b = b + t
+        for i in range(n):
+            c += d[i] * Yd[i]
+        c = c * -dt
+        tmp = c * pre * -4.0 + b * b
+        noroot = tmp < 0.0
+        tmp = tmp if (tmp > 0.0 or tmp != tmp) else 0.0  # np.maximum(tmp, 0.0)
+        tmp = math.sqrt(tmp) + b
+        lam = pre * -2.0
+        if tmp > 0.0:
+            lam = lam / tmp
+        if noroot and c < 0.0:  # then the vertex -b / 2c
+            lam = b / (-2.0 * c)
+        if tmp <= 0.0 or lam < 0.0:
+            lam = 0.0
+        if self.kind == "tank":
+            lam = lam if (lam < 1.0 or lam != lam) else 1.0  # np.minimum(lam, 1.0)
+        for i in range(n):
+            du = -(d[i] * lam)
+            dU[i] = dU[i] + du
+            _, qc, _, uc = self._cols1[i]
+            nv[0, uc] = nv[0, uc] + du
+            nv[0, qc] = nv[0, qc] + du
+        if self.kind == "tdpa":
+            for p in range(self.P):
+                malpha[p] = malpha[p] + w[p] * lam
+        else:  # the refused fraction of the requested force
+            a = 1.0 - (1.0 - malpha[0]) * (1.0 - lam)
+            for p in range(self.P):
+                malpha[p] = a
+        return True
+
+    def _zero1(self, pv: memoryview, nv: memoryview) -> bool:
+        """:meth:`_zero` on floats."""
+        if not self._pre1(pv, nv) < _NEG_RESIDUAL:
+            return False
+        U, dU = self._sU, self._sdU
+        for i in range(self.n):
+            du = -U[i]
+            dU[i] = dU[i] + du
+            _, qc, _, uc = self._cols1[i]
+            nv[0, uc] = nv[0, uc] + du
+            nv[0, qc] = nv[0, qc] + du
+        self._mstat[4][0] += 1
+        return True
+
+    def _commit1(self, pv: memoryview, nv: memoryview, k: int, corrected: bool) -> None:
+        """:meth:`_commit` on floats."""
+        P, mE, mD, mwp, mwpc = self.P, self._mE, self._mD, self._mwp, self._mwpc
+        mdU = self._mdU
+        if corrected:
+            self._works1(pv, nv)
+            U, U0, dx, mwd = self._sU, self._sU0, self._sdx, self._mwd
+            for i in range(self.n):
+                du = U[i] - U0[i]
+                mdU[i] = du
+                mwd[i] = -(du * dx[i])
+            np.dot(self._wd, self._portsT, out=self._wpc)
+        else:
+            for i in range(self.n):
+                mdU[i] = 0.0  # (the array path's _dU holds the zeros its first proposal wrote)
+            for p in range(P):
+                mwpc[p] = 0.0
+        tot = 0.0
+        for p in range(P):
+            wp = mwp[p]
+            mE[p] = mE[p] + wp
+            tot += wp
+        emin, lmin, dpeak, active, _, steps = self._mstat
+        if self.kind == "tank":
+            H = self._mH[0] + tot
+            t = H - self.spec.capacity
+            t = t if (t > 0.0 or t != t) else 0.0  # overflow of a full tank: dissipated
+            H = H - t
+            self._mH[0] = H
+            w, s = self._sw, 0.0
+            for p in range(P):
+                x = mwp[p]
+                x = x if (x > 0.0 or x != x) else 0.0
+                w[p] = x
+                s += x
+            s = s if (s > 1e-300 or s != s) else 1e-300
+            for p in range(P):
+                mD[p] = mD[p] + w[p] / s * t
+            m = lmin[0]
+            lmin[0] = m if (m < H or m != m) else H
+        else:
+            for p in range(P):
+                mD[p] = mD[p] + mwpc[p]
+        tot = 0.0
+        for e in mE:
+            tot += e
+        m = emin[0]
+        emin[0] = m if (m < tot or m != m) else tot
+        need = self._sneed
+        active[0] += need
+        malpha = self._malpha
+        m = malpha[0]
+        for p in range(1, P):
+            a = malpha[p]
+            m = m if (m > a or m != m) else a
+        a = dpeak[0]
+        dpeak[0] = a if (a > m or a != a) else m
+        steps[0] = k + 1
+        if self.record and k < self.record:
+            rE, rD, rdamp, rref, ract, rlev = self._mrec
+            n = self.n
+            rE[(k + 1) * P : (k + 2) * P] = mE
+            rD[(k + 1) * P : (k + 2) * P] = mD
+            rdamp[k * P : (k + 1) * P] = malpha
+            rref[k * n : (k + 1) * n] = mdU
+            ract[k] = need
+            rlev[k + 1] = self._mH[0]
+
+    def _step1(self, prev: np.ndarray, nxt: np.ndarray, k: int, restep: Callable[[int], None]) -> None:
+        """:meth:`step` on the scalar path."""
+        pv, nv = memoryview(prev), memoryview(nxt)
+        corrected = self._propose1(pv, nv, True)
+        if corrected:
+            restep(k)
+            for _ in range(_REFINE):
+                if not self._propose1(pv, nv, False):
+                    break
+                restep(k)
+            else:
+                if self._zero1(pv, nv):
+                    restep(k)
+        self._commit1(pv, nv, k, corrected)
+
     # ------------------------------------------------------------------ the per-step path
     def step(self, prev: np.ndarray, nxt: np.ndarray, k: int, restep: Callable[[int], None]) -> None:
         """Guard step ``k``: ``prev`` and ``nxt`` the ``(S, width)`` rows at ``t_k`` and ``t_{k+1}``
         (the devices already stepped with the law's ``U_k``). When a correction is needed it is added
         to the row's forces and ``restep(k)`` steps the devices again from ``prev``; then the step's
         exact works are booked. Allocates nothing."""
+        if self.fast:
+            return self._step1(prev, nxt, k, restep)
         propose, zero = (
             (self._propose_ports, self._zero_ports) if self.per_port else (self._propose, self._zero)
         )
