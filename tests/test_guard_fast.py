@@ -1,0 +1,96 @@
+"""The guard's scalar path of the single run against its array path, bit for bit.
+
+:meth:`teleop.sim.guard.Guard.step` of a single run (``S = 1``) takes a scalar path
+(:meth:`Guard._step1` and its helpers: Python floats through memoryviews) where the array path
+(the batch's, written on ``(S, n)`` arrays) is the reference: the same guard, the same scenario and
+a fresh :class:`teleop.sim.Simulation` each, once with ``guard.fast`` on and once off, in the same
+test run. Both must give the same history (every column: trajectories, law forces, the corrected
+``qfrc``), the same MuJoCo state and the same guard log and statistics, compared as bytes (signed
+zeros included). The cases cover every guard type and rule the scalar path takes (network TDPA with
+both rules, the shared tank) on the bundled unstable designs and the delayed PEB in its network
+form, each run until the guard has acted; and, with the residual threshold made positive, the
+refinements and the withheld force (``zeroed``) that the bundled masses never reach.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import teleop.sim.guard as guard_module
+from teleop.scenario import load_scenario
+from teleop.sim import Simulation
+from teleop.system import build_system
+
+DELAYED = [
+    "controller.Kp=[100.0,100.0,100.0]",
+    "controller.Kv=[1.0,1.0,1.0]",
+    "controller.Bd=[1.0,1.0,1.0]",
+    "controller.delay=0.08",
+]
+GUARDS = {
+    "tdpa": {"type": "tdpa"},
+    "tdpa-equal": {"type": "tdpa", "rule": "equal"},
+    "tank": {"type": "tank"},
+}
+CASES = [  # (scenario, overrides, seconds, TDPA form): long enough for the guard to act
+    ("dual-user-peb-b", [], 0.6, "auto"),
+    ("two-handed-3dof-b", [], 1.5, "auto"),
+    ("dual-user-peb", DELAYED, 10.0, "network"),  # the delayed law observed as one network
+]
+LOG = ("energy", "dissipated", "damping", "level", "refused", "active", "levels")
+
+
+def _bytes(a) -> bytes:
+    return np.ascontiguousarray(a).tobytes()
+
+
+def _run(system, fast: bool):
+    sim = Simulation(system)
+    assert sim.guard is not None
+    if not fast:
+        sim.guard.fast = False
+    res = sim.run()
+    return sim, res
+
+
+def assert_same(system) -> None:
+    fast_sim, a = _run(system, True)
+    ref_sim, b = _run(system, False)
+    assert fast_sim.guard.fast and not ref_sim.guard.fast  # the scalar path was taken (and not)
+    assert a.steps_done == b.steps_done and a.status == b.status
+    assert _bytes(fast_sim.history) == _bytes(ref_sim.history)
+    for f in ("position", "velocity", "force", "control", "energy"):
+        assert _bytes(getattr(a, f)) == _bytes(getattr(b, f)), f
+    for d0, d1 in zip(fast_sim._datas, ref_sim._datas, strict=True):
+        assert _bytes(d0.qpos) == _bytes(d1.qpos) and _bytes(d0.qvel) == _bytes(d1.qvel)
+    for f in LOG:
+        x, y = getattr(a.guard, f), getattr(b.guard, f)
+        assert (x is None) == (y is None), f
+        if x is not None:
+            assert x.dtype == y.dtype and _bytes(x) == _bytes(y), f
+    assert a.guard.zeroed == b.guard.zeroed
+    s0, s1 = fast_sim.guard.stats(0), ref_sim.guard.stats(0)
+    assert s0.keys() == s1.keys()
+    for key in s0:  # floats compared as bytes
+        assert _bytes(np.array(s0[key])) == _bytes(np.array(s1[key])), key
+    assert a.guard.active.sum() > 10  # the correction was exercised
+
+
+@pytest.mark.parametrize("guard", list(GUARDS))
+@pytest.mark.parametrize("name, overrides, seconds, form", CASES, ids=[c[0] for c in CASES])
+def test_scalar_guard_path_equals_the_array_path(name, overrides, seconds, form, guard) -> None:
+    table = dict(GUARDS[guard], **({"form": form} if guard.startswith("tdpa") else {}))
+    ov = [*overrides, ("duration", seconds), ("guard", table)]
+    assert_same(build_system(load_scenario(name, ov)))
+
+
+@pytest.mark.parametrize("guard", list(GUARDS))
+def test_refinements_and_the_withheld_force_equal_the_array_path(monkeypatch, guard) -> None:
+    """A positive residual threshold: every corrected step refines twice and then withholds the
+    law's force, the branches a constant mass matrix never reaches."""
+    system = build_system(load_scenario("dual-user-peb-b", [("duration", 0.6), ("guard", GUARDS[guard])]))
+    monkeypatch.setattr(guard_module, "_NEG_RESIDUAL", 1e-3)
+    assert_same(system)
+    sim, res = _run(system, True)
+    assert res.guard.zeroed > 10
