@@ -6,10 +6,12 @@
 a fresh :class:`teleop.sim.Simulation` each, once with ``guard.fast`` on and once off, in the same
 test run. Both must give the same history (every column: trajectories, law forces, the corrected
 ``qfrc``), the same MuJoCo state and the same guard log and statistics, compared as bytes (signed
-zeros included). The cases cover every guard type and rule the scalar path takes (network TDPA with
-both rules, the shared tank) on the bundled unstable designs and the delayed PEB in its network
-form, each run until the guard has acted; and, with the residual threshold made positive, the
-refinements and the withheld force (``zeroed``) that the bundled masses never reach.
+zeros included). The cases cover every guard type and rule the scalar path takes: the network
+TDPA with both rules and the shared tank on the bundled unstable designs and on the delayed PEB
+observed as one network; the per-port budgets (per-channel TDPA, with and without forwarding, and
+the per-port tanks) on the delayed PEB; each run until the guard has acted; and, with the residual
+threshold made positive, the refinements and the withheld force (``zeroed``) that the bundled
+masses never reach.
 """
 
 from __future__ import annotations
@@ -45,6 +47,17 @@ def _bytes(a) -> bytes:
     return np.ascontiguousarray(a).tobytes()
 
 
+def _flatten(stats: dict, at: str = "") -> dict:
+    """The guard's statistics, nested channel tables flattened to ``"channels/a -> b/sent"``."""
+    out = {}
+    for key, value in stats.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{at}{key}/"))
+        else:
+            out[at + key] = value
+    return out
+
+
 def _run(system, fast: bool):
     sim = Simulation(system)
     assert sim.guard is not None
@@ -72,8 +85,10 @@ def assert_same(system) -> None:
     assert a.guard.zeroed == b.guard.zeroed
     s0, s1 = fast_sim.guard.stats(0), ref_sim.guard.stats(0)
     assert s0.keys() == s1.keys()
-    for key in s0:  # floats compared as bytes
-        assert _bytes(np.array(s0[key])) == _bytes(np.array(s1[key])), key
+    flat0, flat1 = _flatten(s0), _flatten(s1)
+    assert flat0.keys() == flat1.keys()
+    for key in flat0:  # numbers compared as bytes
+        assert _bytes(np.array(flat0[key])) == _bytes(np.array(flat1[key])), key
     assert a.guard.active.sum() > 10  # the correction was exercised
 
 
@@ -85,11 +100,30 @@ def test_scalar_guard_path_equals_the_array_path(name, overrides, seconds, form,
     assert_same(build_system(load_scenario(name, ov)))
 
 
-@pytest.mark.parametrize("guard", list(GUARDS))
+PER_PORT = {
+    "tdpa-channel": {"type": "tdpa"},  # a delayed law: the per-channel form (auto)
+    "tdpa-channel-unforwarded": {"type": "tdpa", "forward": 0.0},
+    "tank-port": {"type": "tank", "tanks": "port"},
+}
+
+
+@pytest.mark.parametrize("guard", list(PER_PORT))
+def test_scalar_per_port_budgets_equal_the_array_path(guard) -> None:
+    """The per-channel TDPA and the per-port tanks on the delayed PEB: budgets, shares, the 80-step
+    channels' ring and the forwarding, bit for bit."""
+    system = build_system(
+        load_scenario("dual-user-peb", [*DELAYED, ("duration", 10.0), ("guard", PER_PORT[guard])])
+    )
+    assert_same(system)
+
+
+@pytest.mark.parametrize("guard", [*GUARDS, "channel", "tank-port"])
 def test_refinements_and_the_withheld_force_equal_the_array_path(monkeypatch, guard) -> None:
     """A positive residual threshold: every corrected step refines twice and then withholds the
     law's force, the branches a constant mass matrix never reaches."""
-    system = build_system(load_scenario("dual-user-peb-b", [("duration", 0.6), ("guard", GUARDS[guard])]))
+    table = {"channel": {"type": "tdpa", "form": "channel"}, "tank-port": PER_PORT["tank-port"]}.get(guard)
+    table = GUARDS[guard] if table is None else table
+    system = build_system(load_scenario("dual-user-peb-b", [("duration", 0.6), ("guard", table)]))
     monkeypatch.setattr(guard_module, "_NEG_RESIDUAL", 1e-3)
     assert_same(system)
     sim, res = _run(system, True)

@@ -472,7 +472,7 @@ class Guard:
             if self.per_port:
                 self._levels = np.repeat(self.Hp[None], K + 1, axis=0)
                 self._level[0] = self.Hp.sum(axis=1)
-        self.fast = S == 1 and n < 8 and not self.per_port and self._limits is None
+        self.fast = S == 1 and n < 8 and self._limits is None
         """Whether :meth:`step` takes the scalar path (:meth:`_step1`; set ``False`` for the array
         path, the reference it equals bit for bit)."""
         if self.fast:
@@ -533,12 +533,29 @@ class Guard:
             flat(self.energy_min), flat(self.level_min), flat(self.damping_peak),
             flat(self.active_steps), flat(self.zeroed_steps), flat(self._steps),
         )  # fmt: skip
+        if self.per_port:
+            self._sneedP = [False] * P
+            self._mHp, self._mlevmin = flat(self.Hp[0]), flat(self.levels_min[0])
+            self._mpre, self._mtn = flat(self._preP[0]), flat(self._tn[0])
+            self._mbP, self._mcP, self._mtP = flat(self._bP[0]), flat(self._cP[0]), flat(self._tP[0])
+            self._minP, self._marrP = flat(self._inP[0]), flat(self._arrP[0])
+            self._msent, self._mring = flat(self._sent[0]), flat(self._ring.reshape(-1))
+            self._marr, self._arrT = flat(self._arr.reshape(-1)), self._arr.T
+            self._mst, self._mrt, self._mptr = (
+                flat(self.sent_total[0]),
+                flat(self.received_total[0]),
+                flat(self._ptr),
+            )
+            self._lag1 = tuple(self.channels.lag.tolist())
+            self._keep1 = tuple(self._keep.tolist())
         if self.record:
             self._mrec = (
                 flat(self._energy.reshape(-1)), flat(self._dissipated.reshape(-1)),
                 flat(self._damping.reshape(-1)), flat(self._refused.reshape(-1)),
                 flat(self._active.reshape(-1)), flat(self._level.reshape(-1)),
             )  # fmt: skip
+            if self.per_port:
+                self._mrecP = flat(self._levels.reshape(-1))
 
     def _works1(self, pv: memoryview, nv: memoryview) -> None:
         """:meth:`_works` on floats: ``U``, ``dx`` into lists, ``wd`` and (numpy's dot) ``wp``."""
@@ -666,6 +683,145 @@ class Guard:
         self._mstat[4][0] += 1
         return True
 
+    def _pre_ports1(self, pv: memoryview, nv: memoryview) -> bool:
+        """:meth:`_check_ports` on floats: per port ``H_p + w_p`` (into ``_preP``), and whether a
+        budget is left below ``-``:data:`_RESIDUAL` (per port into ``_sneedP``)."""
+        self._works1(pv, nv)
+        mpre, mHp, mwp, needP = self._mpre, self._mHp, self._mwp, self._sneedP
+        anyp = False
+        for p in range(self.P):
+            x = mHp[p] + mwp[p]
+            mpre[p] = x
+            q = x < _NEG_RESIDUAL
+            needP[p] = q
+            anyp = anyp or q
+        return anyp
+
+    def _propose_ports1(self, pv: memoryview, nv: memoryview, first: bool) -> bool:
+        """:meth:`_propose_ports` on floats (``S = 1``, no saturation)."""
+        anyp = self._pre_ports1(pv, nv)
+        n, P, dt = self.n, self.P, self.dt
+        U, dx, d, dU, needP = self._sU, self._sdx, self._sd, self._sdU, self._sneedP
+        mpre, malpha = self._mpre, self._malpha
+        if first:
+            anyp = False
+            for p in range(P):
+                q = mpre[p] < 0.0
+                needP[p] = q
+                anyp = anyp or q
+                malpha[p] = 0.0
+            for i in range(n):
+                dU[i] = 0.0
+                self._sU0[i] = U[i]
+            self._sneed = anyp
+        if not anyp:
+            return False
+        md, pof = self._md, self._pof1
+        if self.kind == "tdpa":
+            inv = self._inv_dt
+            for i in range(n):
+                d[i] = dx[i] * inv  # the damper's direction: v_{k+1} at the port
+        else:
+            for i in range(n):
+                d[i] = U[i]  # the tank scales the port's force
+        for i in range(n):
+            x = d[i] * (1.0 if needP[pof[i]] else 0.0)
+            d[i] = md[i] = x
+        np.matmul(self._Ybd, self._d3, out=self._Yd)
+        Yd, mtn, portsT = self._mYd, self._mtn, self._portsT
+        for i in range(n):
+            mtn[i] = U[i] * Yd[i]
+        np.dot(self._tn, portsT, out=self._bP)
+        for i in range(n):
+            mtn[i] = d[i] * dx[i]
+        np.dot(self._tn, portsT, out=self._tP)
+        for i in range(n):
+            mtn[i] = d[i] * Yd[i]
+        np.dot(self._tn, portsT, out=self._cP)
+        mb, mc, mt, lamP = self._mbP, self._mcP, self._mtP, self._sw
+        tank = self.kind == "tank"
+        for p in range(P):
+            b = mb[p] * dt + mt[p]
+            c = mc[p] * -dt
+            pre = mpre[p]
+            tmp = c * pre * -4.0 + b * b  # the smallest root, as in _propose, per port
+            noroot = tmp < 0.0
+            tmp = tmp if (tmp > 0.0 or tmp != tmp) else 0.0
+            tmp = math.sqrt(tmp) + b
+            lam = pre * -2.0
+            if tmp > 0.0:
+                lam = lam / tmp
+            if noroot and c < 0.0:
+                lam = b / (-2.0 * c)
+            if not needP[p] or tmp <= 0.0 or lam < 0.0:
+                lam = 0.0
+            if tank:
+                lam = lam if (lam < 1.0 or lam != lam) else 1.0
+                malpha[p] = 1.0 - (1.0 - malpha[p]) * (1.0 - lam)  # the refused fraction
+            else:
+                malpha[p] = malpha[p] + lam  # the damping added at each port
+            lamP[p] = lam
+        for i in range(n):
+            du = -(d[i] * lamP[pof[i]])
+            dU[i] = dU[i] + du
+            _, qc, _, uc = self._cols1[i]
+            nv[0, uc] = nv[0, uc] + du
+            nv[0, qc] = nv[0, qc] + du
+        return True
+
+    def _zero_ports1(self, pv: memoryview, nv: memoryview) -> bool:
+        """:meth:`_zero_ports` on floats."""
+        if not self._pre_ports1(pv, nv):
+            return False
+        U, dU, needP, pof = self._sU, self._sdU, self._sneedP, self._pof1
+        for i in range(self.n):
+            du = -U[i] * (1.0 if needP[pof[i]] else 0.0)
+            dU[i] = dU[i] + du
+            _, qc, _, uc = self._cols1[i]
+            nv[0, uc] = nv[0, uc] + du
+            nv[0, qc] = nv[0, qc] + du
+        self._mstat[4][0] += 1
+        return True
+
+    def _route1(self) -> None:
+        """:meth:`_route` on floats (numpy's dot for the shares and the arrivals)."""
+        P, mwp, mHp, minP = self.P, self._mwp, self._mHp, self._minP
+        for p in range(P):
+            w = mwp[p]
+            minP[p] = w if (w > 0.0 or w != w) else 0.0
+            mHp[p] = mHp[p] + (w if (w < 0.0 or w != w) else 0.0)
+        Cn = self._chan.size
+        if not Cn:
+            for p in range(P):
+                mHp[p] = mHp[p] + minP[p]
+            return
+        fw, keep = self._forward, self._keep1
+        for p in range(P):
+            h = mHp[p]
+            if fw:  # a fraction of the budget not used moves on, shared as the input is
+                o = (h if (h > 0.0 or h != h) else 0.0) * fw
+                h = h - o
+                minP[p] = minP[p] + o
+            mHp[p] = h + minP[p] * keep[p]
+        np.dot(self._inP, self._Sm, out=self._sent)
+        M, mptr, mring, msent, mst = self._M, self._mptr, self._mring, self._msent, self._mst
+        ptr = mptr[0]
+        base = ptr * Cn
+        for c in range(Cn):
+            x = msent[c]
+            mring[base + c] = x
+            mst[c] = mst[c] + x
+        marr, mrt, lag = self._marr, self._mrt, self._lag1
+        for c in range(Cn):
+            x = mring[((ptr - lag[c]) % M) * Cn + c]  # sent lag steps ago (lag 0: now)
+            marr[c] = x
+            mrt[c] = mrt[c] + x
+        np.dot(self._arrT, self._Dm, out=self._arrP)
+        marrP = self._marrP
+        for p in range(P):
+            mHp[p] = mHp[p] + marrP[p]
+        mptr[0] = (ptr + 1) % M
+
     def _commit1(self, pv: memoryview, nv: memoryview, k: int, corrected: bool) -> None:
         """:meth:`_commit` on floats."""
         P, mE, mD, mwp, mwpc = self.P, self._mE, self._mD, self._mwp, self._mwpc
@@ -689,7 +845,29 @@ class Guard:
             mE[p] = mE[p] + wp
             tot += wp
         emin, lmin, dpeak, active, _, steps = self._mstat
-        if self.kind == "tank":
+        if self.per_port:
+            self._route1()
+            mHp, cap, H = self._mHp, self.spec.capacity, 0.0
+            tank = self.kind == "tank"
+            for p in range(P):
+                h = mHp[p]
+                if tank:  # overflow of a full tank: dissipated at its port
+                    o = h - cap
+                    o = o if (o > 0.0 or o != o) else 0.0
+                    h = h - o
+                    mHp[p] = h
+                    mD[p] = mD[p] + o
+                else:
+                    mD[p] = mD[p] + mwpc[p]
+                H += h
+            self._mH[0] = H
+            mlev = self._mlevmin
+            for p in range(P):
+                m, h = mlev[p], mHp[p]
+                mlev[p] = m if (m < h or m != m) else h
+            m = lmin[0]
+            lmin[0] = m if (m < H or m != m) else H
+        elif self.kind == "tank":
             H = self._mH[0] + tot
             t = H - self.spec.capacity
             t = t if (t > 0.0 or t != t) else 0.0  # overflow of a full tank: dissipated
@@ -733,19 +911,24 @@ class Guard:
             rref[k * n : (k + 1) * n] = mdU
             ract[k] = need
             rlev[k + 1] = self._mH[0]
+            if self.per_port:
+                self._mrecP[(k + 1) * P : (k + 2) * P] = self._mHp
 
     def _step1(self, prev: np.ndarray, nxt: np.ndarray, k: int, restep: Callable[[int], None]) -> None:
         """:meth:`step` on the scalar path."""
         pv, nv = memoryview(prev), memoryview(nxt)
-        corrected = self._propose1(pv, nv, True)
+        propose, zero = (
+            (self._propose_ports1, self._zero_ports1) if self.per_port else (self._propose1, self._zero1)
+        )
+        corrected = propose(pv, nv, True)
         if corrected:
             restep(k)
             for _ in range(_REFINE):
-                if not self._propose1(pv, nv, False):
+                if not propose(pv, nv, False):
                     break
                 restep(k)
             else:
-                if self._zero1(pv, nv):
+                if zero(pv, nv):
                     restep(k)
         self._commit1(pv, nv, k, corrected)
 
