@@ -85,8 +85,8 @@ mu_upper_batch = mumod.mu_upper_batch
 closed_loop_poles = cl.closed_loop_poles
 
 _REFINE_ITERS = 14  # golden-section steps per margin dip
-_REFINE_LEVELS = 3  # zoom levels per mu peak, each of _REFINE_POINTS samples in one call
-_REFINE_POINTS = 63  # final bracket (2 / 64)^3 = 3e-5 of the first, as 5 levels of 15 in 5 sequential calls
+_REFINE_LEVELS = 5  # zoom levels per mu peak, each of _REFINE_POINTS samples in one call
+_REFINE_POINTS = 15  # final bracket (2 / 16)^5 = 3e-5 of the first (a sharp peak's value rests on these)
 _ROUNDING = 1e-13  # rounding allowance of eps(w), relative to ||Z(jw)||_F
 _EXTRAP = 10.0
 

@@ -751,6 +751,63 @@ def _ellipsoid(
     return within & best_in
 
 
+_CUT_RADII = (1e-13, 1e-12, 1e-10, 1e-7)
+"""Radii (log-scaling units) of the rings of supergradient samples around a flagged Newton point
+that :func:`_cut_certificate` tries in turn."""
+
+_CUT_SLACK = 1e-13
+"""How close (relative to ``||Z||_F``, or ``||S||_F^2`` for mu) the cuts' bound must come to a flagged
+point's value for it to count as the maximizer without the ellipsoid method: the rounding allowance
+the exact test gives every value of ``eps`` (:mod:`analysis.exact`), ten times tighter than the
+ceiling's ``1e-12``."""
+
+_RING = np.stack([np.cos(np.arange(8) * np.pi / 4.0), np.sin(np.arange(8) * np.pi / 4.0)], axis=1)
+_TRIPLES = np.array([(i, j, k) for i in range(8) for j in range(i + 1, 8) for k in range(j + 1, 8)])
+
+
+def _cut_certificate(
+    model: _Model | _Scalar3, x: np.ndarray, f: np.ndarray, idx: np.ndarray, slack: np.ndarray
+) -> np.ndarray:
+    """Which flagged points ``idx`` (two free scalings) are maximizers within ``slack`` (per point), by cuts.
+
+    ``phi`` is concave, so a supergradient ``s_i`` at any point ``y_i`` gives the global cut
+    ``phi(z) <= phi(y_i) + s_i (z - y_i)``. With samples ``y_i`` on a small ring around ``x`` and
+    convex weights ``alpha`` with ``sum alpha_i s_i = r ~ 0`` (three samples whose supergradients
+    surround the origin: a kink where the extreme eigenvalue coalesces has them on both sides),
+    ``phi(z) <= sum alpha_i (phi(y_i) + s_i (x - y_i)) + r (z - x)`` for every ``z`` in the box:
+    an upper bound of the maximum from eight supergradients, in place of the ellipsoid's
+    iterations. The smallest such bound over the triples is compared with ``phi(x)``.
+    """
+    out = np.zeros(idx.size, dtype=bool)
+    if x.shape[1] != 2 or idx.size == 0:
+        return out
+    for h in _CUT_RADII:
+        left = np.flatnonzero(~out)
+        if left.size == 0:
+            break
+        pts, xl = idx[left], x[idx[left]]
+        y = xl[:, None, :] + h * _RING[None]  # (N, 8, 2)
+        lam, g = model.supergradient(y.reshape(-1, 2), np.repeat(pts, 8))
+        lam, g = lam.reshape(-1, 8), g.reshape(-1, 8, 2)
+        c = lam + np.einsum("nik,nik->ni", g, xl[:, None, :] - y)  # each cut's value at x
+        gt = g[:, _TRIPLES]  # (N, T, 3, 2)
+        a = np.ones(gt.shape[:2] + (3, 3))
+        a[..., :2, :] = np.swapaxes(gt, -1, -2)  # rows: sum alpha s_1, sum alpha s_2, sum alpha
+        rhs = np.zeros(gt.shape[:2] + (3,))
+        rhs[..., 2] = 1.0
+        with np.errstate(all="ignore"):
+            det = np.linalg.det(a)
+            good = np.isfinite(det) & (np.abs(det) > 1e-300)
+            alpha = np.linalg.solve(np.where(good[..., None, None], a, np.eye(3)), rhs[..., None])[..., 0]
+            resid = np.einsum("ntik,nti->ntk", gt, alpha)  # sum alpha_i s_i, ~ 0
+            bound = np.einsum("nti,nti->nt", c[:, _TRIPLES], alpha)
+            bound = bound + np.sum(np.abs(resid) * (LOG_D_BOUND + np.abs(xl))[:, None, :], axis=-1)
+        valid = good & np.all(alpha >= 0.0, axis=-1) & np.all(np.isfinite(alpha), axis=-1)
+        best = np.min(np.where(valid, bound, np.inf), axis=1)
+        out[left] = best <= f[pts] + slack[left]
+    return out
+
+
 _LOCAL_RADII = (1e-9, 1e-4)
 """Radii (log-scaling units) of the first ellipsoids around the Newton point (:func:`_ellipsoid`),
 tried in turn on the points the previous one did not certify: a Newton point stopped at a
@@ -781,6 +838,8 @@ def _optimize(
         idx = np.flatnonzero(fb)
         slack = 1e-12 * scale[idx] if atol is None else np.maximum(1e-12 * scale[idx], atol[idx])
         idx = idx[f[idx] < model.ceiling(idx) - slack]
+        # the cuts certify within the exact test's rounding allowance of eps (1e-13 |Z|)
+        idx = idx[~_cut_certificate(model, x, f, idx, _CUT_SLACK * scale[idx])]
     if fb.any() and idx.size:
         # the fallback on a model of the flagged points alone (its per-iteration indexing is then free),
         # the batched-LAPACK one: they are where the extreme eigenvalues coalesce, which the closed

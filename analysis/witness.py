@@ -302,7 +302,11 @@ def pr_realization(t0: np.ndarray, omega: float, delta: float = 0.0, resonant: f
     nums = nums + np.where(np.abs(bk) > small, bk, 0.0)[:, :, None] * p_skew
     nums[np.arange(m), np.arange(m)] += p_res
     dl = [float(v) for v in den]
-    return [[{"num": _clean(nums[i, j], omega), "den": list(dl)} for j in range(m)] for i in range(m)]
+    out = [[{"num": _clean(nums[i, j], omega), "den": list(dl)} for j in range(m)] for i in range(m)]
+    # the evaluator of these entries, from the same coefficients (no parsing when a loop evaluates them)
+    rows = [[(np.asarray(e["num"], dtype=float), den) for e in row] for row in out]
+    _remember(out, RationalMatrix.from_pairs(rows))
+    return out
 
 
 def pr_descriptor(t0: np.ndarray, omega: float, delta: float = 0.0, resonant: float = 0.0) -> cl.Descriptor:
@@ -382,12 +386,17 @@ _PARSED: dict[int, tuple[Entries, RationalMatrix]] = {}
 """The last few termination entries parsed, by identity (a Newton search evaluates one set often)."""
 
 
+def _remember(entries: Entries, rm: RationalMatrix) -> RationalMatrix:
+    if len(_PARSED) >= 64:
+        _PARSED.clear()
+    _PARSED[id(entries)] = (entries, rm)
+    return rm
+
+
 def _block_eval(entries: Entries, s: np.ndarray) -> np.ndarray:
     hit = _PARSED.get(id(entries))
     if hit is None or hit[0] is not entries:
-        if len(_PARSED) >= 64:
-            _PARSED.clear()
-        hit = _PARSED[id(entries)] = (entries, RationalMatrix.from_entries(entries))
+        return _remember(entries, RationalMatrix.from_entries(entries))(s)
     return hit[1](s)
 
 
@@ -740,68 +749,45 @@ def frequency_witness(
         return None
     jw = 1j * omega
 
+    # the pushes to try, in order: per resonant term (none, then 0.5 mu0) the sign the first-order
+    # sensitivity predicts, then the other, each a ladder of shifts (delta I enters the
+    # realizations' feedthrough only). State-space networks: the pencil decides alone, so a push
+    # without an RHP eigenvalue needs no entries and no confirmation; the first push's pencil alone
+    # (it usually verifies), the rest of each resonant term's pushes in one batch.
     tried: list[tuple[float, float]] = []
     for resonant in (0.0, 0.5 * mu0):
-
-        def terms_at(delta: float, c: float = resonant) -> list[Entries]:
-            return [pr_realization(t, omega, delta, c) for t in blocks]
-
         unshifted = [pr_descriptor(t, omega, 0.0, resonant) for t in blocks]
-
-        def realized_at(delta: float, rs: list[cl.Descriptor] = unshifted) -> list[cl.Descriptor]:
-            return [replace(r, d=r.d + delta * np.eye(r.d.shape[0])) for r in rs]  # delta I: feedthrough only
-
-        base = realized_at(0.0)
-
-        hs = 1e-6 * omega
-        hd = 1e-6 * mu0
-        # the loop matrix at j w* and its central differences in s and in delta (delta I enters the
-        # terminations' feedthrough only: T +- hd I at j w*), from one evaluation at three points
-        pts = np.array([jw, jw + hs, jw - hs])
-        tv = [t(pts) for t in base]
-        loops = _loop_of(net, net(pts), tv)[0]
-        eye = [np.eye(t.shape[-1]) for t in tv]
-        at = [t[:1] for t in tv]
-        m0 = net(pts[:1])
-        lp = _loop_of(net, m0, [t + hd * e for t, e in zip(at, eye, strict=True)])[0][0]
-        lmn = _loop_of(net, m0, [t - hd * e for t, e in zip(at, eye, strict=True)])[0][0]
-        u_, _, vh = np.linalg.svd(loops[0])
-        left, right = u_[:, -1], vh[-1].conj()
-        dl_ds = (loops[1] - loops[2]) / (2 * hs)
-        dl_dd = (lp - lmn) / (2 * hd)
-        den = np.vdot(left, dl_ds @ right)
-        sens = complex(-np.vdot(left, dl_dd @ right) / den) if den != 0 else 0j
+        tv = [r(np.array([jw, jw + 1e-6 * omega, jw - 1e-6 * omega])) for r in unshifted]
+        sens = _sensitivity(net, jw, tv, 1e-6 * omega, 1e-6 * mu0)
         sign = 1.0 if sens.real >= 0 else -1.0
-        for sgn in (sign, -sign):
-            deltas = [sgn * frac * mu0 for frac in (0.3, 0.1, 0.03, 0.01, 1e-3)]
-            realized = [realized_at(delta) for delta in deltas]
-            # state-space networks: the pencil decides alone, so a shift without an RHP eigenvalue
-            # needs no entries and no confirmation; the first shift's pencil alone (it usually
-            # verifies), the rest of the ladder in one batch
-            ladder = None
-            if net.statespace is not None:
-                ladder = _poles_batch(net, system, realized[:1])
-            for i, delta in enumerate(deltas):
-                tried.append((resonant, delta))
-                if i == 1 and ladder is not None:
-                    ladder = ladder + (_poles_batch(net, system, realized[1:]) or [None] * (len(deltas) - 1))
-                poles = None if ladder is None else ladder[i]
-                if poles is not None and not np.any(poles.real > _axis_tol(poles)):
-                    continue
-                terms = terms_at(delta)
-                p, res, method, conf = _rhp_pole(net, terms, system, jw + sens * delta, realized[i], poles)
-                if _accept(net, p, res, method, conf):
-                    return Witness(
-                        "frequency",
-                        terms,
-                        p,  # type: ignore[arg-type]
-                        float(omega),
-                        res,
-                        True,
-                        method,
-                        f"T(j w*) = T0, det(M + T0) = 0 at w* = {omega:.6g} rad/s, shifted by {delta:.3g}",
-                        {"delta": delta, "resonant": resonant, "sensitivity": sens, "confirmation": conf},
-                    )
+        deltas = [sgn * frac * mu0 for sgn in (sign, -sign) for frac in (0.3, 0.1, 0.03, 0.01, 1e-3)]
+        realized = [[replace(r, d=r.d + d * np.eye(r.d.shape[0])) for r in unshifted] for d in deltas]
+        ladder: list[np.ndarray | None] = [None] * len(deltas)
+        first = 1 if resonant == 0.0 else 0  # the batch after the first push, or the whole second pass
+        for i, delta in enumerate(deltas):
+            tried.append((resonant, delta))
+            if net.statespace is not None and i in (0, first):
+                part = realized[:1] if i < first else realized[i:]
+                more = _poles_batch(net, system, part)
+                if more is not None:
+                    ladder[i : i + len(more)] = more
+            poles = ladder[i]
+            if poles is not None and not np.any(poles.real > _axis_tol(poles)):
+                continue
+            terms = [pr_realization(t, omega, delta, resonant) for t in blocks]
+            p, res, method, conf = _rhp_pole(net, terms, system, jw + sens * delta, realized[i], poles)
+            if _accept(net, p, res, method, conf):
+                return Witness(
+                    "frequency",
+                    terms,
+                    p,  # type: ignore[arg-type]
+                    float(omega),
+                    res,
+                    True,
+                    method,
+                    f"T(j w*) = T0, det(M + T0) = 0 at w* = {omega:.6g} rad/s, shifted by {delta:.3g}",
+                    {"delta": delta, "resonant": resonant, "sensitivity": sens, "confirmation": conf},
+                )
     # not verified (no realization, or the pole did not move right): report the marginal one
     base = [pr_realization(t, omega) for t in blocks]
     return Witness(
@@ -815,6 +801,26 @@ def frequency_witness(
         "marginal pole at j w*; the push into the open RHP was not verified",
         {"tried": tried},
     )
+
+
+def _sensitivity(net: NPort, jw: complex, tv: list[np.ndarray], hs: float, hd: float) -> complex:
+    """``ds / d delta`` of the closed-loop pole at ``jw`` when every termination shifts by ``delta I``.
+
+    ``tv``: the terminations' values at ``jw, jw + hs, jw - hs``. From the null vectors of the loop
+    matrix ``L`` at ``jw`` and its central differences in ``s`` and in ``delta`` (``T +- hd I``).
+    """
+    pts = np.array([jw, jw + hs, jw - hs])
+    loops = _loop_of(net, net(pts), tv)[0]
+    m0 = net(pts[:1])
+    at = [t[:1] for t in tv]
+    lp = _loop_of(net, m0, [t + hd * np.eye(t.shape[-1]) for t in at])[0][0]
+    lmn = _loop_of(net, m0, [t - hd * np.eye(t.shape[-1]) for t in at])[0][0]
+    u_, _, vh = np.linalg.svd(loops[0])
+    left, right = u_[:, -1], vh[-1].conj()
+    dl_ds = (loops[1] - loops[2]) / (2 * hs)
+    dl_dd = (lp - lmn) / (2 * hd)
+    den = np.vdot(left, dl_ds @ right)
+    return complex(-np.vdot(left, dl_dd @ right) / den) if den != 0 else 0j
 
 
 def large_damper_witness(

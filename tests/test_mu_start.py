@@ -48,3 +48,28 @@ def test_noise_in_a_zero_coupling_leaves_the_symmetrizing_start(ports: tuple[int
     # the value is attained at the returned scaling (a certified lower bound) and by the symmetrizer
     assert eps_at_scaling(z[None], x, ports)[0] == pytest.approx(eps[0], abs=1e-12 * np.linalg.norm(z))
     assert eps_at_scaling(z[None], logd[None], ports)[0] == pytest.approx(want, abs=1e-10 * np.linalg.norm(z))
+
+
+@pytest.mark.parametrize("generic", [False, True])
+def test_cut_certificate_certifies_a_kink_maximum_and_nothing_below_it(generic: bool) -> None:
+    """A reciprocal ``Z = S + j B`` (``S``, ``B`` real symmetric) has ``He(D Z D^-1)`` even in the
+    log-scalings, so its maximum is at ``x = 0``, ``lambda_min(S)``; with ``S``'s smallest eigenvalue
+    double the maximum is a kink (Newton flags it). Eight supergradients on a ring certify it; at a
+    point off the maximum the same construction cannot (its bound is at least the maximum)."""
+    from analysis.mu import _cut_certificate, _Model, _Scalar3
+
+    rng = np.random.default_rng(5)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    s = q @ np.diag([1.0, 1.0, 3.0]) @ q.T
+    b = rng.normal(size=(3, 3))
+    z = (s + 1j * (b + b.T))[None]
+    model = _Model(z, (1, 1, 1), "eps") if generic else _Scalar3(z)
+    slack = np.array([1e-12 * np.linalg.norm(z)])
+    at = np.zeros((1, 2))
+    f0 = eps_at_scaling(z, at, (1, 1, 1))
+    assert f0[0] == pytest.approx(1.0, abs=1e-12)
+    assert _cut_certificate(model, at, f0, np.array([0]), slack).all()
+    off = np.array([[0.05, -0.02]])
+    f1 = eps_at_scaling(z, off, (1, 1, 1))
+    assert f1[0] < 1.0 - 1e-6
+    assert not _cut_certificate(model, off, f1, np.array([0]), slack).any()
