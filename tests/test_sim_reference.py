@@ -57,6 +57,7 @@ def assert_same(name: str, overrides: list[str]) -> None:
     assert fast.advance(0, STEPS) == STEPS
     reference(ref, STEPS)
     np.testing.assert_array_equal(fast.history, ref.history)
+    assert fast.history.tobytes() == ref.history.tobytes()  # signed zeros too
     for dv in fast.plan.devices:
         (_, a), (_, b) = fast.device_data(dv.name), ref.device_data(dv.name)
         for field in ("qpos", "qvel", "qacc", "qfrc_applied", "act"):
@@ -66,6 +67,7 @@ def assert_same(name: str, overrides: list[str]) -> None:
         for field in RECORDS:
             a, b = getattr(fast.hardware, field), getattr(ref.hardware, field)
             np.testing.assert_array_equal(a, b, err_msg=field)
+            assert a.tobytes() == b.tobytes(), field
         hw = fast.hardware
         assert hw.active or hw.quantized or hw.noisy
 
@@ -147,9 +149,24 @@ def test_operated_peg_in_hole_steps_as_the_reference_loop() -> None:
     assert fast.advance(0, steps, tasks[0].operator) == steps
     reference(ref, steps, tasks[1].operator)
     np.testing.assert_array_equal(fast.history, ref.history)
+    assert fast.history.tobytes() == ref.history.tobytes()
     assert tasks[0].operator.contact_log[:steps].any()  # it did touch
     np.testing.assert_array_equal(tasks[0].operator.contact_log, tasks[1].operator.contact_log)
     for field in RECORDS:
         np.testing.assert_array_equal(
             getattr(fast.hardware, field), getattr(ref.hardware, field), err_msg=field
         )
+
+
+@pytest.mark.parametrize("ports", [1, 2, 3, 4, 7, 8, 9])
+def test_port_sum_is_numpys_row_sum_bit_for_bit(ports: int) -> None:
+    """The checks' energy total (:func:`teleop.sim.checks.port_sum`) against ``e.sum(axis=1)``: random
+    values over 20 decades, with signed zeros, infinities and NaN mixed in."""
+    from teleop.sim.checks import port_sum
+
+    rng = np.random.default_rng(ports)
+    e = rng.standard_normal((20000, ports)) * 10.0 ** rng.uniform(-10, 10, (20000, ports))
+    special = rng.integers(0, 40, e.shape)
+    e[special == 0], e[special == 1], e[special == 2], e[special == 3] = 0.0, -0.0, np.inf, np.nan
+    a, b = port_sum(e), e.sum(axis=1)
+    assert a.tobytes() == b.tobytes()  # the same bits, signed zeros and NaN included

@@ -19,7 +19,7 @@ import numpy as np
 from teleop.energy import accumulate, measured_force, step_work
 from teleop.sim.plan import StepPlan
 
-__all__ = ["CHECK_EVERY", "Chunk", "measure", "first_bad"]
+__all__ = ["CHECK_EVERY", "Chunk", "measure", "port_sum", "first_bad"]
 
 CHECK_EVERY = 1000
 """Steps between divergence checks and progress reports."""
@@ -60,7 +60,19 @@ def measure(plan: StepPlan, rows: np.ndarray, x0: np.ndarray, v0: np.ndarray, e0
     np.take(rows, plan.vcol, axis=1, out=v[1:])
     f = measured_force(rows[:, plan.columns.force], v, plan.mass, plan.dt, plan.damping)
     e = accumulate(step_work(f, x, plan.ports), e0)
-    return Chunk(x, v, f, e, e.sum(axis=1))
+    return Chunk(x, v, f, e, port_sum(e))
+
+
+def port_sum(e: np.ndarray) -> np.ndarray:
+    """``e.sum(axis=1)`` of ``(K, P)`` energies, bit for bit: below 8 terms numpy adds a row left to
+    right from ``+0`` (its pairwise summation starts at 8 terms), which column by column costs a tenth
+    of its reduction along a short axis."""
+    if e.shape[1] >= 8 or e.shape[1] == 0:
+        return e.sum(axis=1)
+    out = e[:, 0] + 0.0  # from +0: a row of -0 sums to +0, as numpy's
+    for j in range(1, e.shape[1]):
+        out += e[:, j]
+    return out
 
 
 def _reset(plan: StepPlan, prev: np.ndarray, rows: np.ndarray) -> tuple[int, str] | None:
@@ -129,7 +141,7 @@ def first_bad(
         if np.count_nonzero(big):
             j, c = np.argwhere(big)[0]
             found.append((base + 1 + int(j), f"|{name}| of {plan.labels[c]} beyond {bound:g}"))
-    total = chunk.total if chunk.total is not None else e.sum(axis=1)
+    total = chunk.total if chunk.total is not None else port_sum(e)
     big_e = np.abs(e) > max_e
     big_t = np.abs(total) > max_e
     if np.count_nonzero(big_e) or np.count_nonzero(big_t):
