@@ -27,7 +27,10 @@ One step is a matrix-vector product into preallocated history, a copy into ``qfr
 ``mj_step`` and two copies of the new state: no array is allocated (tested with :mod:`tracemalloc`).
 The copies go through memoryviews of the flat history and of MuJoCo's arrays (a ``memcpy`` each, about
 a third of the cost of numpy's slice assignment on a few numbers); without delays, an operator, hardware
-stages, a guard, wave variables or site ports the step runs in a tight loop of exactly these calls.
+stages, a guard, wave variables or site ports the step runs in a tight loop of exactly these calls;
+with the hardware stages alone, in a loop that adds theirs (on Python floats for a single run,
+:meth:`teleop.sim.hardware.HardwareStage.bind`). Every path gives the same bits as the plain numpy loop
+of the module docstring (``tests/test_sim_reference.py``).
 The fused map is checked against ``DiscreteLaw.step`` and ``DiscreteTermination.step`` in the tests.
 
 Long runs
