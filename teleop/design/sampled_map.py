@@ -608,7 +608,13 @@ def sampled_map(
     steps = cell_steps(scn, keys, axes, linearized, substitute=substitute)
     if steps is None:
         return per_cell_map(scn, keys, axes, progress)
-    if progress is not None:
+    if progress is not None:  # told monotonically: the batch's cells, then those decided one by one
+        outer, seen = progress, [0]
+
+        def progress(done: int, total: int) -> None:
+            seen[0] = max(seen[0], done)
+            outer(seen[0], total)
+
         progress(0, N)
     ports = tuple(int(m) for m in steps.system.port_sizes)
     dt = steps.system.scenario.dt
