@@ -79,6 +79,7 @@ _STEP_COPIES = (
     3  # copies of a cell's steps held (measured: 510 MB resident for 40000 cells of 15 + 18 states)
 )
 _CHUNK = 2000  # cells decided at once (bounds the (cells, F) arrays)
+_VALUE_TOL = 1e5  # times cond(V) times the rounding allowance 1e-13 ||Z||: the values' accuracy (1e-8)
 
 
 # ---------------------------------------------------------------------- 1. the steps of every cell
@@ -313,6 +314,7 @@ class _Modal:
         lam, vec = np.linalg.eig(self.az)
         raw = lam.copy()
         cond = np.linalg.cond(vec) if vec.shape[-1] else np.ones(N)
+        self.cond = np.where(np.isfinite(cond), cond, np.inf)
         self.bad |= ~(cond <= _COND)  # defective or nearly (a Jordan block): the gate's own way
         vec = np.where(self.bad[:, None, None], np.eye(vec.shape[-1]), vec)
         win = np.linalg.inv(vec)
@@ -567,6 +569,10 @@ def _decide(
     w_min = cw[np.arange(N), kmin]
     rmin = np.min(rel, axis=1)
     close |= np.abs(rmin) <= _SAFETY
+    # the values themselves are known to about 1e-8 cond(V) ||Z|| where |Z| is large against its
+    # Hermitian part (a lightly damped mode, a pole near z = 1): a margin within that goes the gate's way
+    a_min = ca[np.arange(N), kmin]
+    close |= np.abs(e_min) <= _VALUE_TOL * modal.cond[cells] * np.where(np.isfinite(a_min), a_min, np.inf)
     return {
         "negative": rmin < -1.0,
         "zero": rmin <= 1.0,
