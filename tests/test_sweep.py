@@ -358,6 +358,16 @@ def test_substituted_steps_are_the_cells_own_steps() -> None:
     ):
         np.testing.assert_allclose(x, y, rtol=0, atol=1e-12 * max(1.0, np.abs(y).max()))
     assert np.ptp(slow.own, axis=0).max() > 1.0  # the gains do change the steps
+    # the velocity filter's pole enters the law's discretization: not affine, every value built
+    keys, values = (
+        ["controller.velocity_cutoff", "controller.Kv.1"],
+        [np.array([20.0, 70.0, 300.0, 900.0]), np.array([1.0, 9.0])],
+    )
+    fast = cell_steps(scn, keys, values)
+    slow = cell_steps(scn, keys, values, substitute=False)
+    assert fast.substituted and fast.built >= 4
+    for x, y in zip((fast.a, fast.own), (slow.a, slow.own), strict=True):
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-12 * max(1.0, np.abs(y).max()))
 
 
 def test_sampled_map_with_a_delay_axis_goes_cell_by_cell() -> None:

@@ -211,7 +211,8 @@ def cell_steps(
         if affine:
             deltas.append([t.reshape((n,) + (1,) * x.ndim) * s for x, s in zip(x0, slope, strict=True)])
         else:  # every value along this axis built
-            rows = [x0] + [probe(i) for i in range(1, n)]
+            made = {n - 1: last, mid: got}
+            rows = [x0] + [made[i] if i in made else probe(i) for i in range(1, n)]
             deltas.append([np.stack([r[k] - x0[k] for r in rows]) for k in range(len(x0))])
     cells = int(np.prod(shape))
     arrays = []
