@@ -127,6 +127,9 @@ def sweep_figure(result: SweepResult) -> Any:
         ax.legend()
     if result.basis == "hardware":
         ax.set_title(f"{name}: hardware-basis passivity")
+    elif result.basis == "sampled":
+        where = f", up to {res.grid_points} frequencies per cell" if res.grid_points else ""
+        ax.set_title(f"{name}: exact absolute stability as sampled{where}")
     else:
         ax.set_title(f"{name}: exact absolute stability ({res.grid_points} frequencies per cell)")
     fig.tight_layout()
