@@ -628,8 +628,10 @@ def sampled_map(
     own = _radius(steps.own)
     full = _radius(steps.a)
     grows = (own > 1.0 + RHO_TOL) | (full > 1.0 + HIDDEN_TOL)
+    # near a threshold: the gate's own way (a free mode's Jordan block at z = 1 leaves A's radius
+    # ~1e-9 above 1 by rounding, and ~1e-8 apart under a 1e-16 change: a band of 10x on A's)
     gate = ((own > 1.0 + RHO_TOL / _SAFETY) & (own <= 1.0 + RHO_TOL * _SAFETY)) | (
-        (full > 1.0 + HIDDEN_TOL / _SAFETY) & (full <= 1.0 + HIDDEN_TOL * _SAFETY)
+        (full > 1.0 + HIDDEN_TOL / 10.0) & (full <= 1.0 + HIDDEN_TOL * 10.0)
     )
     verdict = np.full(N, "unstable", dtype=object)
     margin, omega = np.full(N, np.nan), np.full(N, np.nan)
