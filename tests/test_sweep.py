@@ -251,7 +251,7 @@ def readme_sampled_map():
     return axes, sweep("dual-user-peb", SAMPLED_OVER, axes).map
 
 
-def _gate_sampled(sets: list[str], *, full: bool = True):
+def _gate_sampled(sets: list[str], *, full: bool = True, over: list[str] = SAMPLED_OVER):
     """The gate's sampled verdict of one cell, built and analysed on its own, its margin tolerance
     (the exact test's zero tolerance: 1e-9 of the image's smallest port) and where the margin is
     attained (rad/s). ``full``: :func:`teleop.sim.sampled.sampled_verdict`, the gate's own function
@@ -271,7 +271,7 @@ def _gate_sampled(sets: list[str], *, full: bool = True):
         sampled_verdict,
     )
 
-    system = build(load("dual-user-peb", SAMPLED_OVER + sets))
+    system = build(load("dual-user-peb", over + sets))
     if full:
         disc = sampled_verdict(system, search=False)
         verdict, margin, theta = disc.verdict, disc.damping_margin, disc.analysis.theta_margin
@@ -287,9 +287,9 @@ def _gate_sampled(sets: list[str], *, full: bool = True):
     return want, margin, 1e-9 * port_scale(image), theta / system.scenario.dt
 
 
-def _assert_cell(res, axes, i: int, j: int, *, full: bool = True) -> None:
+def _assert_cell(res, axes, i: int, j: int, *, full: bool = True, over: list[str] = SAMPLED_OVER) -> None:
     sets = [setting(a.key, float(a.values[k])) for a, k in zip(axes, (i, j), strict=True)]
-    want, margin, tol, omega = _gate_sampled(sets, full=full)
+    want, margin, tol, omega = _gate_sampled(sets, full=full, over=over)
     assert res.verdict[i, j] == want, sets
     if np.isfinite(margin):
         assert abs(res.margin[i, j] - margin) <= tol, (sets, res.margin[i, j], margin)
@@ -319,6 +319,17 @@ def test_sampled_map_matches_the_gate_on_every_cell_of_a_small_grid() -> None:
     assert {"stable", "unstable"} <= set(res.verdict.ravel())
     for i, j in np.ndindex(res.verdict.shape):
         _assert_cell(res, axes, i, j)
+
+
+def test_sampled_map_without_local_damping_matches_the_gate() -> None:
+    """Without ``Bd`` (the README: every cell unstable) the undamped free mode's Jordan block at
+    ``z = 1`` leaves the step's spectral radius a rounding above 1: still decided in the batch, as
+    the gate decides it, on every cell of a 4 x 3 map."""
+    axes = _readme_axes(4, 3)
+    res = sweep("dual-user-peb", [], axes).map
+    assert res.extra["gate_cells"] <= 1  # (522 of 2500 cells went one by one with a 100x band)
+    for i, j in np.ndindex(res.verdict.shape):
+        _assert_cell(res, axes, i, j, full=False, over=[])
 
 
 def test_sampled_map_matches_teleop_check(readme_sampled_map) -> None:
