@@ -38,16 +38,21 @@ def bundled_gate() -> Callable[[str], Any]:
     return get
 
 
-SHARED_FIXTURES = frozenset({"out", "unstable_runs", "resonant_runs", "wall_runs", "cmp"})
-"""Module-scoped fixtures that take seconds (the reproduction, the guards' 20 s runs, the comparison):
-under pytest-xdist (``--dist loadgroup``) every test that reads one is sent to the same worker, so each
-is computed once per session as without xdist; every other test is distributed one by one."""
+SHARED_FIXTURES = frozenset({"out", "unstable_runs", "resonant_runs", "wall_runs", "cmp", "nearby"})
+"""Module-scoped fixtures that take seconds (the reproduction, the guards' 20 s runs, the comparison,
+each nearby design's sampled verdict): under pytest-xdist (``--dist loadgroup``) every test that reads
+one (one value of a parametrized one) is sent to the same worker, so each value is computed once per
+session as without xdist; every other test is distributed one by one."""
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Group the readers of each :data:`SHARED_FIXTURES` fixture (one xdist group per module and
-    fixture; the mark is inert without ``--dist loadgroup``)."""
+    """Group the readers of each :data:`SHARED_FIXTURES` fixture (one xdist group per module, fixture
+    and parameter; the mark is inert without ``--dist loadgroup``)."""
     for item in items:
         used = sorted(SHARED_FIXTURES.intersection(getattr(item, "fixturenames", ())))
         if used:
-            item.add_marker(pytest.mark.xdist_group(f"{item.path.stem}:{used[0]}"))
+            callspec = getattr(item, "callspec", None)
+            index = callspec.indices.get(used[0]) if callspec is not None else None
+            # (no ']' in a group's name: xdist reads a node id ending in one as having no group)
+            group = f"{item.path.stem}:{used[0]}" + ("" if index is None else f":{index}")
+            item.add_marker(pytest.mark.xdist_group(group))
