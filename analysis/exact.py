@@ -36,9 +36,13 @@ unreduced realization (second route); if neither confirms a pole the verdict is
 network pole counts only where the network's values have a residue there; an ``unstable``
 verdict never carries a positive damping margin, and an inconclusive one carries ``nan`` rather
 than a positive margin.
-A sample ``eps(w)`` counts as zero when ``|eps(w)| <= max(tol * median_w ||Z||_F, 1e-13
-||Z(jw)||_F)``: the first term is the user's tolerance on the network's typical size, the second
-the rounding of ``eps`` where ``|Z|`` is large. The minimum is chosen rounding-pessimistically
+A sample ``eps(w)`` counts as zero when ``|eps(w)| <= max(tol * median_w ||Z||_F, (1e-13 +
+eps_mach kappa(w)) ||Z(jw)||_F)``: the first term is the user's tolerance on the network's typical
+size, the second the rounding of ``eps`` where ``|Z|`` is large, with ``kappa(w)`` the condition
+number of the values next to the impedance's known poles (:meth:`analysis.network.NPort.pole_condition`):
+at relative distance ``delta`` from a lossless pole the Hermitian part of the computed ``Z`` carries
+rounding that grows like ``1 / delta`` relative to ``|Z|`` (``1 / delta^2`` absolute), while a genuine
+loss or gain there grows like ``|Z|`` alone. The minimum is chosen rounding-pessimistically
 (smallest ``eps + allowance``).
 
 The damping margin is the largest ``eps`` with ``Z - eps I`` absolutely stable: ``min_w eps(w)``
@@ -85,8 +89,10 @@ mu_upper_batch = mumod.mu_upper_batch
 closed_loop_poles = cl.closed_loop_poles
 
 _REFINE_ITERS = 14  # golden-section steps per margin dip
-_REFINE_LEVELS = 5  # zoom levels of 15 samples per mu peak (final bracket 3e-5 of the first)
+_REFINE_LEVELS = 3  # zoom levels per mu peak, each of _REFINE_POINTS samples in one call
+_REFINE_POINTS = 63  # final bracket (2 / 64)^3 = 3e-5 of the first, as 5 levels of 15 in 5 sequential calls
 _ROUNDING = 1e-13  # rounding allowance of eps(w), relative to ||Z(jw)||_F
+_POLE_ROUNDING = np.finfo(float).eps  # ... plus this times the pole condition kappa(w) (module docstring)
 _EXTRAP = 10.0
 
 
@@ -203,8 +209,9 @@ def _nearest(grid: np.ndarray, omega: np.ndarray) -> np.ndarray:
 class _Sweep:
     """eps(w) (on Z) or mu(w) (on S) over a grid, with warm-started evaluation anywhere.
 
-    ``allow`` is the rounding allowance of each value (eps: ``1e-13 ||Z||_F``; mu: see
-    :func:`_scattering`); ``scale`` is ``||Z(jw)||_F``.
+    ``allow`` is the rounding allowance of each value (eps: ``(1e-13 + eps_mach kappa(w)) ||Z||_F``
+    with the pole condition ``kappa`` of an impedance-form network; mu: see :func:`_scattering`);
+    ``scale`` is ``||Z(jw)||_F``.
     """
 
     def __init__(self, net: NPort, grid: np.ndarray, kind: str, ports: tuple[int, ...]) -> None:
@@ -223,7 +230,8 @@ class _Sweep:
                 z = m
             mats = z
             scale = np.linalg.norm(z, axis=(-1, -2))
-            allow = _ROUNDING * scale
+            kappa = self.net.pole_condition(omega) if self.net.form == "impedance" else 1.0
+            allow = (_ROUNDING + _POLE_ROUNDING * kappa) * scale
         else:
             mats, allow = _scattering(self.net, m)
             scale = np.ones(omega.shape)
@@ -240,12 +248,26 @@ class _Sweep:
                 )
         return vals, xs, np.where(finite, scale, np.inf), np.where(finite, allow, np.inf)
 
+    def start(self, omega: np.ndarray) -> np.ndarray:
+        """Warm starts at ``omega`` inside the grid: the optimal log-scalings interpolated linearly in
+        ``log w`` between the two grid points around each (the nearest one's where either is not
+        finite); beyond the grid, the end point's."""
+        near = self.x[_nearest(self.grid, omega)]
+        if self.x.shape[1] == 0 or self.grid.size < 2:
+            return near
+        lg, lo = np.log(self.grid), np.log(np.maximum(omega, 1e-300))
+        k = np.clip(np.searchsorted(lg, lo), 1, self.grid.size - 1)
+        t = np.clip((lo - lg[k - 1]) / (lg[k] - lg[k - 1]), 0.0, 1.0)[:, None]
+        both = np.isfinite(self.values[k - 1]) & np.isfinite(self.values[k])
+        mid = (1.0 - t) * self.x[k - 1] + t * self.x[k]
+        return np.where(both[:, None], mid, near)
+
     def objective(self) -> Callable[[np.ndarray], np.ndarray]:
         """A warm-started function to minimize over frequency: eps, or -mu."""
         sign = 1.0 if self.kind == "eps" else -1.0
 
         def f(omega: np.ndarray) -> np.ndarray:
-            return sign * self.evaluate(omega, self.x[_nearest(self.grid, omega)])[0]
+            return sign * self.evaluate(omega, self.start(omega))[0]
 
         return f
 
@@ -268,7 +290,9 @@ class _Sweep:
             return np.zeros(0)
         tri = (keep[:, None] + np.arange(-1, 2)[None, :]).ravel()
         if self.kind == "mu":
-            wr, _ = zoom_minima(self.objective(), self.grid[tri], v[tri], levels=_REFINE_LEVELS)
+            wr, _ = zoom_minima(
+                self.objective(), self.grid[tri], v[tri], levels=_REFINE_LEVELS, points=_REFINE_POINTS
+            )
         else:
             wr, _ = refine_minima(self.objective(), self.grid[tri], v[tri], iters=_REFINE_ITERS)
         return wr
@@ -293,12 +317,17 @@ class _Sweep:
         limits = {}
         if extrapolate:
             wr = self._refine()
-            if wr.size:
-                v, _, sc, a = self.evaluate(wr, self.x[_nearest(self.grid, wr)])
-                ws, vs, ss, al = ws + [wr], vs + [v], ss + [sc], al + [a]
             outward = _EXTRAP ** np.arange(3)
-            for label, pts in (("0", band[0] / outward), ("inf", band[1] * outward)):
-                v, _, sc, a = self.evaluate(pts, self.x[_nearest(self.grid, pts)])
+            ends = (("0", band[0] / outward), ("inf", band[1] * outward))
+            # the refined extrema and the limit samples: one batched evaluation (pointwise, warm-started)
+            pts_all = np.concatenate([wr, ends[0][1], ends[1][1]])
+            v_all, _, sc_all, a_all = self.evaluate(pts_all, self.x[_nearest(self.grid, pts_all)])
+            if wr.size:
+                k = wr.size
+                ws, vs, ss, al = ws + [wr], vs + [v_all[:k]], ss + [sc_all[:k]], al + [a_all[:k]]
+            for e, (label, pts) in enumerate(ends):
+                sl = slice(wr.size + 3 * e, wr.size + 3 * e + 3)
+                v, sc, a = v_all[sl], sc_all[sl], a_all[sl]
                 if label == "inf" and self.net.has_delay:  # exp(-jwT) oscillates: no limit to extrapolate
                     lim = sign * float(np.min(sign * v))
                 else:
@@ -403,7 +432,12 @@ def _stable_with_dampers(net: NPort, r: float, system: cl.Descriptor | None) -> 
 
 # ---------------------------------------------------------------------------- main entry
 def absolute_stability(
-    net: NPort, *, grid: np.ndarray | None = None, tol: float = 1e-9, margin_only: bool = False
+    net: NPort,
+    *,
+    grid: np.ndarray | None = None,
+    tol: float = 1e-9,
+    margin_only: bool = False,
+    frequency_unit: float = 1.0,
 ) -> ExactResult:
     """Decide absolute stability of ``net`` exactly (up to three blocks) and measure its margins.
 
@@ -417,7 +451,8 @@ def absolute_stability(
         ``frequency_grid(net.characteristic_frequencies())``, or the sampled frequencies.
     tol
         Relative tolerance of the zero decision: ``eps(w)`` counts as zero when
-        ``|eps(w)| <= max(tol * median_w ||Z(jw)||_F, 1e-13 ||Z(jw)||_F)``.
+        ``|eps(w)| <= max(tol * median_w ||Z(jw)||_F, (1e-13 + eps_mach kappa(w)) ||Z(jw)||_F)``
+        (``kappa``: the pole condition, module docstring).
     margin_only
         Only what the verdict class and the damping margin need, for callers that show nothing else
         (the sampled gain map, which counts ``inconclusive`` as ``unstable``): a negative structured
@@ -425,6 +460,11 @@ def absolute_stability(
         search (the most expensive step; ``unstable`` needs that verified witness), and for up to
         three blocks the mu sweep is skipped (``mu_peak``, ``mu_peak_lower`` and ``omega_peak`` are
         NaN). The margin, ``omega_margin`` and the terminated verdict are the same as without it.
+    frequency_unit
+        The unit (rad/s) of the network's frequency variable, for judging a witness's terminations
+        against :data:`analysis.witness.PHYSICAL_RANGES` in SI units (:func:`analysis.witness.assess`):
+        1 for a continuous network, ``2 / T`` for the Cayley image of a network sampled at period
+        ``T``. It changes which witness is reported first, never a verdict or a margin.
 
     Returns
     -------
@@ -510,7 +550,9 @@ def absolute_stability(
             verdict = "inconclusive"
             detail += "; no pole confirmed by the inverse loop matrix" + _route_text(routes)
     elif negative:
-        witness = None if margin_only else _frequency_witness(net, ew, ev, es, rel, ports, system)
+        witness = (
+            None if margin_only else _frequency_witness(net, ew, ev, es, rel, ports, system, frequency_unit)
+        )
         where = f"eps = {eps_min:.4g} N s/m at {omega_margin:.4g} rad/s"
         if witness is not None and witness.verified:
             verdict = "unstable"
@@ -562,7 +604,7 @@ def absolute_stability(
     elif verdict == "inconclusive" and margin > 0:
         margin = float("nan")  # the routes disagree: no margin is claimed next to a possible RHP pole
     if verdict == "unstable" and witness is not None:
-        obs = wit.assess(witness, net.names)
+        obs = wit.assess(witness, net.names, frequency_unit)
         if not obs["physical"]:
             detail += f"; no witness within physical ranges found: the most observable needs {obs['extreme']}"
     if eps_sw.own_form:
@@ -793,6 +835,7 @@ def _frequency_witness(
     rel: np.ndarray,
     ports: tuple[int, ...],
     system: cl.Descriptor | None,
+    frequency_unit: float = 1.0,
 ) -> Witness | None:
     """Try the most negative finite frequencies: D-scaling eigenvector first, then the mu lower bound.
 
@@ -800,6 +843,10 @@ def _frequency_witness(
     then the fastest growth; :func:`analysis.witness.rank_key`); the search stops at the first
     physical one or after six frequencies.
     """
+
+    def rank(w: Witness) -> tuple[float, float]:
+        return wit.rank_key(w, frequency_unit)
+
     finite = np.isfinite(omega) & (omega > 0) & (rel < -1.0) & np.isfinite(scale) & (scale > 0)
     # the strongest violation relative to the size of Z there (well-scaled terminations)
     order = np.flatnonzero(finite)[np.argsort((value / np.where(finite, scale, 1.0))[finite])]
@@ -834,6 +881,6 @@ def _frequency_witness(
             if found is not None and found.verified:
                 verified.append(found)
             best = best or found
-        if len(tried) >= 6 or (verified and wit.rank_key(min(verified, key=wit.rank_key))[0] == 0.0):
+        if len(tried) >= 6 or (verified and rank(min(verified, key=rank))[0] == 0.0):
             break
-    return min(verified, key=wit.rank_key) if verified else best
+    return min(verified, key=rank) if verified else best

@@ -48,13 +48,14 @@ sensor noise are nonlinear or exogenous: outside the linear guarantee (the gate 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from analysis.hardware import dither_condition
+from analysis.hardware import MotorLag, dither_condition, electrical_lag
 from teleop.errors import UserError
 from teleop.sim.plan import StepPlan
 from teleop.system import System
@@ -103,17 +104,6 @@ class Actuator:
     continuous: float
     thermal: float
     electrical: float = 0.0
-
-
-def electrical_lag(tau: float, dt: float) -> tuple[float, float]:
-    """The exact step of the first-order lag ``tau x' = m - x`` with ``m`` held over a step ``dt``:
-    ``(a, beta)`` with ``x_{k+1} = a x_k + (1 - a) m_k``, ``a = exp(-dt / tau)``, and the mean of ``x``
-    over the step ``m_k + beta (x_k - m_k)``, ``beta = (tau / dt) (1 - a)``; ``(0, 0)`` for ``tau = 0``
-    (no lag)."""
-    if tau <= 0.0:
-        return 0.0, 0.0
-    a = float(np.exp(-dt / tau))
-    return a, float(tau / dt * -np.expm1(-dt / tau))
 
 
 def _motor_limit(model: mujoco.MjModel, jid: int) -> float:
@@ -207,28 +197,20 @@ def port_lag(system: System) -> np.ndarray:
 
 def dither_friction(system: System) -> tuple[np.ndarray, np.ndarray] | None:
     """Abbott & Okamura's encoder-dither condition for the scenario's sampled law, per port DOF: the
-    dry friction it needs (:func:`analysis.hardware.dither_condition`, with ``H(z) = -L(z) (H_x + H_v
-    (1 - z^-1) / dt)`` the map from sampled positions to held forces, velocity by backward difference,
-    ``L`` the motors' electrical lag where it acts, per output DOF ``(1 - beta) + beta (1 - a) z^-1 /
-    (1 - a z^-1)`` of :func:`electrical_lag`) and the friction the device has; ``None`` without
+    dry friction it needs (:func:`analysis.hardware.dither_condition`, with ``H(z)`` the map from sampled
+    positions to the torque's mean over each sample: the law with backward-difference velocities,
+    :func:`teleop.sim.hardware_basis.law_position_transfer`, through the motors' electrical lag where it
+    acts, :meth:`analysis.hardware.MotorLag.mean`) and the friction the device has; ``None`` without
     encoders."""
+    from teleop.sim.hardware_basis import law_position_transfer
+
     res, fc = port_hardware(system)
     if not np.any(res):
         return None
-    dt = system.scenario.dt
-    law = system.law.discretize(dt)
-    n = system.law.n
-    lags = [electrical_lag(t, dt) for t in port_lag(system)]
-    la, lb = np.array([x[0] for x in lags]), np.array([x[1] for x in lags])
-
-    def h(z: np.ndarray) -> np.ndarray:
-        ch = law.channel_transfer(z)
-        hz = -(ch[..., :n] + ch[..., n : 2 * n] * ((1.0 - 1.0 / z) / dt)[:, None, None])
-        zi = (1.0 / z)[:, None]
-        lag = (1.0 - lb) + lb * (1.0 - la) * zi / (1.0 - la * zi)  # (nz, n), the output DOF's lag
-        return lag[:, :, None] * hz
-
-    return dither_condition(h, res, n), fc
+    dt, n = system.scenario.dt, system.law.n
+    h, _, _ = law_position_transfer(system.law, dt)
+    motor = MotorLag.of(port_lag(system), dt, n)
+    return dither_condition(h if motor is None else motor.mean(h), res, n), fc
 
 
 def hardware_notes(system: System) -> list[str]:
@@ -545,6 +527,188 @@ class HardwareStage:
             self.demand[k] = dem[0]
             self.torque[k] = app[0]
             self.limit[k] = lim[0]
+
+    # ------------------------------------------------------------------ one sample: scalar steps
+    def bind(self, history: np.ndarray) -> None:
+        """Attach the single run's history (``(rows, width)``, C-contiguous) for :meth:`sense_at` and
+        :meth:`actuate_at`. With one sample and no site port the stages then run on Python floats
+        through memoryviews (a few numbers each: numpy's ~0.3-0.5 us per call dominated the step), with
+        the same operations in the same order as :meth:`sense` and :meth:`actuate`, so bit-identical
+        (tested); otherwise they call those on views of the rows."""
+        self._W = history
+        self._width = history.shape[1]
+        self._scalar = self.N == 1 and not self._sites
+        if not self._scalar:
+            return
+        plan, cols, n = self.plan, self.plan.columns, self.plan.n
+        self._flat = memoryview(history.reshape(-1))
+
+        def mv(a: np.ndarray) -> memoryview:
+            flat = a.reshape(-1)  # a view of the C-contiguous (1, m) array: written in place
+            assert flat.size == 0 or np.shares_memory(flat, a)
+            return memoryview(flat)
+
+        self._mv = {
+            name: mv(getattr(self, name))
+            for name in ("_sx", "_prev", "_lim", "theta", "current", "peak_demand", "peak_torque")
+        }
+        for name in ("saturated", "demand", "torque", "limit", "current_log"):
+            self._mv[name] = mv(getattr(self, name))
+        self._noise_flat = memoryview(self._noise.reshape(-1)) if self.noisy else None
+        sxc = cols.sensed_x.start if self.quantized else 0
+        svc = cols.sensed_v.start if self.quantized else 0
+        self._sense_dofs = tuple(
+            (
+                g,
+                int(plan.xcol[g]),
+                int(plan.vcol[g]),
+                float(self._inv_res[g]),
+                float(self.resolution[g]),
+                float(self.qmask[g]),
+                float(plan.xoff[g]),
+                sxc + g,
+                svc + g,
+            )
+            for g in range(n)
+        )
+        self._force_error = (cols.force_error.start, cols.force_error.stop) if self.noisy else None
+        self._acts = tuple(
+            (
+                i,
+                int(self._ucol[i]),
+                float(self._umask[i]),
+                int(self._qcol[i]),
+                float(self.peak[i]),
+                float(self.continuous[i]),
+                float(self._rate[i]),
+                float(self._inv_c2[i]),
+                float(self._lag_a[i]),
+                float(self._lag_b[i]),
+            )
+            for i in range(len(self.actuators))
+        )
+        # gravity compensation: a device whose every coordinate the encoders give sees the same
+        # configuration while no count changes; its torques are then the last ones (the same bits in,
+        # the same computation): kept, with the configuration's bytes, ``None`` before the first step
+        self._comp1 = tuple(
+            (
+                models[0],
+                datas[0],
+                memoryview(datas[0].qpos),
+                qcols.start,
+                qcols.stop,
+                tt,
+                memoryview(buf1 := np.zeros_like(buf)),  # its own: the vector path's is left alone
+                rne,
+                buf1,
+                sl.start,
+                qsub,
+                xoff,
+                memoryview(datas[0].qpos).cast("B"),
+                memoryview(bytearray(datas[0].qpos.nbytes)),
+                [False] if {qa for _, qa in qsub} == set(range(models[0].nq)) else None,
+            )
+            for models, datas, qcols, tt, buf, rne, sl, qsub, xoff in self._comp
+        )
+        self._dem1 = [0.0] * len(self.actuators)
+        self._u1 = [0.0] * len(self.actuators)
+
+    def sense_at(self, k: int) -> None:
+        """:meth:`sense` of row ``k`` of the bound history (:meth:`bind`)."""
+        if not self._scalar:
+            self.sense(self._W[k : k + 1], k)
+            return
+        flat, o = self._flat, k * self._width
+        if self.quantized:
+            sx, prev, rate = self._mv["_sx"], self._mv["_prev"], 1.0 / self.dt
+            for g, xc, vc, inv, res, mask, xoff, sxc, svc in self._sense_dofs:
+                xa = flat[o + xc]
+                if mask:
+                    t = xa * inv
+                    try:  # np.rint: round half to even; the sign of a zero kept; inf and NaN as they are
+                        r = float(round(t))
+                        t = r if r else math.copysign(0.0, t)
+                    except (OverflowError, ValueError):
+                        pass
+                    t = (t * res - xa) * mask + xa + xoff
+                else:  # (rint(xa) - xa) 0 + xa + xoff: rint(xa) - xa is +0 at xa = +-0, so it reads as
+                    t = (xa - xa) * 0.0 + xa + xoff  # this: xa + 0 for a finite xa, NaN otherwise
+                ve = flat[o + vc]
+                flat[o + sxc] = t
+                flat[o + svc] = ((t - prev[g]) * rate - ve) * mask + ve
+                sx[g] = t
+                prev[g] = t
+        if self._force_error is not None:
+            a, b = self._force_error
+            n = b - a
+            flat[o + a : o + b] = self._noise_flat[k * n : (k + 1) * n]
+
+    def actuate_at(self, k: int) -> None:
+        """:meth:`actuate` of rows ``k`` (the state) and ``k + 1`` (the new row) of the bound history."""
+        if not self.active:
+            return
+        if not self._scalar:
+            self.actuate(self._W[k : k + 1], self._W[k + 1 : k + 2], k)
+            return
+        flat, width, mvs = self._flat, self._width, self._mv
+        os, on = k * width, (k + 1) * width
+        dem, us = self._dem1, self._u1
+        for i, uc, umask, *_ in self._acts:
+            u = flat[on + uc] * umask
+            us[i] = u
+            dem[i] = u
+        sx = mvs["_sx"]
+        for m, d, mq, q0, q1, tt, mbuf, rne, buf, s0, qsub, xoff, now, last, held in self._comp1:
+            mq[:] = flat[os + q0 : os + q1]
+            for g, qa in qsub:
+                mq[qa] = sx[g] - xoff[g]
+            if held is None or not held[0] or now != last:
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_comPos(m, d)
+                mujoco.mj_rne(m, d, 0, rne)
+                np.dot(tt, rne, out=buf)
+                if held is not None:
+                    last[:] = now
+                    held[0] = True
+            for j in range(len(mbuf)):
+                dem[s0 + j] += mbuf[j]
+        lim_v, theta, cur = mvs["_lim"], mvs["theta"], mvs["current"]
+        pd, pt, sat = mvs["peak_demand"], mvs["peak_torque"], mvs["saturated"]
+        thermal, lagged = self._thermal, self.lagged
+        log = k < self.demand.shape[0]
+        clog = lagged and k < self.current_log.shape[0]
+        na = len(self._acts)
+        for i, _uc, _umask, qc, peak, cont, rate, inv_c2, lag_a, lag_b in self._acts:
+            di = dem[i]
+            lim = cont if (thermal and theta[i] >= 1.0) else peak
+            lim_v[i] = lim
+            a = -lim if di < -lim else di  # np.maximum(dem, -lim): NaN kept
+            a = lim if a > lim else a  # np.minimum(., lim)
+            if lagged:
+                c = cur[i]
+                if k == 0:
+                    c = a
+                if clog:
+                    mvs["current_log"][k * na + i] = c
+                dv = c - a
+                cur[i] = c - dv * lag_a
+                a = a + dv * lag_b
+            ad = abs(di)
+            if not ad <= pd[i]:  # np.maximum: NaN kept
+                pd[i] = ad
+            if ad > lim:
+                sat[i] += 1
+            aa = abs(a)
+            if not aa <= pt[i]:
+                pt[i] = aa
+            flat[on + qc] = flat[on + qc] - us[i] + a
+            if thermal:
+                th = theta[i]
+                theta[i] = th + (a * a * inv_c2 - th) * rate
+            if log:
+                mvs["demand"][k * na + i] = di
+                mvs["torque"][k * na + i] = a
+                mvs["limit"][k * na + i] = lim
 
 
 def actuator_summary(
