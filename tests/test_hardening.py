@@ -287,7 +287,10 @@ def test_sigterm_is_like_ctrl_c_exit_143_files_marked_partial(tmp_path: Path) ->
     deadline = time.monotonic() + 120
     seen = ""
     while "real time" not in seen and time.monotonic() < deadline:  # the bar: the loop is running
-        seen += proc.stderr.read(1)
+        c = proc.stderr.read(1)
+        if not c:  # the process ended (its error is in `seen`)
+            break
+        seen += c
     proc.send_signal(signal.SIGTERM)
     rest = proc.communicate(timeout=120)[1]
     assert proc.returncode == 143, seen + rest

@@ -135,7 +135,10 @@ def test_the_command_line_streams_a_long_run_and_stops_on_sigint(tmp_path: Path)
     # fixed sleep that a loaded machine can spend in start-up and the gate (no summary is written then)
     deadline, seen = time.monotonic() + 120, ""
     while "real time" not in seen and time.monotonic() < deadline:
-        seen += proc.stderr.read(1)
+        c = proc.stderr.read(1)
+        if not c:  # the process ended (its error is in `seen`)
+            break
+        seen += c
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, seen + err
