@@ -59,6 +59,11 @@ def _as_coeffs(c: object, what: str) -> np.ndarray:
     return polymatrix.strip_leading_zeros(a) if np.any(a != 0) else np.zeros(1)
 
 
+RECIPROCAL_RTOL = 64 * np.finfo(float).eps
+"""Entries ``ij`` and ``ji`` that agree this closely (relative, on their cross products) are one
+function: :meth:`RationalMatrix.reciprocal_to_rounding`."""
+
+
 @dataclass(frozen=True)
 class RationalMatrix:
     """A matrix of rational functions of ``s``, each times ``exp(-s T_ij)``.
@@ -180,6 +185,53 @@ class RationalMatrix:
         nums = self.num.reshape(-1, self.num.shape[-1])
         z = [polymatrix.roots(c) for c in nums if np.any(c != 0)]
         return _unique_complex(np.concatenate(z + [np.zeros(0, complex)]))
+
+    def reciprocal_to_rounding(self, rtol: float = RECIPROCAL_RTOL) -> tuple[RationalMatrix, float]:
+        """The matrix made exactly symmetric where it is symmetric up to the rounding of its coefficients.
+
+        Entries ``ij`` and ``ji`` are the same function when ``num_ij den_ji = num_ji den_ij``; their
+        relative difference is measured on those cross products (each against its largest
+        coefficient) and the delays must be equal. When every pair agrees within ``rtol`` the pair is
+        replaced by its mean (both written with the denominator of ``ij``, scaled to the same leading
+        coefficient): a difference of a few ulps, which a lossless double pole on the imaginary axis
+        amplifies into a Hermitian part of ``1e-4`` of the entries beside the pole, is the input's
+        rounding, not a nonreciprocal element. Batched matrices are returned unchanged.
+
+        Returns
+        -------
+        (RationalMatrix, float)
+            The snapped matrix (``self`` when not every pair agrees) and the largest relative
+            difference (``0`` for a symmetric or a ``1 x 1`` matrix; ``inf`` for different delays).
+        """
+        n = self.n
+        if self.batch_shape or n == 1:
+            return self, 0.0
+        worst = 0.0
+        for i in range(n):
+            for j in range(i + 1, n):
+                if self.delay[i, j] != self.delay[j, i]:
+                    return self, float("inf")
+                a = np.convolve(self.num[i, j], self.den[j, i])
+                b = np.convolve(self.num[j, i], self.den[i, j])
+                size = max(float(np.abs(a).max()), float(np.abs(b).max()))
+                if size > 0:
+                    worst = max(worst, float(np.abs(a - b).max()) / size)
+        if worst == 0.0 or worst > rtol:
+            return self, worst
+        num, den = self.num.copy(), self.den.copy()
+        for i in range(n):
+            for j in range(i + 1, n):
+                dij, dji = den[i, j], den[j, i]
+                lead_ij = dij[np.flatnonzero(dij)[0]]
+                lead_ji = dji[np.flatnonzero(dji)[0]]
+                same = np.abs(dij / lead_ij - dji / lead_ji).max() <= rtol
+                if same:  # one denominator: the mean of both numerators over it
+                    mean = (num[i, j] / lead_ij + num[j, i] / lead_ji) / 2 * lead_ij
+                    num[i, j] = num[j, i] = mean
+                    den[j, i] = dij
+                else:  # the same function over other denominators: ij's
+                    num[j, i], den[j, i] = num[i, j], dij
+        return RationalMatrix(num, den, self.delay), worst
 
     def relative_degree(self) -> np.ndarray:
         """``deg num - deg den`` per entry (``-inf`` for zero entries), shape ``batch + (n, n)``."""
@@ -352,8 +404,15 @@ class NPort:
         allow_improper
             Impedances of masses are improper (``M s``); scattering matrices must be proper,
             and are checked whatever this flag says.
+
+        An impedance, admittance or scattering matrix whose entries ``ij`` and ``ji`` agree up to the
+        rounding of their coefficients (:data:`RECIPROCAL_RTOL`) is taken as reciprocal, exactly
+        (:meth:`RationalMatrix.reciprocal_to_rounding`): coefficients printed to 17 digits from a
+        reciprocal model differ by a few ulps, which a lossless double pole turns into a spurious loss.
         """
         rm = entries if isinstance(entries, RationalMatrix) else RationalMatrix.from_entries(entries)
+        if form in ("impedance", "admittance", "scattering") and not effort_ports:
+            rm, _ = rm.reciprocal_to_rounding()
         improper = np.argwhere(rm.relative_degree() > 0)
         if improper.size and (form == "scattering" or not allow_improper):
             i, j = improper[0][-2:]
