@@ -79,6 +79,7 @@ _STEP_COPIES = (
     3  # copies of a cell's steps held (measured: 510 MB resident for 40000 cells of 15 + 18 states)
 )
 _CHUNK = 2000  # cells decided at once (bounds the (cells, F) arrays)
+_VALUE_TOL = 1e5  # times cond(V) times the rounding allowance 1e-13 ||Z||: the values' accuracy (1e-8)
 
 
 # ---------------------------------------------------------------------- 1. the steps of every cell
@@ -210,7 +211,8 @@ def cell_steps(
         if affine:
             deltas.append([t.reshape((n,) + (1,) * x.ndim) * s for x, s in zip(x0, slope, strict=True)])
         else:  # every value along this axis built
-            rows = [x0] + [probe(i) for i in range(1, n)]
+            made = {n - 1: last, mid: got}
+            rows = [x0] + [made[i] if i in made else probe(i) for i in range(1, n)]
             deltas.append([np.stack([r[k] - x0[k] for r in rows]) for k in range(len(x0))])
     cells = int(np.prod(shape))
     arrays = []
@@ -313,6 +315,7 @@ class _Modal:
         lam, vec = np.linalg.eig(self.az)
         raw = lam.copy()
         cond = np.linalg.cond(vec) if vec.shape[-1] else np.ones(N)
+        self.cond = np.where(np.isfinite(cond), cond, np.inf)
         self.bad |= ~(cond <= _COND)  # defective or nearly (a Jordan block): the gate's own way
         vec = np.where(self.bad[:, None, None], np.eye(vec.shape[-1]), vec)
         win = np.linalg.inv(vec)
@@ -567,6 +570,10 @@ def _decide(
     w_min = cw[np.arange(N), kmin]
     rmin = np.min(rel, axis=1)
     close |= np.abs(rmin) <= _SAFETY
+    # the values themselves are known to about 1e-8 cond(V) ||Z|| where |Z| is large against its
+    # Hermitian part (a lightly damped mode, a pole near z = 1): a margin within that goes the gate's way
+    a_min = ca[np.arange(N), kmin]
+    close |= np.abs(e_min) <= _VALUE_TOL * modal.cond[cells] * np.where(np.isfinite(a_min), a_min, np.inf)
     return {
         "negative": rmin < -1.0,
         "zero": rmin <= 1.0,
@@ -608,15 +615,23 @@ def sampled_map(
     steps = cell_steps(scn, keys, axes, linearized, substitute=substitute)
     if steps is None:
         return per_cell_map(scn, keys, axes, progress)
-    if progress is not None:
+    if progress is not None:  # told monotonically: the batch's cells, then those decided one by one
+        outer, seen = progress, [0]
+
+        def progress(done: int, total: int) -> None:
+            seen[0] = max(seen[0], done)
+            outer(seen[0], total)
+
         progress(0, N)
     ports = tuple(int(m) for m in steps.system.port_sizes)
     dt = steps.system.scenario.dt
     own = _radius(steps.own)
     full = _radius(steps.a)
     grows = (own > 1.0 + RHO_TOL) | (full > 1.0 + HIDDEN_TOL)
+    # near a threshold: the gate's own way (a free mode's Jordan block at z = 1 leaves A's radius
+    # ~1e-9 above 1 by rounding, and ~1e-8 apart under a 1e-16 change: a band of 10x on A's)
     gate = ((own > 1.0 + RHO_TOL / _SAFETY) & (own <= 1.0 + RHO_TOL * _SAFETY)) | (
-        (full > 1.0 + HIDDEN_TOL / _SAFETY) & (full <= 1.0 + HIDDEN_TOL * _SAFETY)
+        (full > 1.0 + HIDDEN_TOL / 10.0) & (full <= 1.0 + HIDDEN_TOL * 10.0)
     )
     verdict = np.full(N, "unstable", dtype=object)
     margin, omega = np.full(N, np.nan), np.full(N, np.nan)
