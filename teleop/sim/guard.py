@@ -517,6 +517,10 @@ class Guard:
             )
         )
         self._pof1 = tuple(self._port_of.tolist())
+        # one DOF per port: the port sum of DOF j(p) alone (see _portsum1)
+        one = n == P and bool((self._portsT.sum(axis=0) == 1).all() and (self._portsT.sum(axis=1) == 1).all())
+        self._perm1 = tuple(np.argmax(self._portsT, axis=0).tolist()) if one else None
+        self._swd = [0.0] * n
         self._sU, self._sdx, self._sd = [0.0] * n, [0.0] * n, [0.0] * n
         self._sdU, self._sU0 = [0.0] * n, [0.0] * n
         self._sw = [0.0] * P
@@ -559,16 +563,37 @@ class Guard:
 
     def _works1(self, pv: memoryview, nv: memoryview) -> None:
         """:meth:`_works` on floats: ``U``, ``dx`` into lists, ``wd`` and (numpy's dot) ``wp``."""
-        U, dx, mwd = self._sU, self._sdx, self._mwd
+        U, dx, wd = self._sU, self._sdx, self._swd
         i = 0
         for xc, qc, fc, _ in self._cols1:
             d = nv[0, xc] - pv[0, xc]
             u = nv[0, qc] - nv[0, fc]
             dx[i] = d
             U[i] = u
-            mwd[i] = -(u * d)
+            wd[i] = -(u * d)
             i += 1
-        np.dot(self._wd, self._portsT, out=self._wp)
+        self._portsum1(self._mwp, self._wp)
+
+    def _portsum1(self, mout: memoryview, out: np.ndarray) -> None:
+        """``out = wd @ ports.T`` from the floats of ``_swd``, as numpy's dot gives it. With one DOF
+        per port and every ``wd`` finite and nonzero, each port's sum is ``wd_j(p)`` plus exact
+        zeros, the same number in any order of summation (with or without FMA): taken directly;
+        otherwise (a zero, whose sign the order decides, or a non-finite work) numpy's own dot."""
+        wd, perm = self._swd, self._perm1
+        if perm is not None:
+            for w in wd:
+                if w == 0.0 or w - w != 0.0:
+                    break
+            else:
+                p = 0
+                for j in perm:
+                    mout[p] = wd[j]
+                    p += 1
+                return
+        mwd = self._mwd
+        for i in range(self.n):
+            mwd[i] = wd[i]
+        np.dot(self._wd, self._portsT, out=out)
 
     def _pre1(self, pv: memoryview, nv: memoryview) -> float:
         """:meth:`_propose_check` on floats: the works, and the observed energy ``E^-`` (or tank
@@ -822,18 +847,21 @@ class Guard:
             mHp[p] = mHp[p] + marrP[p]
         mptr[0] = (ptr + 1) % M
 
-    def _commit1(self, pv: memoryview, nv: memoryview, k: int, corrected: bool) -> None:
-        """:meth:`_commit` on floats."""
+    def _commit1(self, pv: memoryview, nv: memoryview, k: int, corrected: bool, fresh: bool) -> None:
+        """:meth:`_commit` on floats; ``fresh``: the works last read (by the check that ended the
+        step's corrections) are those of the rows as they are, the same numbers :meth:`_works`
+        would compute again (the array path reads them twice)."""
         P, mE, mD, mwp, mwpc = self.P, self._mE, self._mD, self._mwp, self._mwpc
         mdU = self._mdU
         if corrected:
-            self._works1(pv, nv)
-            U, U0, dx, mwd = self._sU, self._sU0, self._sdx, self._mwd
+            if not fresh:
+                self._works1(pv, nv)
+            U, U0, dx, wd = self._sU, self._sU0, self._sdx, self._swd
             for i in range(self.n):
                 du = U[i] - U0[i]
                 mdU[i] = du
-                mwd[i] = -(du * dx[i])
-            np.dot(self._wd, self._portsT, out=self._wpc)
+                wd[i] = -(du * dx[i])
+            self._portsum1(mwpc, self._wpc)
         else:
             for i in range(self.n):
                 mdU[i] = 0.0  # (the array path's _dU holds the zeros its first proposal wrote)
@@ -921,6 +949,7 @@ class Guard:
             (self._propose_ports1, self._zero_ports1) if self.per_port else (self._propose1, self._zero1)
         )
         corrected = propose(pv, nv, True)
+        fresh = True  # whether the last works read were those of the rows as they are now
         if corrected:
             restep(k)
             for _ in range(_REFINE):
@@ -928,9 +957,10 @@ class Guard:
                     break
                 restep(k)
             else:
-                if zero(pv, nv):
+                fresh = not zero(pv, nv)
+                if not fresh:
                     restep(k)
-        self._commit1(pv, nv, k, corrected)
+        self._commit1(pv, nv, k, corrected, fresh)
 
     # ------------------------------------------------------------------ the per-step path
     def step(self, prev: np.ndarray, nxt: np.ndarray, k: int, restep: Callable[[int], None]) -> None:

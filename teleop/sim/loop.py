@@ -272,17 +272,18 @@ class Simulation:
 
     def _restep(self, k: int) -> None:
         """Step the devices again from the state of row ``k`` with the forces of row ``k + 1`` (a
-        guard's correction; joint ports only, so every device is plain)."""
-        W = self.history
-        row, nxt = W[k], W[k + 1]
-        for m, d, qfrc, qpos, qvel, cf, cq, cv in self._plain:
-            qpos[:] = row[cq]
-            qvel[:] = row[cv]
+        guard's correction; joint ports only, so every device is plain). The copies go through the
+        memoryviews of the per-step path (a memcpy each)."""
+        flat, width, step = self._flat, self.history.shape[1], mujoco.mj_step
+        o, p = k * width, (k + 1) * width  # offsets of rows k and k + 1 in the flat history
+        for m, d, f, q, v, f0, f1, q0, q1, v0, v1 in self._fast:
+            q[:] = flat[o + q0 : o + q1]
+            v[:] = flat[o + v0 : o + v1]
             d.time -= m.opt.timestep
-            qfrc[:] = nxt[cf]
-            mujoco.mj_step(m, d)
-            nxt[cq] = qpos
-            nxt[cv] = qvel
+            f[:] = flat[p + f0 : p + f1]
+            step(m, d)
+            flat[p + q0 : p + q1] = q
+            flat[p + v0 : p + v1] = v
 
     def _site_step(self, i: int, nxt: np.ndarray) -> None:
         dv: DevicePlan = self.plan.devices[i]
