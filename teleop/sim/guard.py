@@ -552,6 +552,11 @@ class Guard:
             )
             self._lag1 = tuple(self.channels.lag.tolist())
             self._keep1 = tuple(self._keep.tolist())
+            # the shares' and arrivals' sums taken directly where provably numpy's (see _route1)
+            self._src1 = tuple(self.channels.src.tolist())
+            self._sh1 = tuple(float(self._Sm[q, c]) for c, q in enumerate(self._src1))
+            into = [[c for c in range(len(self._src1)) if self._Dm[c, r]] for r in range(P)]
+            self._into1 = tuple(tuple(x) for x in into) if max(map(len, into), default=0) <= 2 else None
         if self.record:
             self._mrec = (
                 flat(self._energy.reshape(-1)), flat(self._dissipated.reshape(-1)),
@@ -809,42 +814,72 @@ class Guard:
         return True
 
     def _route1(self) -> None:
-        """:meth:`_route` on floats (numpy's dot for the shares and the arrivals)."""
+        """:meth:`_route` on floats, element by element in the array path's order (each element's
+        operations are independent of the others'), the ports' and the channels' loops fused."""
         P, mwp, mHp, minP = self.P, self._mwp, self._mHp, self._minP
-        for p in range(P):
-            w = mwp[p]
-            minP[p] = w if (w > 0.0 or w != w) else 0.0
-            mHp[p] = mHp[p] + (w if (w < 0.0 or w != w) else 0.0)
         Cn = self._chan.size
         if not Cn:
             for p in range(P):
-                mHp[p] = mHp[p] + minP[p]
+                w = mwp[p]
+                i = w if (w > 0.0 or w != w) else 0.0
+                mHp[p] = mHp[p] + (w if (w < 0.0 or w != w) else 0.0) + i
             return
         fw, keep = self._forward, self._keep1
+        finite = True
         for p in range(P):
-            h = mHp[p]
+            w = mwp[p]
+            i = w if (w > 0.0 or w != w) else 0.0
+            h = mHp[p] + (w if (w < 0.0 or w != w) else 0.0)
             if fw:  # a fraction of the budget not used moves on, shared as the input is
                 o = (h if (h > 0.0 or h != h) else 0.0) * fw
                 h = h - o
-                minP[p] = minP[p] + o
-            mHp[p] = h + minP[p] * keep[p]
-        np.dot(self._inP, self._Sm, out=self._sent)
+                i = i + o
+            minP[p] = i
+            mHp[p] = h + i * keep[p]
+            if i - i != 0.0:
+                finite = False
         M, mptr, mring, msent, mst = self._M, self._mptr, self._mring, self._msent, self._mst
+        marr, mrt, lag = self._marr, self._mrt, self._lag1
         ptr = mptr[0]
         base = ptr * Cn
-        for c in range(Cn):
-            x = msent[c]
-            mring[base + c] = x
-            mst[c] = mst[c] + x
-        marr, mrt, lag = self._marr, self._mrt, self._lag1
-        for c in range(Cn):
-            x = mring[((ptr - lag[c]) % M) * Cn + c]  # sent lag steps ago (lag 0: now)
-            marr[c] = x
-            mrt[c] = mrt[c] + x
-        np.dot(self._arrT, self._Dm, out=self._arrP)
-        marrP = self._marrP
-        for p in range(P):
-            mHp[p] = mHp[p] + marrP[p]
+        # sent = inP @ Sm: every inP is >= +0 or NaN, and each channel has one sender, so with every
+        # inP finite a channel's sum is inP_q share_q,c plus exact +0 terms, the same in any order
+        # (with or without FMA): taken directly; otherwise numpy's dot
+        if finite:
+            src, sh = self._src1, self._sh1
+            for c in range(Cn):
+                x = minP[src[c]] * sh[c]
+                msent[c] = x
+                mring[base + c] = x
+                mst[c] = mst[c] + x
+                x = mring[((ptr - lag[c]) % M) * Cn + c]  # sent lag steps ago (lag 0: now)
+                marr[c] = x
+                mrt[c] = mrt[c] + x
+                if x - x != 0.0:
+                    finite = False
+        else:
+            np.dot(self._inP, self._Sm, out=self._sent)
+            for c in range(Cn):
+                x = msent[c]
+                mring[base + c] = x
+                mst[c] = mst[c] + x
+                x = mring[((ptr - lag[c]) % M) * Cn + c]
+                marr[c] = x
+                mrt[c] = mrt[c] + x
+        # arrP = arr @ Dm: arrivals >= +0; with every one finite and at most two channels into a
+        # port, its sum is a + b (commutative) plus exact +0 terms, in any order: taken directly
+        into = self._into1
+        if finite and into is not None:
+            for p in range(P):
+                s = 0.0
+                for c in into[p]:
+                    s = s + marr[c]
+                mHp[p] = mHp[p] + s
+        else:
+            np.dot(self._arrT, self._Dm, out=self._arrP)
+            marrP = self._marrP
+            for p in range(P):
+                mHp[p] = mHp[p] + marrP[p]
         mptr[0] = (ptr + 1) % M
 
     def _commit1(self, pv: memoryview, nv: memoryview, k: int, corrected: bool, fresh: bool) -> None:
