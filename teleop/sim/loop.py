@@ -27,7 +27,8 @@ One step is a matrix-vector product into preallocated history, a copy into ``qfr
 ``mj_step`` and two copies of the new state: no array is allocated (tested with :mod:`tracemalloc`).
 The copies go through memoryviews of the flat history and of MuJoCo's arrays (a ``memcpy`` each, about
 a third of the cost of numpy's slice assignment on a few numbers); without delays, an operator, hardware
-stages, a guard, wave variables or site ports the step runs in a tight loop of exactly these calls;
+stages, a guard, wave variables or site ports the step runs in a tight loop of exactly these calls (the
+product into a fixed buffer that ``qfrc_applied`` is copied from, the buffer then into the history row);
 with the hardware stages alone, in a loop that adds theirs (on Python floats for a single run,
 :meth:`teleop.sim.hardware.HardwareStage.bind`). Every path gives the same bits as the plain numpy loop
 of the module docstring (``tests/test_sim_reference.py``).
@@ -152,6 +153,15 @@ class Simulation:
             + (cv.start, cv.stop)
             for m, d, f, q, v, cf, cq, cv in self._plain
         )
+        # the plain path's law output: a fixed buffer (no row view made per step), copied into the
+        # history whole, and per plain device its generalized forces in it
+        self._out = np.zeros(cols.R)
+        self._mout = memoryview(self._out)
+        self._out_f = tuple(self._mout[cf.start : cf.stop] for *_, cf, _cq, _cv in self._plain)
+        self._devs = tuple(
+            (m, d, f, q, v, q0, q1, v0, v1, fo)
+            for (m, d, f, q, v, _f0, _f1, q0, q1, v0, v1), fo in zip(self._fast, self._out_f, strict=True)
+        )
         self._with_sites = tuple(i for i, dv in enumerate(plan.devices) if dv.sites)
         self._warn0 = self._warning_counts()
         hw = HardwareStage([plan], record=self.n_steps, site_jacobians=self._jac)
@@ -197,25 +207,30 @@ class Simulation:
         k, o = start, (start + 1) * width  # o: offset of row k + 1 in the flat history
         try:
             if not (before or hw is not None or wave is not None or guard is not None or with_sites):
-                # the plain path: the law, then every device (row k + 1 of the law's output, stepped)
-                rows = zip(W[start:stop], self._outs[start + 1 : stop + 1], strict=True)
+                # the plain path: the law into the fixed buffer, every device stepped from it, then the
+                # law's outputs and the devices' states into row k + 1
+                obuf, mout = self._out, self._mout
                 if len(fast) == 1:  # one device: its loop unrolled
-                    ((m, d, f, q, v, f0, f1, q0, q1, v0, v1),) = fast
-                    for row, out in rows:
-                        gdot(row, out)
-                        f[:] = flat[o + f0 : o + f1]
+                    ((m, d, f, q, v, _f0, _f1, q0, q1, v0, v1),) = fast
+                    (fo,) = self._out_f
+                    for row in W[start:stop]:
+                        gdot(row, obuf)
+                        f[:] = fo
                         step(m, d)
+                        flat[o : o + R] = mout
                         flat[o + q0 : o + q1] = q
                         flat[o + v0 : o + v1] = v
                         o += width
                     return stop
-                for row, out in rows:
-                    gdot(row, out=out)
-                    for m, d, f, q, v, f0, f1, q0, q1, v0, v1 in fast:
-                        f[:] = flat[o + f0 : o + f1]
+                devs = self._devs
+                for row in W[start:stop]:
+                    gdot(row, obuf)
+                    for m, d, f, q, v, q0, q1, v0, v1, fo in devs:
+                        f[:] = fo
                         step(m, d)
                         flat[o + q0 : o + q1] = q
                         flat[o + v0 : o + v1] = v
+                    flat[o : o + R] = mout
                     o += width
                 return stop
             if hw is not None and not (before or wave is not None or guard is not None or with_sites):
