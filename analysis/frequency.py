@@ -19,6 +19,8 @@ from collections.abc import Callable
 import numpy as np
 
 __all__ = [
+    "IMAG_FLOOR",
+    "pole_frequencies",
     "base_range",
     "frequency_grid",
     "delay_grid",
@@ -28,6 +30,25 @@ __all__ = [
 ]
 
 _CLUSTER = np.concatenate([-np.logspace(-6, -0.5, 12)[::-1], [0.0], np.logspace(-6, -0.5, 12)])
+
+
+IMAG_FLOOR = 1e-3
+"""A pole's imaginary part counts as a frequency of its own only when it is at least this fraction
+of the pole's magnitude (:func:`pole_frequencies`)."""
+
+
+def pole_frequencies(p: np.ndarray) -> np.ndarray:
+    """The characteristic frequencies of poles (or zeros) ``p`` along the last axis: ``|p|`` and
+    ``|Im p|`` concatenated, ``NaN`` where ``|Im p| < IMAG_FLOOR |p|``.
+
+    A resonance sits near ``|Im p|`` only for a pole whose imaginary part is comparable with its
+    magnitude; below ``1e-3 |p|`` (damping ratio above ``0.9999995``) ``|Im p|`` marks no feature, and
+    is where rounding puts a real pole's cluster (three equal filter poles come out ``+-1.9e-13 j``),
+    which as a frequency would stretch a grid's band down to ``1e-17 rad/s``.
+    """
+    p = np.asarray(p, dtype=complex)
+    mag, im = np.abs(p), np.abs(p.imag)
+    return np.concatenate([mag, np.where(im >= IMAG_FLOOR * mag, im, np.nan)], axis=-1)
 
 
 def base_range(

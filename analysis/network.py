@@ -29,6 +29,7 @@ from numpy.polynomial import polynomial as npp
 from analysis import immittance as imm
 from analysis import polymatrix
 from analysis.errors import UserError
+from analysis.frequency import pole_frequencies
 
 Form = Literal["impedance", "admittance", "hybrid", "scattering"]
 FORMS: tuple[str, ...] = ("impedance", "admittance", "hybrid", "scattering")
@@ -730,7 +731,7 @@ class NPort:
         if not pts:
             return np.zeros(0) if self.hints is None else self.hints
         p = np.concatenate(pts)
-        w = np.concatenate([np.abs(p), np.abs(p.imag)]) if p.size else np.zeros(0)
+        w = pole_frequencies(p) if p.size else np.zeros(0)
         return np.unique(w[np.isfinite(w) & (w > 0)])
 
     # ------------------------------------------------------------------ conversions

@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from analysis import mu as mumod
-from analysis.frequency import base_range, frequency_grid
+from analysis.frequency import base_range, frequency_grid, pole_frequencies
 from analysis.sampled import RESIDUE_SYMMETRY, UNIT_SNAP, theta_of
 from teleop.design.maps import CELLS_PER_BLOCK, VERDICTS, MapResult
 from teleop.limits import (
@@ -345,9 +345,9 @@ class _Modal:
         big = np.max(np.abs(self.res), axis=(1, 2), initial=0.0)
         seen = np.max(np.abs(self.res), axis=2) > 1e-12 * np.maximum(big, 1e-300)[:, None]
         p = _cayley(lam.astype(complex))
-        # characteristic frequencies (as NPort.characteristic_frequencies: |p| and |Im p| of the
+        # characteristic frequencies (as NPort.characteristic_frequencies: pole_frequencies of the
         # image's poles, those with a residue), sorted per cell, NaN-padded
-        w = np.concatenate([np.abs(p), np.abs(p.imag)], axis=1)
+        w = pole_frequencies(p)
         ok = np.concatenate([seen, seen], axis=1) & np.isfinite(w) & (w > 0)
         self.char_table = np.sort(np.where(ok, w, np.nan), axis=1)
         self.net_rhp, close = _rhp(_cayley(raw))
