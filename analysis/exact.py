@@ -78,6 +78,12 @@ __all__ = [
     "port_scale",
     "MAX_PORT_SPREAD",
     "unit_damper_loop",
+    "aitken_limit",
+    "REFINE_ITERS",
+    "ROUNDING",
+    "POLE_ROUNDING",
+    "ZERO_TOL",
+    "POLE_TOL",
     "TerminatedLoop",
     "damping_margin_batch",
     "mu_upper_batch",
@@ -88,11 +94,18 @@ damping_margin_batch = mumod.damping_margin_batch
 mu_upper_batch = mumod.mu_upper_batch
 closed_loop_poles = cl.closed_loop_poles
 
-_REFINE_ITERS = 14  # golden-section steps per margin dip
+REFINE_ITERS = 14
+"""Golden-section steps per margin dip (the batched maps refine with the same count)."""
 _REFINE_LEVELS = 5  # zoom levels per mu peak, each of _REFINE_POINTS samples in one call
 _REFINE_POINTS = 15  # final bracket (2 / 16)^5 = 3e-5 of the first (a sharp peak's value rests on these)
-_ROUNDING = 1e-13  # rounding allowance of eps(w), relative to ||Z(jw)||_F
-_POLE_ROUNDING = np.finfo(float).eps  # ... plus this times the pole condition kappa(w) (module docstring)
+ROUNDING = 1e-13
+"""Rounding allowance of ``eps(w)``, relative to ``||Z(jw)||_F`` ..."""
+POLE_ROUNDING = np.finfo(float).eps
+"""... plus this times the pole condition ``kappa(w)`` (module docstring)."""
+ZERO_TOL = 1e-9
+"""Relative zero tolerance of the margin (``absolute_stability``'s ``tol``)."""
+POLE_TOL = 1e-9
+"""A pole is in the open right half-plane beyond ``POLE_TOL max(1, max |p|)``."""
 _EXTRAP = 10.0
 
 
@@ -231,7 +244,7 @@ class _Sweep:
             mats = z
             scale = np.linalg.norm(z, axis=(-1, -2))
             kappa = self.net.pole_condition(omega) if self.net.form == "impedance" else 1.0
-            allow = (_ROUNDING + _POLE_ROUNDING * kappa) * scale
+            allow = (ROUNDING + POLE_ROUNDING * kappa) * scale
         else:
             mats, allow = _scattering(self.net, m)
             scale = np.ones(omega.shape)
@@ -294,7 +307,7 @@ class _Sweep:
                 self.objective(), self.grid[tri], v[tri], levels=_REFINE_LEVELS, points=_REFINE_POINTS
             )
         else:
-            wr, _ = refine_minima(self.objective(), self.grid[tri], v[tri], iters=_REFINE_ITERS)
+            wr, _ = refine_minima(self.objective(), self.grid[tri], v[tri], iters=REFINE_ITERS)
         return wr
 
     def candidates(
@@ -331,7 +344,8 @@ class _Sweep:
                 if label == "inf" and self.net.has_delay:  # exp(-jwT) oscillates: no limit to extrapolate
                     lim = sign * float(np.min(sign * v))
                 else:
-                    lim = sign * _aitken_limit(sign * v, float(np.max(a[np.isfinite(a)], initial=0.0)))
+                    noise = np.array([np.max(a[np.isfinite(a)], initial=0.0)])
+                    lim = sign * float(aitken_limit(sign * v[None], noise)[0])
                 limits[label] = lim
                 ws += [pts, np.array([0.0 if label == "0" else np.inf])]
                 vs += [v, np.array([lim])]
@@ -340,20 +354,21 @@ class _Sweep:
         return np.concatenate(ws), np.concatenate(vs), np.concatenate(ss), np.concatenate(al), limits
 
 
-def _aitken_limit(vals: np.ndarray, noise: float) -> float:
-    """Limit of a sequence sampled outward at geometric frequencies (see module docstring).
+def aitken_limit(vals: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """Limits of sequences sampled outward at geometric frequencies (see module docstring), per row.
 
-    ``vals`` are to be minimized; a monotone decrease beyond ``noise`` that converges
-    geometrically is extrapolated (Aitken's delta-squared), one that does not is ``-inf``.
+    ``vals`` (``(N, 3)``) are to be minimized; a monotone decrease beyond ``noise`` (``(N,)``) that
+    converges geometrically is extrapolated (Aitken's delta-squared), one that does not is ``-inf``,
+    anything else (or a row with a non-finite sample) is its smallest sample.
     """
-    if not np.all(np.isfinite(vals)):
-        return float(np.min(vals))
-    d1, d2 = vals[1] - vals[0], vals[2] - vals[1]
-    if d1 < -noise and d2 < -noise:
-        if d2 / d1 < 0.9:
-            return float(min(vals[2] - d2 * d2 / (d2 - d1), vals[2]))
-        return -np.inf
-    return float(np.min(vals))
+    vals = np.asarray(vals, dtype=float)
+    d1, d2 = vals[:, 1] - vals[:, 0], vals[:, 2] - vals[:, 1]
+    low = np.min(vals, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dec = (d1 < -noise) & (d2 < -noise)
+        ext = np.minimum(vals[:, 2] - d2 * d2 / (d2 - d1), vals[:, 2])
+        out = np.where(dec, np.where(d2 / d1 < 0.9, ext, -np.inf), low)
+    return np.where(np.all(np.isfinite(vals), axis=1), out, low)
 
 
 # ---------------------------------------------------------------------------- terminated stability
@@ -402,7 +417,7 @@ def unit_damper_loop(net: NPort, grid: np.ndarray, system: cl.Descriptor | None)
         )
     poles = cl.unit_damper_poles(net, system=system)
     mr = float(np.max(poles.real)) if poles.size else None
-    tol = 1e-9 * max(1.0, float(np.max(np.abs(poles), initial=1.0)))
+    tol = POLE_TOL * max(1.0, float(np.max(np.abs(poles), initial=1.0)))
     return TerminatedLoop(mr is None or mr <= tol, False, mr, poles, None, "descriptor pencil")
 
 
@@ -426,7 +441,7 @@ def _stable_with_dampers(net: NPort, r: float, system: cl.Descriptor | None) -> 
     if system is None:
         return None
     poles = cl.closed_loop_poles(net, [r] * net.n_ports, system=system)
-    tol = 1e-9 * max(1.0, float(np.max(np.abs(poles), initial=1.0)))
+    tol = POLE_TOL * max(1.0, float(np.max(np.abs(poles), initial=1.0)))
     return bool(poles.size == 0 or np.max(poles.real) <= tol)
 
 
@@ -435,7 +450,7 @@ def absolute_stability(
     net: NPort,
     *,
     grid: np.ndarray | None = None,
-    tol: float = 1e-9,
+    tol: float = ZERO_TOL,
     margin_only: bool = False,
     frequency_unit: float = 1.0,
 ) -> ExactResult:
@@ -514,7 +529,7 @@ def absolute_stability(
     rhp_net = bool(
         net_poles is not None
         and net_poles.size
-        and np.max(net_poles.real) > 1e-9 * max(1.0, float(np.max(np.abs(net_poles))))
+        and np.max(net_poles.real) > POLE_TOL * max(1.0, float(np.max(np.abs(net_poles))))
     )
 
     # ---- mu lower bound at the peak and at the margin frequency
@@ -717,7 +732,7 @@ def _unit_damper_routes(
     if second is not None and second.verified:
         return second, routes, loop
     mr, poles = routes.get("second_route_max_real"), routes.pop("second_route_poles", None)
-    if mr is not None and poles is not None and mr <= 1e-9 * max(1.0, float(np.max(np.abs(poles)))):
+    if mr is not None and poles is not None and mr <= POLE_TOL * max(1.0, float(np.max(np.abs(poles)))):
         note = (
             f"{loop.note}: the reduced realization's RHP eigenvalue (largest real part "
             f"{loop.max_real:.4g} 1/s) is no pole of the inverse loop matrix and the unreduced "

@@ -21,6 +21,7 @@ import numpy as np
 __all__ = [
     "IMAG_FLOOR",
     "pole_frequencies",
+    "pole_condition",
     "base_range",
     "frequency_grid",
     "delay_grid",
@@ -49,6 +50,24 @@ def pole_frequencies(p: np.ndarray) -> np.ndarray:
     p = np.asarray(p, dtype=complex)
     mag, im = np.abs(p), np.abs(p.imag)
     return np.concatenate([mag, np.where(im >= IMAG_FLOOR * mag, im, np.nan)], axis=-1)
+
+
+def pole_condition(poles: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """``kappa(omega) = max(1, max_p |p| / |j omega - p|)``: how much evaluating a rational function at
+    ``s = j omega`` amplifies its realization's rounding next to its poles ``p``.
+
+    ``poles`` ``(..., k)`` (``NaN`` entries are ignored: padding of a batch), ``omega`` ``(..., F)``
+    with the same leading axes (or none); returns ``(..., F)``. At relative distance ``delta`` from a
+    simple pole the relative rounding is about ``eps / delta``.
+    """
+    p = np.asarray(poles, dtype=complex)
+    w = np.asarray(omega, dtype=float)
+    if p.shape[-1] == 0:
+        return np.ones(w.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.abs(p[..., None, :]) / np.abs(1j * w[..., None] - p[..., None, :])
+    k = np.where(np.isnan(p[..., None, :]), 0.0, np.nan_to_num(k, nan=np.inf))
+    return np.maximum(1.0, np.max(k, axis=-1))
 
 
 def base_range(

@@ -29,7 +29,7 @@ from numpy.polynomial import polynomial as npp
 from analysis import immittance as imm
 from analysis import polymatrix
 from analysis.errors import UserError
-from analysis.frequency import pole_frequencies
+from analysis.frequency import pole_condition, pole_frequencies
 
 Form = Literal["impedance", "admittance", "hybrid", "scattering"]
 FORMS: tuple[str, ...] = ("impedance", "admittance", "hybrid", "scattering")
@@ -699,13 +699,7 @@ class NPort:
         damped or lossless pole carry a relative rounding of about ``eps * kappa`` rather than
         ``eps``. Shape of ``omega``.
         """
-        w = np.atleast_1d(np.asarray(omega, dtype=float))
-        p = self._known_poles
-        if p.size == 0:
-            return np.ones(w.shape)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            k = np.abs(p) / np.abs(1j * w[..., None] - p)
-        return np.maximum(1.0, np.max(np.nan_to_num(k, nan=np.inf), axis=-1))
+        return pole_condition(self._known_poles, np.atleast_1d(np.asarray(omega, dtype=float)))
 
     @cached_property
     def _known_poles(self) -> np.ndarray:

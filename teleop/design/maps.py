@@ -29,7 +29,8 @@ frequency is batched over cells:
 
 Verdict per cell: ``unstable`` when the unit-damper loop is unstable, ``Z`` has an RHP pole, or the
 margin is negative beyond the zero threshold; ``marginal`` when the margin is zero within
-``max(tol * median_w ||Z||_F, 1e-13 ||Z||_F)`` (the threshold of the exact test); ``stable``
+``max(tol * median_w ||Z||_F, 1e-13 ||Z||_F)`` (the threshold of the exact test away from lossless
+poles, where the exact test also allows the rounding their condition amplifies); ``stable``
 otherwise, with the median taken over the cell's own band of the shared grid. For up to three
 port blocks the D-scaled margin is exact, so these are the exact test's verdicts on the shared grid
 (no witness is constructed, and the limits ``s -> 0, inf`` are represented by the band's end points
@@ -49,7 +50,7 @@ import scipy.linalg as sla
 
 from analysis import descriptor as cl
 from analysis import mu as mumod
-from analysis.exact import unit_damper_loop
+from analysis.exact import ROUNDING, unit_damper_loop
 from analysis.frequency import base_range, delay_grid
 from analysis.network import NetworkError, NPort
 from analysis.results import jsonable
@@ -62,7 +63,6 @@ VERDICTS: tuple[str, str, str] = ("stable", "marginal", "unstable")
 _CLUSTER = np.log10(1.0 + np.array([-0.03, 0.0, 0.03]))
 _REFINE_ITERS = 20
 _CANDIDATES = 8  # local minima refined per cell (plus the global grid minimum)
-_ROUNDING = 1e-13
 CELLS_PER_BLOCK = 100
 """Cells whose values and margins are formed at once (about 35k matrices on a 345-point grid)."""
 
@@ -399,7 +399,7 @@ def stability_map(
         z = stack.take(cells).closed_loop(zu[where[cells]] if delayed.size else zd, 1j * g)
         scale = np.linalg.norm(z, axis=(-1, -2))
         eps = np.where(p, np.inf, mumod.damping_margin_batch(z, ports, scale=scale)[0])
-        allow = np.where(p, 0.0, _ROUNDING * scale)
+        allow = np.where(p, 0.0, ROUNDING * scale)
         k[cells] = kb = _candidates(eps + allow, _CANDIDATES)
         e0[cells], a0[cells] = np.take_along_axis(eps, kb, axis=1), np.take_along_axis(allow, kb, axis=1)
         # the typical size of Z over each cell's own band (as the exact test's grid would see it)
@@ -495,7 +495,7 @@ def _refine(
         z = sub.closed_loop(z_dev(1j * w.ravel()).reshape(w.shape + (n, n)), 1j * w)
         scale = np.linalg.norm(z, axis=(-1, -2))
         e, _ = mumod.damping_margin_batch(z, ports, scale=scale)
-        return e[:, 0], _ROUNDING * scale[:, 0]
+        return e[:, 0], ROUNDING * scale[:, 0]
 
     gold = (np.sqrt(5.0) - 1.0) / 2.0
     x1, x2 = hi - gold * (hi - lo), lo + gold * (hi - lo)

@@ -48,7 +48,8 @@ from typing import Any
 import numpy as np
 
 from analysis import mu as mumod
-from analysis.frequency import base_range, frequency_grid, pole_frequencies
+from analysis.exact import POLE_ROUNDING, POLE_TOL, REFINE_ITERS, ROUNDING, ZERO_TOL, aitken_limit
+from analysis.frequency import base_range, frequency_grid, pole_condition, pole_frequencies
 from analysis.sampled import RESIDUE_SYMMETRY, UNIT_SNAP, theta_of
 from teleop.design.maps import CELLS_PER_BLOCK, VERDICTS, MapResult
 from teleop.limits import (
@@ -68,10 +69,6 @@ __all__ = ["sampled_map", "per_cell_map", "cell_steps", "CellSteps"]
 
 _CONFIRM = 4  # random cells built directly to confirm the substituted steps (besides the far corner)
 _SUBST_RTOL = 1e-12
-_TOL = 1e-9  # the exact test's relative zero tolerance (absolute_stability's default)
-_POLE_TOL = 1e-9  # a pole counts in the open RHP beyond 1e-9 max(1, max |p|) (the exact test's rule)
-_ROUNDING = 1e-13  # rounding allowance of eps, relative to ||Z||_F (the exact test's)
-_REFINE_ITERS = 14  # golden-section steps per margin dip (the exact test's)
 _CANDIDATES = 8  # genuine local minima refined per cell
 _SAFETY = 100.0  # decisions within this factor of their threshold go the gate's own way
 _COND = 1e8  # eigenvector condition beyond which a cell goes the gate's own way
@@ -271,7 +268,7 @@ def _rhp(poles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     finite = np.where(np.isfinite(poles), poles, 0.0)
     mag = np.max(np.abs(finite), axis=-1, initial=0.0)
     re = np.max(finite.real, axis=-1, initial=-np.inf)
-    tol = _POLE_TOL * np.maximum(1.0, mag)
+    tol = POLE_TOL * np.maximum(1.0, mag)
     inf = ~np.all(np.isfinite(poles), axis=-1)
     close = inf | ((re > tol / _SAFETY) & (re <= tol * _SAFETY))
     return re > tol, close
@@ -282,20 +279,6 @@ def _loop_poles(az: np.ndarray, bz: np.ndarray, cz: np.ndarray, dz: np.ndarray, 
     n = dz.shape[-1]
     k = np.linalg.solve(dz + r[:, None, None] * np.eye(n), cz)
     return _cayley(np.linalg.eigvals(az - bz @ k))
-
-
-def _aitken(vals: np.ndarray, noise: np.ndarray) -> np.ndarray:
-    """Per row of three samples outward: the exact test's limit rule (a monotone decrease beyond
-    ``noise`` converging geometrically extrapolated by Aitken's delta-squared, one that does not
-    converge ``-inf``, anything else the smallest sample)."""
-    d1, d2 = vals[:, 1] - vals[:, 0], vals[:, 2] - vals[:, 1]
-    low = np.min(vals, axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dec = (d1 < -noise) & (d2 < -noise)
-        ratio = d2 / d1
-        ext = np.minimum(vals[:, 2] - d2 * d2 / (d2 - d1), vals[:, 2])
-    out = np.where(dec, np.where(ratio < 0.9, ext, -np.inf), low)
-    return np.where(np.all(np.isfinite(vals), axis=1), out, low)
 
 
 class _Modal:
@@ -345,6 +328,8 @@ class _Modal:
         big = np.max(np.abs(self.res), axis=(1, 2), initial=0.0)
         seen = np.max(np.abs(self.res), axis=2) > 1e-12 * np.maximum(big, 1e-300)[:, None]
         p = _cayley(lam.astype(complex))
+        # the image's known poles (NaN-padded) for the rounding allowance's pole condition
+        self.known = np.where(seen & np.isfinite(p) & (p != 0), p, np.nan)
         # characteristic frequencies (as NPort.characteristic_frequencies: pole_frequencies of the
         # image's poles, those with a residue), sorted per cell, NaN-padded
         w = pole_frequencies(p)
@@ -371,13 +356,22 @@ class _Modal:
 
 
 def _eps(modal: _Modal, cells: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``eps(w')`` and its rounding allowance ``1e-13 ||Z||_F`` (``-inf`` where not finite)."""
+    """``eps(w')`` and its rounding allowance (the exact test's, :func:`_allowance`; ``-inf`` where not
+    finite)."""
     z = modal.values(cells, w)
     finite = np.all(np.isfinite(z), axis=(-1, -2))
     z = np.where(finite[..., None, None], z, 0.0)
     scale = np.linalg.norm(z, axis=(-1, -2))
     e, _ = mumod.damping_margin_batch(z, modal.ports)
-    return np.where(finite, e, -np.inf), np.where(finite, _ROUNDING * scale, np.inf)
+    return np.where(finite, e, -np.inf), np.where(finite, _allowance(modal, cells, w, scale), np.inf)
+
+
+def _allowance(modal: _Modal, cells: np.ndarray, w: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """The exact test's rounding allowance of ``eps(w')``, ``(ROUNDING + POLE_ROUNDING kappa) ||Z||_F``
+    with ``kappa`` the pole condition of each cell's known poles
+    (:func:`analysis.frequency.pole_condition`)."""
+    w = np.broadcast_to(w, scale.shape)
+    return (ROUNDING + POLE_ROUNDING * pole_condition(modal.known[cells], w)) * scale
 
 
 def _golden(
@@ -394,7 +388,7 @@ def _golden(
     a, b = lo, hi
     x1, x2 = b - g * (b - a), a + g * (b - a)
     f1, f2 = f(x1)[0], f(x2)[0]
-    for _ in range(_REFINE_ITERS):
+    for _ in range(REFINE_ITERS):
         left = f1 <= f2
         b = np.where(left, x2, b)
         a = np.where(left, a, x1)
@@ -490,7 +484,7 @@ def _decide(
         scale = np.linalg.norm(zz, axis=(-1, -2))
         e, _ = mumod.damping_margin_batch(zz, ports, scale=scale)
         eps[sl] = np.where(finite, e, -np.inf)
-        allow[sl] = np.where(finite, _ROUNDING * scale, np.inf)
+        allow[sl] = np.where(finite, _allowance(modal, cells[sl], grid[sl], scale), np.inf)
         # the zero scale: the smallest port's median |Z_kk|_F (the whole median where all are zero)
         real = ~pad[sl]
 
@@ -545,7 +539,7 @@ def _decide(
     pts = np.concatenate([band[:, :1] / out, band[:, 1:] * out], axis=1)  # (N, 6)
     e_o, a_o = _eps(modal, cells, pts)
     lims = [
-        _aitken(e_o[:, s], np.max(np.where(np.isfinite(a_o[:, s]), a_o[:, s], 0.0), axis=1))
+        aitken_limit(e_o[:, s], np.max(np.where(np.isfinite(a_o[:, s]), a_o[:, s], 0.0), axis=1))
         for s in (slice(0, 3), slice(3, 6))
     ]
     # the decision over the candidates: grid inside the band, refined, outward, limits
@@ -561,7 +555,7 @@ def _decide(
     rw[row, slot[row, col]], re_[row, slot[row, col]], ra[row, slot[row, col]] = w_r, e_r, a_r
     cand_w.append(rw), cand_e.append(re_), cand_a.append(ra)
     cw, ce, ca = (np.concatenate(x, axis=1) for x in (cand_w, cand_e, cand_a))
-    thr = np.maximum(_TOL * zero_scale[:, None], np.where(np.isfinite(ca), ca, 0.0))
+    thr = np.maximum(ZERO_TOL * zero_scale[:, None], np.where(np.isfinite(ca), ca, 0.0))
     with np.errstate(invalid="ignore"):
         rel = np.where(np.isnan(ce), 0.0, ce / thr)
     score = np.where(np.isfinite(ca), ce + ca, ce)
