@@ -31,8 +31,11 @@ print(m)
 # %%
 i, j = np.unravel_index(np.argmax(m.map.margin), m.map.margin.shape)
 print(f"largest margin {m.map.margin[i, j]:.4g} N s/m at Kp.1 = {kp[i]:.3g} N/m, Kv.1 = {kv[j]:.3g} N s/m")
-one = teleop.check(teleop.load(sc.path, **{"controller.Bd": [1.0, 1.0, 1.0], "controller.Kp.1": kp[i],
-                                           "controller.Kv.1": kv[j]}))
+one = teleop.check(
+    teleop.load(
+        sc.path, **{"controller.Bd": [1.0, 1.0, 1.0], "controller.Kp.1": kp[i], "controller.Kv.1": kv[j]}
+    )
+)
 print("the gate on that cell:", one.verdict, f"{one.damping_margin:.4g} N s/m")
 assert one.verdict == m.map.verdict[i, j] and abs(one.damping_margin - m.map.margin[i, j]) < 1e-3
 

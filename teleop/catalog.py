@@ -39,7 +39,6 @@ SAMPLED_FIXES: dict[str, tuple[str, ...]] = {
 that makes it sampled-stable (or marginal), as ``--set`` lines (tested to pass ``teleop check``)."""
 
 
-
 def _assets() -> Path:
     """The bundled assets: ``teleop/assets`` once installed (package data), else ``assets/`` at the top
     of the checkout (where the repository keeps them)."""
