@@ -4,7 +4,8 @@ with and without the rerun recording. Run by hand:
 
 For each scenario, in one process and interleaved ``--repeats`` times, both wall-clock seconds and
 CPU seconds of this process (``time.process_time``, all threads: idle OpenBLAS workers spinning,
-rerun encoding on its own threads) are timed; medians are printed:
+rerun encoding on its own threads) are timed; medians are printed, per step the loop ran (a diverging
+run is stepped to the end of the check interval where it diverged, and the bare loop runs as many):
 
 * ``bare``: ``mj_step`` on every device's simulated model (the same models, timestep and
   armature as the run), no forces, in a plain Python loop;
@@ -40,6 +41,7 @@ from teleop.peg import PegTask  # noqa: E402
 from teleop.record import write_recording  # noqa: E402
 from teleop.scenario import load_scenario, scenario_digest  # noqa: E402
 from teleop.sim import Simulation  # noqa: E402
+from teleop.sim.checks import CHECK_EVERY  # noqa: E402
 from teleop.system import build_system  # noqa: E402
 
 
@@ -79,7 +81,11 @@ def measure(
         return lambda: sim.run(operator=op)
 
     first = prepared()()
-    steps = first.steps  # a diverging scenario stops early: compare the same number of steps
+    # a diverging run stops where it diverged, but the loop has stepped to the end of the check
+    # interval holding that step (CHECK_EVERY): the bare loop runs the steps the loop ran
+    steps = first.steps
+    if first.status == "diverged":
+        steps = min(((steps - 1) // CHECK_EVERY + 1) * CHECK_EVERY, first.n_steps)
     models = list(first.models)
     rows: dict[str, list[tuple[float, float]]] = {"bare": [], "loop": [], "loop+rrd": []}
     for _ in range(repeats):
