@@ -25,6 +25,7 @@ __all__ = [
     "base_range",
     "frequency_grid",
     "delay_grid",
+    "golden_section",
     "refine_minima",
     "zoom_minima",
     "minimize_over_frequency",
@@ -184,6 +185,32 @@ def _brackets(grid: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     return interior, np.log(grid[interior - 1]), np.log(grid[interior + 1])
 
 
+def golden_section(
+    f: Callable[[np.ndarray], np.ndarray], a: np.ndarray, b: np.ndarray, iters: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Golden-section minimization of ``f`` on every bracket ``[a, b]`` at once (arrays of one shape).
+
+    ``f`` is vectorized over the brackets' points and is called once per iteration (plus twice to
+    start); each iteration shrinks every bracket by ``0.618``. Returns the better of the last two
+    points of each bracket and its value.
+    """
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    x1 = b - g * (b - a)
+    x2 = a + g * (b - a)
+    f1 = f(x1)
+    f2 = f(x2)
+    for _ in range(iters):
+        left = f1 <= f2
+        b = np.where(left, x2, b)
+        a = np.where(left, a, x1)
+        x2n = np.where(left, x1, a + g * (b - a))
+        x1n = np.where(left, b - g * (b - a), x2)
+        fn = f(np.where(left, x1n, x2n))
+        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
+        x1, x2 = x1n, x2n
+    return np.where(f1 <= f2, x1, x2), np.minimum(f1, f2)
+
+
 def refine_minima(
     f: Callable[[np.ndarray], np.ndarray],
     grid: np.ndarray,
@@ -214,23 +241,7 @@ def refine_minima(
     interior, a, b = _brackets(grid, v)
     if interior.size == 0:
         return np.zeros(0), np.zeros(0)
-    g = (np.sqrt(5.0) - 1.0) / 2.0
-    x1 = b - g * (b - a)
-    x2 = a + g * (b - a)
-    f1 = f(np.exp(x1))
-    f2 = f(np.exp(x2))
-    for _ in range(iters):
-        left = f1 <= f2
-        b = np.where(left, x2, b)
-        a = np.where(left, a, x1)
-        x2n = np.where(left, x1, a + g * (b - a))
-        x1n = np.where(left, b - g * (b - a), x2)
-        new = np.where(left, x1n, x2n)
-        fn = f(np.exp(new))
-        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
-        x1, x2 = x1n, x2n
-    xs = np.where(f1 <= f2, x1, x2)
-    fs = np.minimum(f1, f2)
+    xs, fs = golden_section(lambda x: f(np.exp(x)), a, b, iters)
     # never report worse than the grid point we started from
     better = fs <= v[interior]
     return np.where(better, np.exp(xs), grid[interior]), np.where(better, fs, v[interior])

@@ -239,6 +239,19 @@ def _clean(c: np.ndarray, omega: float) -> list[float]:
     return [float(v) for v in c] if c.size else [0.0]
 
 
+def _pr_parts(
+    t0: np.ndarray, delta: float
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """The blocks of the positive-real termination through ``t0 + delta I`` (:func:`pr_realization`,
+    :func:`pr_descriptor`): ``(m, A, skew(B), eigenvalues and eigenvectors of sym(B), scale)`` with
+    ``A = Re t0 + delta I``, ``B = Im t0`` and ``scale = max |t0|``."""
+    t0 = np.atleast_2d(np.asarray(t0, dtype=complex))
+    m = t0.shape[0]
+    b = t0.imag
+    lam, vec = np.linalg.eigh(0.5 * (b + b.T))
+    return m, t0.real + delta * np.eye(m), 0.5 * (b - b.T), lam, vec, max(float(np.max(np.abs(t0))), 1e-300)
+
+
 def pr_realization(t0: np.ndarray, omega: float, delta: float = 0.0, resonant: float = 0.0) -> Entries:
     """Real-rational positive-real ``T(s)`` with ``T(j omega) = t0 + delta I``.
 
@@ -260,16 +273,9 @@ def pr_realization(t0: np.ndarray, omega: float, delta: float = 0.0, resonant: f
     list
         ``m x m`` nested list of ``{"num", "den"}`` entries.
     """
-    t0 = np.atleast_2d(np.asarray(t0, dtype=complex))
-    m = t0.shape[0]
-    a = t0.real + delta * np.eye(m)
-    b = t0.imag
-    bs = 0.5 * (b + b.T)
-    bk = 0.5 * (b - b.T)
-    lam, vec = np.linalg.eigh(bs)
+    m, a, bk, lam, vec, scale = _pr_parts(t0, delta)
     bplus = (vec * np.maximum(lam, 0.0)) @ vec.T
     bminus = (vec * np.maximum(-lam, 0.0)) @ vec.T
-    scale = max(float(np.max(np.abs(t0))), 1e-300)
     small = 1e-14 * scale
     factors = []
     bminus_on, skew_on = bool(np.any(np.abs(bminus) > small)), bool(np.any(np.abs(bk) > small))
@@ -319,14 +325,7 @@ def pr_descriptor(t0: np.ndarray, omega: float, delta: float = 0.0, resonant: fl
     search needs for each of its many trial terminations. The entries (:func:`pr_realization`)
     stay the witness's record and the loop matrix's independent route.
     """
-    t0 = np.atleast_2d(np.asarray(t0, dtype=complex))
-    m = t0.shape[0]
-    a = t0.real + delta * np.eye(m)
-    b = t0.imag
-    bs = 0.5 * (b + b.T)
-    bk = 0.5 * (b - b.T)
-    lam, vec = np.linalg.eigh(bs)
-    scale = max(float(np.max(np.abs(t0))), 1e-300)
+    m, a, bk, lam, vec, scale = _pr_parts(t0, delta)
     small = 1e-14 * scale
     es, as_, bs_, cs = [], [], [], []
     d = a.copy()

@@ -49,7 +49,7 @@ import numpy as np
 
 from analysis import mu as mumod
 from analysis.exact import POLE_ROUNDING, POLE_TOL, REFINE_ITERS, ROUNDING, ZERO_TOL, aitken_limit
-from analysis.frequency import base_range, frequency_grid, pole_condition, pole_frequencies
+from analysis.frequency import base_range, frequency_grid, golden_section, pole_condition, pole_frequencies
 from analysis.sampled import RESIDUE_SYMMETRY, UNIT_SNAP, theta_of
 from teleop.design.maps import CELLS_PER_BLOCK, VERDICTS, MapResult
 from teleop.limits import (
@@ -377,29 +377,16 @@ def _allowance(modal: _Modal, cells: np.ndarray, w: np.ndarray, scale: np.ndarra
 def _golden(
     modal: _Modal, cell: np.ndarray, lo: np.ndarray, hi: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`analysis.frequency.refine_minima`'s golden section in ``log w`` on the brackets
-    ``[lo, hi]`` (one per entry, of cell ``cell``), all at once; returns ``(w, eps, allowance)``."""
+    """The golden section of :func:`analysis.frequency.refine_minima`
+    (:func:`~analysis.frequency.golden_section`) in ``log w`` on the brackets ``[lo, hi]`` (one per
+    entry, of cell ``cell``), all at once; returns ``(w, eps, allowance)``."""
 
-    def f(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        e, a = _eps(modal, cell, np.exp(x)[:, None])
-        return e[:, 0], a[:, 0]
+    def f(x: np.ndarray) -> np.ndarray:
+        return _eps(modal, cell, np.exp(x)[:, None])[0][:, 0]
 
-    g = (np.sqrt(5.0) - 1.0) / 2.0
-    a, b = lo, hi
-    x1, x2 = b - g * (b - a), a + g * (b - a)
-    f1, f2 = f(x1)[0], f(x2)[0]
-    for _ in range(REFINE_ITERS):
-        left = f1 <= f2
-        b = np.where(left, x2, b)
-        a = np.where(left, a, x1)
-        x2n = np.where(left, x1, a + g * (b - a))
-        x1n = np.where(left, b - g * (b - a), x2)
-        fn = f(np.where(left, x1n, x2n))[0]
-        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
-        x1, x2 = x1n, x2n
-    xs = np.where(f1 <= f2, x1, x2)
-    e, al = f(xs)
-    return np.exp(xs), e, al
+    xs, _ = golden_section(f, lo, hi, REFINE_ITERS)
+    e, al = _eps(modal, cell, np.exp(xs)[:, None])
+    return np.exp(xs), e[:, 0], al[:, 0]
 
 
 def _grid(modal: _Modal, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
