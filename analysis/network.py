@@ -395,6 +395,11 @@ class NPort:
     ) -> NPort:
         """Network from rational entries (polynomial coefficients, highest power first).
 
+        An impedance, admittance or scattering matrix whose entries ``ij`` and ``ji`` agree up to the
+        rounding of their coefficients (:data:`RECIPROCAL_RTOL`) is taken as reciprocal, exactly
+        (:meth:`RationalMatrix.reciprocal_to_rounding`): coefficients printed to 17 digits from a
+        reciprocal model differ by a few ulps, which a lossless double pole turns into a spurious loss.
+
         Parameters
         ----------
         entries
@@ -405,11 +410,6 @@ class NPort:
         allow_improper
             Impedances of masses are improper (``M s``); scattering matrices must be proper,
             and are checked whatever this flag says.
-
-        An impedance, admittance or scattering matrix whose entries ``ij`` and ``ji`` agree up to the
-        rounding of their coefficients (:data:`RECIPROCAL_RTOL`) is taken as reciprocal, exactly
-        (:meth:`RationalMatrix.reciprocal_to_rounding`): coefficients printed to 17 digits from a
-        reciprocal model differ by a few ulps, which a lossless double pole turns into a spurious loss.
         """
         rm = entries if isinstance(entries, RationalMatrix) else RationalMatrix.from_entries(entries)
         if form in ("impedance", "admittance", "scattering") and not effort_ports:
