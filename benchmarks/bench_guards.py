@@ -6,8 +6,11 @@ non-passive: the guard acts in about 80 % of steps; ``two-handed-3dof-b`` unstab
 80 %) and each guard (``none``, ``tdpa``, ``tank``, ``tank-port``: per-port tanks), the CPU seconds
 of this process (best of ``--repeats``) of
 
-* ``single``: :meth:`teleop.sim.Simulation.run` over ``--duration`` seconds (the build excluded),
-  reported as steps per second and as a multiple of real time;
+* ``single``: :meth:`teleop.sim.Simulation.run` over ``--duration`` seconds (the build excluded;
+  a fresh simulation each time: a second ``run`` of one would start its devices where the first
+  ended), reported as steps per second and as a multiple of real time; ``array``: the same with
+  the guard's array path (``Guard.fast = False``, the batch's arithmetic, which the single run's
+  scalar path equals bit for bit);
 * ``batch``: :meth:`teleop.sim.batch.BatchSimulation.run` of ``--samples`` copies of the design
   with the operator's input amplitude spread over 0.5 .. 1.5 (sample-steps per second).
 
@@ -67,6 +70,19 @@ def _best(fn, repeats: int) -> float:
     return best
 
 
+def _single(system, repeats: int, fast: bool = True) -> float:
+    """Best CPU seconds of a fresh :class:`Simulation`'s run (the build excluded)."""
+    best = float("inf")
+    for _ in range(repeats):
+        sim = Simulation(system)
+        if sim.guard is not None:
+            sim.guard.fast = sim.guard.fast and fast
+        t = _cpu()
+        sim.run()
+        best = min(best, _cpu() - t)
+    return best
+
+
 def _amplitude(name: str, a: float) -> tuple[str, object]:
     """The override that scales the operator's sine on the first port."""
     if name.startswith("dual"):
@@ -87,17 +103,18 @@ def main() -> None:
     )
     print(
         f"{'scenario':<20}{'guard':<10}{'active':>8}{'single steps/s':>16}{'x real time':>12}"
-        f"{'batch sample-steps/s':>22}{'batch vs none':>14}"
+        f"{'array steps/s':>15}{'batch sample-steps/s':>22}{'batch vs none':>14}"
     )
     cache: dict = {}  # each device linearized once
     for name in SCENARIOS:
         base_batch = None
         for g, table in GUARDS.items():
             ov = [("duration", args.duration), ("guard", table)]
-            sim = Simulation(build_system(load_scenario(name, ov), cache))
-            res = sim.run()
+            system = build_system(load_scenario(name, ov), cache)
+            res = Simulation(system).run()
             active = 0.0 if res.guard is None else float(res.guard.active.mean())
-            single = _best(sim.run, args.repeats)
+            single = _single(system, args.repeats)
+            array = _single(system, args.repeats, fast=False)
             amps = np.linspace(0.5, 1.5, args.samples)
             systems = [build_system(load_scenario(name, [*ov, _amplitude(name, a)]), cache) for a in amps]
             batch = BatchSimulation(systems)
@@ -106,17 +123,18 @@ def main() -> None:
             base_batch = rate if g == "none" else base_batch
             print(
                 f"{name:<20}{g:<10}{100 * active:>7.1f}%{n / single:>16.0f}{args.duration / single:>12.1f}"
-                f"{rate:>22.0f}{rate / base_batch:>14.2f}"
+                f"{n / array:>15.0f}{rate:>22.0f}{rate / base_batch:>14.2f}"
             )
     for g, table in DELAYED_GUARDS.items():
         ov = [*DELAYED, ("duration", args.duration), ("guard", table)]
-        sim = Simulation(build_system(load_scenario("dual-user-peb", ov), cache))
-        res = sim.run()
+        system = build_system(load_scenario("dual-user-peb", ov), cache)
+        res = Simulation(system).run()
         active = 1.0 if g == "wave" else 0.0 if res.guard is None else float(res.guard.active.mean())
-        single = _best(sim.run, args.repeats)
+        single = _single(system, args.repeats)
+        array = _single(system, args.repeats, fast=False)
         print(
             f"{'delayed-peb':<20}{g:<10}{100 * active:>7.1f}%{n / single:>16.0f}"
-            f"{args.duration / single:>12.1f}{'(not batched)':>22}"
+            f"{args.duration / single:>12.1f}{n / array:>15.0f}{'(not batched)':>22}"
         )
 
 

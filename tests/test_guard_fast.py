@@ -16,6 +16,8 @@ masses never reach.
 
 from __future__ import annotations
 
+import tracemalloc
+
 import numpy as np
 import pytest
 
@@ -128,3 +130,25 @@ def test_refinements_and_the_withheld_force_equal_the_array_path(monkeypatch, gu
     assert_same(system)
     sim, res = _run(system, True)
     assert res.guard.zeroed > 10
+
+
+@pytest.mark.parametrize("guard", ["tdpa-channel", "tank-port"])
+def test_scalar_per_port_step_allocates_nothing(guard) -> None:
+    """The per-port budgets' scalar path, over steps where the guard acts (from about 9.2 s on)."""
+    system = build_system(
+        load_scenario("dual-user-peb", [*DELAYED, ("duration", 10.5), ("guard", PER_PORT[guard])])
+    )
+    sim = Simulation(system)
+    assert sim.guard.fast
+    sim.guard.reset()
+    sim.advance(0, 9700)
+    tracemalloc.start()
+    try:
+        sim.advance(9700, 9800)  # numpy's lazily created objects
+        before = tracemalloc.get_traced_memory()[0]
+        sim.advance(9800, 10400)
+        after = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    assert sim.guard.active_steps[0] > 100  # the correction was exercised
+    assert after - before == 0

@@ -121,11 +121,16 @@ motor's range. A clipped correction dissipates less than asked; the refinements 
 withheld force (``zeroed``, zero is within every limit) meet the rest. The correction logged
 (``refused``) and the energy booked as dissipated are those of the force actually applied.
 
-Allocation
-----------
+Speed and allocation
+--------------------
 Every array is preallocated for ``S`` samples (the single run is ``S = 1``); a step allocates nothing
 (tested with :mod:`tracemalloc`). Site ports (their motion is not the integral of a velocity) are
-refused.
+refused. The batch steps the guard on ``(S, n)`` arrays (the array path); a single run with fewer
+than 8 port DOFs and no motor limits takes the scalar path (``Guard.fast``): the same operations in
+the same order on Python floats read and written through memoryviews, a numpy call on a ``(1, n)``
+array costing ~0.5-1 us against ~30-50 ns for a float operation. It gives the array path's results
+bit for bit (tested on every guard type, rule and form, signed zeros included), about 2-3x faster
+per guarded step.
 """
 
 from __future__ import annotations
@@ -520,10 +525,14 @@ class Guard:
         # one DOF per port: the port sum of DOF j(p) alone (see _portsum1)
         one = n == P and bool((self._portsT.sum(axis=0) == 1).all() and (self._portsT.sum(axis=1) == 1).all())
         self._perm1 = tuple(np.argmax(self._portsT, axis=0).tolist()) if one else None
-        self._swd = [0.0] * n
-        self._sU, self._sdx, self._sd = [0.0] * n, [0.0] * n, [0.0] * n
-        self._sdU, self._sU0 = [0.0] * n, [0.0] * n
-        self._sw = [0.0] * P
+
+        # scratch as memoryviews of preallocated arrays (not lists: a list keeps float objects
+        # alive, shared or not from step to step, so the live memory would wander by a few floats)
+        def scratch(m: int) -> memoryview:
+            return memoryview(np.zeros(m))
+
+        self._swd, self._sU, self._sdx, self._sd = scratch(n), scratch(n), scratch(n), scratch(n)
+        self._sdU, self._sU0, self._sw = scratch(n), scratch(n), scratch(P)
         self._sneed = False
         self._inv_dt = 1.0 / self.dt
         flat = memoryview  # the (1, .) arrays as flat memoryviews (views: written through)
