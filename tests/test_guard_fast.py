@@ -24,6 +24,7 @@ import pytest
 import teleop.sim.guard as guard_module
 from teleop.scenario import load_scenario
 from teleop.sim import Simulation
+from teleop.sim.batch import BatchSimulation
 from teleop.system import build_system
 
 DELAYED = [
@@ -152,3 +153,19 @@ def test_scalar_per_port_step_allocates_nothing(guard) -> None:
         tracemalloc.stop()
     assert sim.guard.active_steps[0] > 100  # the correction was exercised
     assert after - before == 0
+
+
+@pytest.mark.parametrize("guard", ["tdpa", "tank-port"])
+def test_a_batch_of_one_sample_takes_the_scalar_path_with_the_same_summary(guard) -> None:
+    """:class:`teleop.sim.batch.BatchSimulation` of one sample has ``S = 1`` too: its summaries (the
+    guard's statistics included; ``repr`` of a float is exact) equal those of the array path."""
+    table = {**GUARDS, **PER_PORT}[guard]
+    system = build_system(load_scenario("dual-user-peb-b", [("duration", 0.6), ("guard", table)]))
+    out = []
+    for fast in (True, False):
+        batch = BatchSimulation([system])
+        assert batch.guard.fast
+        batch.guard.fast = fast
+        out.append(batch.run())
+    assert out[0][0]["guard"]["active_fraction"] > 0.2  # the guard acted
+    assert repr(out[0]) == repr(out[1])
