@@ -19,6 +19,9 @@ from collections.abc import Callable
 import numpy as np
 
 __all__ = [
+    "IMAG_FLOOR",
+    "pole_frequencies",
+    "pole_condition",
     "base_range",
     "frequency_grid",
     "delay_grid",
@@ -28,6 +31,43 @@ __all__ = [
 ]
 
 _CLUSTER = np.concatenate([-np.logspace(-6, -0.5, 12)[::-1], [0.0], np.logspace(-6, -0.5, 12)])
+
+
+IMAG_FLOOR = 1e-3
+"""A pole's imaginary part counts as a frequency of its own only when it is at least this fraction
+of the pole's magnitude (:func:`pole_frequencies`)."""
+
+
+def pole_frequencies(p: np.ndarray) -> np.ndarray:
+    """The characteristic frequencies of poles (or zeros) ``p`` along the last axis: ``|p|`` and
+    ``|Im p|`` concatenated, ``NaN`` where ``|Im p| < IMAG_FLOOR |p|``.
+
+    A resonance sits near ``|Im p|`` only for a pole whose imaginary part is comparable with its
+    magnitude; below ``1e-3 |p|`` (damping ratio above ``0.9999995``) ``|Im p|`` marks no feature, and
+    is where rounding puts a real pole's cluster (three equal filter poles come out ``+-1.9e-13 j``),
+    which as a frequency would stretch a grid's band down to ``1e-17 rad/s``.
+    """
+    p = np.asarray(p, dtype=complex)
+    mag, im = np.abs(p), np.abs(p.imag)
+    return np.concatenate([mag, np.where(im >= IMAG_FLOOR * mag, im, np.nan)], axis=-1)
+
+
+def pole_condition(poles: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """``kappa(omega) = max(1, max_p |p| / |j omega - p|)``: how much evaluating a rational function at
+    ``s = j omega`` amplifies its realization's rounding next to its poles ``p``.
+
+    ``poles`` ``(..., k)`` (``NaN`` entries are ignored: padding of a batch), ``omega`` ``(..., F)``
+    with the same leading axes (or none); returns ``(..., F)``. At relative distance ``delta`` from a
+    simple pole the relative rounding is about ``eps / delta``.
+    """
+    p = np.asarray(poles, dtype=complex)
+    w = np.asarray(omega, dtype=float)
+    if p.shape[-1] == 0:
+        return np.ones(w.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.abs(p[..., None, :]) / np.abs(1j * w[..., None] - p[..., None, :])
+    k = np.where(np.isnan(p[..., None, :]), 0.0, np.nan_to_num(k, nan=np.inf))
+    return np.maximum(1.0, np.max(k, axis=-1))
 
 
 def base_range(
