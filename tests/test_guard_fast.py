@@ -16,12 +16,15 @@ masses never reach.
 
 from __future__ import annotations
 
+import tracemalloc
+
 import numpy as np
 import pytest
 
 import teleop.sim.guard as guard_module
 from teleop.scenario import load_scenario
 from teleop.sim import Simulation
+from teleop.sim.batch import BatchSimulation
 from teleop.system import build_system
 
 DELAYED = [
@@ -128,3 +131,41 @@ def test_refinements_and_the_withheld_force_equal_the_array_path(monkeypatch, gu
     assert_same(system)
     sim, res = _run(system, True)
     assert res.guard.zeroed > 10
+
+
+@pytest.mark.parametrize("guard", ["tdpa-channel", "tank-port"])
+def test_scalar_per_port_step_allocates_nothing(guard) -> None:
+    """The per-port budgets' scalar path, over steps where the guard acts (from about 9.2 s on)."""
+    system = build_system(
+        load_scenario("dual-user-peb", [*DELAYED, ("duration", 10.5), ("guard", PER_PORT[guard])])
+    )
+    sim = Simulation(system)
+    assert sim.guard.fast
+    sim.guard.reset()
+    sim.advance(0, 9700)
+    tracemalloc.start()
+    try:
+        sim.advance(9700, 9800)  # numpy's lazily created objects
+        before = tracemalloc.get_traced_memory()[0]
+        sim.advance(9800, 10400)
+        after = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    assert sim.guard.active_steps[0] > 100  # the correction was exercised
+    assert after - before == 0
+
+
+@pytest.mark.parametrize("guard", ["tdpa", "tank-port"])
+def test_a_batch_of_one_sample_takes_the_scalar_path_with_the_same_summary(guard) -> None:
+    """:class:`teleop.sim.batch.BatchSimulation` of one sample has ``S = 1`` too: its summaries (the
+    guard's statistics included; ``repr`` of a float is exact) equal those of the array path."""
+    table = {**GUARDS, **PER_PORT}[guard]
+    system = build_system(load_scenario("dual-user-peb-b", [("duration", 0.6), ("guard", table)]))
+    out = []
+    for fast in (True, False):
+        batch = BatchSimulation([system])
+        assert batch.guard.fast
+        batch.guard.fast = fast
+        out.append(batch.run())
+    assert out[0][0]["guard"]["active_fraction"] > 0.2  # the guard acted
+    assert repr(out[0]) == repr(out[1])
