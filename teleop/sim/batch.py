@@ -49,6 +49,19 @@ class _Stats:
     message: str | None = None
 
 
+_STATE_FIELDS = ("qpos", "qvel", "ctrl", "act", "qacc_warmstart", "qfrc_applied")
+"""The data fields a device batch starts from (each sample's initial ``MjData``)."""
+
+
+def _start_batch(b: Any, start: dict[str, np.ndarray]) -> None:
+    """Put every simulation of the batch ``b`` at its initial state ``start`` (per field ``(N, ...)``)."""
+    for f in _STATE_FIELDS:
+        view = b.bind(f)
+        if view.shape[-1]:
+            view[:] = start[f]
+    b.forward()
+
+
 class BatchSimulation:
     """``N`` variants of one scenario stepped together (see the module docstring).
 
@@ -93,16 +106,29 @@ class BatchSimulation:
         # the inputs are computed chunk by chunk (memory independent of the duration), once for all
         # samples when every sample's input is specified alike
         self._same_inputs = all(_same_inputs(first, plan) for plan in plans[1:])
+        # per device the fields every sample's batch starts from (kept for a second run)
+        self._start = [
+            {f: np.stack([getattr(d[k], f) for d in datas]) for f in _STATE_FIELDS}
+            for k in range(len(first.devices))
+        ]
         self._devs = [
-            self._device_batch([p.devices[k] for p in plans], [d[k] for d in datas], nthread)
+            self._device_batch([p.devices[k] for p in plans], self._start[k], nthread)
             for k in range(len(first.devices))
         ]
         hw = HardwareStage(plans)  # the same sensing and actuation stages as the single run
         self._hw = hw if (hw.active or hw.quantized or hw.noisy) else None
         self.guard = make_guard(plans, 0, self._hw)  # [guard]: one guard over every sample (teleop.sim.guard)
+        self._G0, self._ran = self._G.copy(), False
+
+    def _rewind(self) -> None:
+        """Every sample back to rest at its operating point and every law restored (a diverged
+        sample's is zeroed during a run), so that a second :meth:`run` is the first one again."""
+        self._G[:] = self._G0
+        for dev, start in zip(self._devs, self._start, strict=True):
+            _start_batch(dev[0], start)
 
     def _device_batch(
-        self, devs: list[DevicePlan], datas: list[mujoco.MjData], nthread: int
+        self, devs: list[DevicePlan], start: dict[str, np.ndarray], nthread: int
     ) -> tuple[Any, ...]:
         """One ``mujoco.batch.Batch`` for one device of every sample, at each sample's initial state.
 
@@ -125,11 +151,7 @@ class BatchSimulation:
             if not _same_model(b.get_model(far), devs[far].model):
                 b = mujoco.batch.Batch(base, self.N, nthread)
                 b.set_models([dv.model for dv in devs])
-        for f in ("qpos", "qvel", "ctrl", "act", "qacc_warmstart", "qfrc_applied"):
-            view = b.bind(f)
-            if view.shape[-1]:
-                view[:] = np.stack([getattr(d, f) for d in datas])
-        b.forward()
+        _start_batch(b, start)
         dv = devs[0]
         return (
             b,
@@ -183,6 +205,9 @@ class BatchSimulation:
         :func:`teleop.summary.summarize`: ``status``, ``message``, ``steps``, ``energy`` min / final /
         peak, per-port minimum energies, the largest tracking error)."""
         N, K, C = self.N, self.n_steps, CHECK_EVERY
+        if self._ran:
+            self._rewind()
+        self._ran = True
         cols = self.plans[0].columns
         W = np.zeros((C + 1, N, cols.width))
         W[0] = self._row0

@@ -171,6 +171,22 @@ class Simulation:
             self._hw.bind(self.history)
         self.guard = make_guard([plan], self.n_steps, self._hw)  # [guard]: teleop.sim.guard
         self.wave = make_wave([plan], self.n_steps)  # [guard] type = "wave": teleop.sim.wave
+        self._ran = False
+
+    def _rewind(self) -> None:
+        """Back to the state the simulation was built in, so that a second :meth:`run` is the first one
+        again: every device's data at rest at the operating point (in place: the per-step views point
+        into it), row 0, the inputs (an operator writes its forces over them) and the site Jacobians."""
+        plan, W, cols = self.plan, self.history, self.plan.columns
+        for dv, data in zip(plan.devices, self._datas, strict=True):
+            dv.reset_data(data)
+        W[0] = plan.initial_row(self._datas)
+        if not self.layout.stream:
+            W[: self.n_steps, cols.input] = plan.input_series()
+        for dv, data, jacs in zip(plan.devices, self._datas, self._jac, strict=True):
+            for st, jac in zip(dv.sites, jacs, strict=True):
+                mujoco.mj_jacSite(dv.model, data, jac, None, st.site)
+        self._warn0 = self._warning_counts()
 
     def device_data(self, name: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """The simulated model and data of device ``name`` (for an operator that reads contacts)."""
@@ -357,7 +373,8 @@ class Simulation:
         operator: Operator | None = None,
         until: Callable[[], bool] | None = None,
     ) -> SimResult:
-        """Simulate the whole scenario (or until divergence or Ctrl-C).
+        """Simulate the whole scenario (or until divergence or Ctrl-C), from rest: a second call on
+        the same simulation repeats the first.
 
         Parameters
         ----------
@@ -376,6 +393,9 @@ class Simulation:
             An operator on a streamed run (a scripted task keeps every step).
         """
         plan, W, lay = self.plan, self.history, self.layout
+        if self._ran:
+            self._rewind()
+        self._ran = True
         if operator is not None:
             if lay.stream:
                 raise UserError(

@@ -168,12 +168,18 @@ class DevicePlan:
     def initial_data(self) -> mujoco.MjData:
         """A fresh ``MjData`` at rest at the operating point (``mj_forward`` done)."""
         data = mujoco.MjData(self.model)
+        self.reset_data(data)
+        return data
+
+    def reset_data(self, data: mujoco.MjData) -> None:
+        """``data`` (of this device's model) back to rest at the operating point, in place
+        (``mj_resetData``: time, warnings and every state cleared; ``mj_forward`` done)."""
+        mujoco.mj_resetData(self.model, data)
         data.qpos[:] = self.qpos
         data.ctrl[:] = self.ctrl
         if self.model.na:
             data.act[:] = self.act
         mujoco.mj_forward(self.model, data)
-        return data
 
 
 @dataclass(frozen=True, eq=False)
