@@ -712,15 +712,20 @@ class Guard:
         """:meth:`_zero` on floats."""
         if not self._pre1(pv, nv) < _NEG_RESIDUAL:
             return False
-        U, dU = self._sU, self._sdU
+        self._withhold1(nv, None)
+        return True
+
+    def _withhold1(self, nv: memoryview, needP: list[bool] | None) -> None:
+        """Withhold the force of every port DOF (of the ports with ``needP`` set, where given) from row
+        ``nv``, on floats, and count it."""
+        U, dU, pof = self._sU, self._sdU, self._pof1
         for i in range(self.n):
-            du = -U[i]
+            du = -U[i] if needP is None else -U[i] * (1.0 if needP[pof[i]] else 0.0)
             dU[i] = dU[i] + du
             _, qc, _, uc = self._cols1[i]
             nv[0, uc] = nv[0, uc] + du
             nv[0, qc] = nv[0, qc] + du
         self._mstat[4][0] += 1
-        return True
 
     def _pre_ports1(self, pv: memoryview, nv: memoryview) -> bool:
         """:meth:`_check_ports` on floats: per port ``H_p + w_p`` (into ``_preP``), and whether a
@@ -812,14 +817,7 @@ class Guard:
         """:meth:`_zero_ports` on floats."""
         if not self._pre_ports1(pv, nv):
             return False
-        U, dU, needP, pof = self._sU, self._sdU, self._sneedP, self._pof1
-        for i in range(self.n):
-            du = -U[i] * (1.0 if needP[pof[i]] else 0.0)
-            dU[i] = dU[i] + du
-            _, qc, _, uc = self._cols1[i]
-            nv[0, uc] = nv[0, uc] + du
-            nv[0, qc] = nv[0, qc] + du
-        self._mstat[4][0] += 1
+        self._withhold1(nv, self._sneedP)
         return True
 
     def _route1(self) -> None:
