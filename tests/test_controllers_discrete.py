@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import tracemalloc
 
+import allocation
 import numpy as np
 import pytest
 
@@ -185,17 +186,17 @@ def test_step_does_not_allocate() -> None:
             keep.append(np.zeros(3))
 
     run(400)  # go round every delay line once
-    tracemalloc.start()
+    allocation.start()
     try:
         # the measurement sees numpy data: a loop that keeps small arrays does grow
         keep: list = []
-        before = tracemalloc.get_traced_memory()[0]
+        before = allocation.traced()
         leak(10, keep)
-        assert tracemalloc.get_traced_memory()[0] - before >= 10 * 3 * 8
+        assert allocation.traced() - before >= 10 * 3 * 8
         keep.clear()
-        before = tracemalloc.get_traced_memory()[0]
+        before = allocation.traced()
         run(1000)
-        after = tracemalloc.get_traced_memory()[0]
+        after = allocation.traced()
     finally:
         tracemalloc.stop()
     assert after - before == 0

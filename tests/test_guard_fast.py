@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import tracemalloc
 
+import allocation
 import numpy as np
 import pytest
 
@@ -143,12 +144,12 @@ def test_scalar_per_port_step_allocates_nothing(guard) -> None:
     assert sim.guard.fast
     sim.guard.reset()
     sim.advance(0, 9700)
-    tracemalloc.start()
+    allocation.start()
     try:
         sim.advance(9700, 9800)  # numpy's lazily created objects
-        before = tracemalloc.get_traced_memory()[0]
+        before = allocation.traced()
         sim.advance(9800, 10400)
-        after = tracemalloc.get_traced_memory()[0]
+        after = allocation.traced()
     finally:
         tracemalloc.stop()
     assert sim.guard.active_steps[0] > 100  # the correction was exercised

@@ -15,6 +15,7 @@ import tracemalloc
 from dataclasses import replace
 from functools import partial
 
+import allocation
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -164,12 +165,12 @@ def test_guarded_step_allocates_nothing() -> None:
     sim = Simulation(wall_system({"type": "tdpa"}, duration=0.5))
     sim.guard.reset()
     sim.advance(0, 100)
-    tracemalloc.start()
+    allocation.start()
     try:
         sim.advance(100, 200)  # numpy's lazily created objects
-        before = tracemalloc.get_traced_memory()[0]
+        before = allocation.traced()
         sim.advance(200, 400)
-        after = tracemalloc.get_traced_memory()[0]
+        after = allocation.traced()
     finally:
         tracemalloc.stop()
     assert sim.guard.active_steps[0] > 20  # the active path was exercised
@@ -615,12 +616,12 @@ def test_wave_step_allocates_nothing() -> None:
     )
     sim.wave.reset(sim.history[0:1])
     sim.advance(0, 100)
-    tracemalloc.start()
+    allocation.start()
     try:
         sim.advance(100, 200)
-        before = tracemalloc.get_traced_memory()[0]
+        before = allocation.traced()
         sim.advance(200, 400)
-        after = tracemalloc.get_traced_memory()[0]
+        after = allocation.traced()
     finally:
         tracemalloc.stop()
     assert after - before == 0

@@ -427,15 +427,17 @@ def test_hardware_stages_allocate_nothing(phantoms: Path) -> None:
     encoders, saturation, the thermal model) allocates nothing, as the plain loop."""
     import tracemalloc
 
+    import allocation
+
     sim = Simulation(build_system(load_scenario(phantoms, ["duration=1.0"])))
     assert sim._hw is not None and sim._hw.quantized and sim._hw.compensates  # noqa: SLF001
     sim.advance(0, 100)
-    tracemalloc.start()
+    allocation.start()
     try:
         sim.advance(100, 600)  # numpy's and tracemalloc's own first-use caches
-        before = tracemalloc.get_traced_memory()[0]
+        before = allocation.traced()
         assert sim.advance(600, 1000) == 1000
-        after = tracemalloc.get_traced_memory()[0]
+        after = allocation.traced()
     finally:
         tracemalloc.stop()
     assert after - before == 0

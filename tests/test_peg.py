@@ -13,6 +13,7 @@ import tracemalloc
 from contextlib import redirect_stdout
 from functools import cache
 
+import allocation
 import mujoco
 import numpy as np
 import pytest
@@ -307,11 +308,11 @@ def test_operated_path_allocates_nothing() -> None:
     for start, stop in ((200, 700), (700, 2700)):
         floats = [i + 0.5 for i in range(200)]  # freed into the free list, allocated untraced
         del floats
-        tracemalloc.start()
+        allocation.start()
         try:
-            before = tracemalloc.get_traced_memory()[0]
+            before = allocation.traced()
             assert sim.advance(start, stop, task.operator) == stop
-            grown.append(tracemalloc.get_traced_memory()[0] - before)
+            grown.append(allocation.traced() - before)
         finally:
             tracemalloc.stop()
     assert grown[1] == grown[0] and grown[0] < 1024

@@ -8,6 +8,7 @@ import copy
 import tracemalloc
 from pathlib import Path
 
+import allocation
 import mujoco
 import numpy as np
 import pytest
@@ -271,16 +272,16 @@ def test_per_step_path_allocates_nothing(name: str, overrides: tuple[str, ...], 
     sim = Simulation(build_system(load_scenario(name, [*overrides, "duration=3"])))
     sim.advance(0, 200)
     keep: list = []
-    tracemalloc.start()
+    allocation.start()
     try:
-        before = tracemalloc.get_traced_memory()[0]
+        before = allocation.traced()
         for _ in range(10):  # the measurement sees numpy data
             keep.append(np.zeros(3))
-        assert tracemalloc.get_traced_memory()[0] - before >= 10 * 3 * 8
+        assert allocation.traced() - before >= 10 * 3 * 8
         keep.clear()
-        before = tracemalloc.get_traced_memory()[0]
+        before = allocation.traced()
         assert sim.advance(200, 2200) == 2200
-        after = tracemalloc.get_traced_memory()[0]
+        after = allocation.traced()
     finally:
         tracemalloc.stop()
     assert after - before == 0

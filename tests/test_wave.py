@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import tracemalloc
 
+import allocation
 import numpy as np
 import pytest
 
@@ -86,13 +87,13 @@ def test_batched_channel_and_allocation() -> None:
     xm, fs = np.ones((4, 1)), np.ones((4, 1))
     ch.master(xm, f)
     ch.slave(fs, v)
-    tracemalloc.start()
+    allocation.start()
     try:
-        before = tracemalloc.get_traced_memory()[0]
+        before = allocation.traced()
         for _ in range(100):
             ch.master(xm, f)
             ch.slave(fs, v)
-        after = tracemalloc.get_traced_memory()[0]
+        after = allocation.traced()
     finally:
         tracemalloc.stop()
     assert after - before == 0
