@@ -256,6 +256,16 @@ class WaveBlock:
         self._xT[:-1] = x.T
         self._vT[:-1] = v.T
 
+    def _book(self, waves: np.ndarray, total: np.ndarray) -> None:
+        """``total += dt |waves|^2 / 2`` per channel (the waves ``(E, m, S)`` of every channel end; in
+        place, in the scratch ``_t2``)."""
+        t2 = self._t2
+        np.multiply(waves, waves, out=t2)
+        t2.sum(axis=1, out=self._pe)
+        np.dot(self._pair, self._pe, out=self._pc)
+        np.multiply(self._pc, 0.5 * self.dt, out=self._pc)
+        np.add(total, self._pc, out=total)
+
     def step(self, rows: np.ndarray, k: int) -> None:
         """Step ``k``: from the ``(S, width)`` rows of ``t_k`` (after sensing), every end's velocity
         from its arrived wave, the law's delayed lines from the ends' states, the waves sent into the
@@ -299,21 +309,13 @@ class WaveBlock:
             np.dot(self._scatter[g], flat, out=self._line)
             rows[:, line] = self._line.T
         # the waves: a arrived and s = (b v_A + F_A) / sqrt(2b) sent (energies dt |.|^2 / 2)
-        np.multiply(arr, arr, out=t2)
-        t2.sum(axis=1, out=self._pe)
-        np.dot(self._pair, self._pe, out=self._pc)
-        np.multiply(self._pc, 0.5 * dt, out=self._pc)
-        np.add(self.received, self._pc, out=self.received)
+        self._book(arr, self.received)
         np.multiply(va, b, out=t1)
         np.add(t1, f, out=t1)
         np.divide(t1, r2b, out=t1)
         slot = k % L
         self._ring[slot * E : (slot + 1) * E] = t1
-        np.multiply(t1, t1, out=t2)
-        t2.sum(axis=1, out=self._pe)
-        np.dot(self._pair, self._pe, out=self._pc)
-        np.multiply(self._pc, 0.5 * dt, out=self._pc)
-        np.add(self.sent, self._pc, out=self.sent)
+        self._book(t1, self.sent)
         # the ends move: x_A[k + 1] = x_A[k] + dt v_A[k]
         np.multiply(va, dt, out=t2)
         np.add(xa, t2, out=xa)
