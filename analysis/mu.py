@@ -753,7 +753,7 @@ def _ellipsoid(
 
 _CUT_RADII = (1e-13, 1e-12, 1e-10, 1e-7)
 """Radii (log-scaling units) of the rings of supergradient samples around a flagged Newton point
-that :func:`_cut_certificate` tries in turn."""
+that :func:`_cut_certificate` tries (all in one batch; any one certifies)."""
 
 _CUT_SLACK = 1e-13
 """How close (relative to ``||Z||_F``, or ``||S||_F^2`` for mu) the cuts' bound must come to a flagged
@@ -778,34 +778,32 @@ def _cut_certificate(
     an upper bound of the maximum from eight supergradients, in place of the ellipsoid's
     iterations. The smallest such bound over the triples is compared with ``phi(x)``.
     """
-    out = np.zeros(idx.size, dtype=bool)
     if x.shape[1] != 2 or idx.size == 0:
-        return out
-    for h in _CUT_RADII:
-        left = np.flatnonzero(~out)
-        if left.size == 0:
-            break
-        pts, xl = idx[left], x[idx[left]]
-        y = xl[:, None, :] + h * _RING[None]  # (N, 8, 2)
-        lam, g = model.supergradient(y.reshape(-1, 2), np.repeat(pts, 8))
-        lam, g = lam.reshape(-1, 8), g.reshape(-1, 8, 2)
-        c = lam + np.einsum("nik,nik->ni", g, xl[:, None, :] - y)  # each cut's value at x
-        gt = g[:, _TRIPLES]  # (N, T, 3, 2)
-        a = np.ones(gt.shape[:2] + (3, 3))
-        a[..., :2, :] = np.swapaxes(gt, -1, -2)  # rows: sum alpha s_1, sum alpha s_2, sum alpha
-        rhs = np.zeros(gt.shape[:2] + (3,))
-        rhs[..., 2] = 1.0
-        with np.errstate(all="ignore"):
-            det = np.linalg.det(a)
-            good = np.isfinite(det) & (np.abs(det) > 1e-300)
-            alpha = np.linalg.solve(np.where(good[..., None, None], a, np.eye(3)), rhs[..., None])[..., 0]
-            resid = np.einsum("ntik,nti->ntk", gt, alpha)  # sum alpha_i s_i, ~ 0
-            bound = np.einsum("nti,nti->nt", c[:, _TRIPLES], alpha)
-            bound = bound + np.sum(np.abs(resid) * (LOG_D_BOUND + np.abs(xl))[:, None, :], axis=-1)
-        valid = good & np.all(alpha >= 0.0, axis=-1) & np.all(np.isfinite(alpha), axis=-1)
-        best = np.min(np.where(valid, bound, np.inf), axis=1)
-        out[left] = best <= f[pts] + slack[left]
-    return out
+        return np.zeros(idx.size, dtype=bool)
+    # every radius's ring at once (each point is certified when any radius certifies it)
+    nr = len(_CUT_RADII)
+    xl = np.repeat(x[idx], nr, axis=0)  # (N * R, 2): point-major, radius-minor
+    pts = np.repeat(idx, nr)
+    radii = np.tile(np.asarray(_CUT_RADII), idx.size)
+    y = xl[:, None, :] + radii[:, None, None] * _RING[None]  # (N * R, 8, 2)
+    lam, g = model.supergradient(y.reshape(-1, 2), np.repeat(pts, 8))
+    lam, g = lam.reshape(-1, 8), g.reshape(-1, 8, 2)
+    c = lam + np.einsum("nik,nik->ni", g, xl[:, None, :] - y)  # each cut's value at x
+    gt = g[:, _TRIPLES]  # (N * R, T, 3, 2)
+    a = np.ones(gt.shape[:2] + (3, 3))
+    a[..., :2, :] = np.swapaxes(gt, -1, -2)  # rows: sum alpha s_1, sum alpha s_2, sum alpha
+    rhs = np.zeros(gt.shape[:2] + (3,))
+    rhs[..., 2] = 1.0
+    with np.errstate(all="ignore"):
+        det = np.linalg.det(a)
+        good = np.isfinite(det) & (np.abs(det) > 1e-300)
+        alpha = np.linalg.solve(np.where(good[..., None, None], a, np.eye(3)), rhs[..., None])[..., 0]
+        resid = np.einsum("ntik,nti->ntk", gt, alpha)  # sum alpha_i s_i, ~ 0
+        bound = np.einsum("nti,nti->nt", c[:, _TRIPLES], alpha)
+        bound = bound + np.sum(np.abs(resid) * (LOG_D_BOUND + np.abs(xl))[:, None, :], axis=-1)
+    valid = good & np.all(alpha >= 0.0, axis=-1) & np.all(np.isfinite(alpha), axis=-1)
+    best = np.min(np.where(valid, bound, np.inf), axis=1).reshape(idx.size, nr)
+    return np.any(best <= (f[idx] + slack)[:, None], axis=1)
 
 
 _LOCAL_RADII = (1e-9, 1e-4)
