@@ -224,18 +224,28 @@ class _Sweep:
 
     ``allow`` is the rounding allowance of each value (eps: ``(1e-13 + eps_mach kappa(w)) ||Z||_F``
     with the pole condition ``kappa`` of an impedance-form network; mu: see :func:`_scattering`);
-    ``scale`` is ``||Z(jw)||_F``.
+    ``scale`` is ``||Z(jw)||_F``. ``grid_values``: the network's values on ``grid``, when already
+    evaluated.
     """
 
-    def __init__(self, net: NPort, grid: np.ndarray, kind: str, ports: tuple[int, ...]) -> None:
+    def __init__(
+        self,
+        net: NPort,
+        grid: np.ndarray,
+        kind: str,
+        ports: tuple[int, ...],
+        grid_values: np.ndarray | None = None,
+    ) -> None:
         self.net, self.grid, self.kind, self.ports = net, grid, kind, ports
         self.own_form = False
-        self.values, self.x, self.scale, self.allow = self.evaluate(grid, None)
+        self.values, self.x, self.scale, self.allow = self.evaluate(grid, None, grid_values)
 
     def evaluate(
-        self, omega: np.ndarray, x0: np.ndarray | None
+        self, omega: np.ndarray, x0: np.ndarray | None, m: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        m = self.net.freqresp(omega)
+        """The swept quantity at ``omega`` (warm-started at ``x0``); ``m``: the network's values
+        there, when already evaluated."""
+        m = self.net.freqresp(omega) if m is None else m
         if self.kind == "eps":
             z = impedance_values(self.net, m)
             if z is None:  # sign-equivalent: the margin's sign is form independent
@@ -490,14 +500,16 @@ def absolute_stability(
     ports = tuple(int(k) for k in net.ports)
     exact = len(ports) <= 3
     w = analysis_grid(net, grid)
-    zero_scale = _port_scale(net, w[~_delay_points(net, w, grid)], ports)
+    values = net.freqresp(w)  # the grid's values, shared by the sweeps and the zero scale
+    logs = ~_delay_points(net, w, grid)
+    zero_scale = _port_scale(net, w[logs], ports, values[logs])
     model = not net.is_sampled
     system = None
     if not net.has_delay and (net.rational is not None or net.statespace is not None):
         system = cl.descriptor_of(net)
 
     # ---- structured margin and mu over frequency (grid, refined extrema, limits)
-    eps_sw = _Sweep(net, w, "eps", ports)
+    eps_sw = _Sweep(net, w, "eps", ports, values)
     band = _band(net, w) if model else (float(w[0]), float(w[-1]))
     ew, ev, es, ea, elim = eps_sw.candidates(model, band)
     # zero within max(tol * typical size, rounding allowance); the minimum chosen pessimistically
@@ -514,7 +526,7 @@ def absolute_stability(
 
     skip_mu = margin_only and exact  # mu enters the verdict only beyond three blocks
     if not skip_mu:
-        mu_sw = _Sweep(net, w, "mu", ports)
+        mu_sw = _Sweep(net, w, "mu", ports, values)
         mw, mv, _, ma, mlim = mu_sw.candidates(model, band)
         with np.errstate(invalid="ignore"):
             k_pk = int(np.argmax(np.where(np.isfinite(mv), mv - ma, mv)))
@@ -675,7 +687,7 @@ def port_scale(net: NPort, grid: np.ndarray | None = None) -> float:
     return _port_scale(net, w[~_delay_points(net, w, grid)], tuple(int(k) for k in net.ports))
 
 
-def _port_scale(net: NPort, w: np.ndarray, ports: tuple[int, ...]) -> float:
+def _port_scale(net: NPort, w: np.ndarray, ports: tuple[int, ...], values: np.ndarray | None = None) -> float:
     """The size the zero decision's tolerance is relative to: the smallest port's typical size.
 
     ``eps`` is a damping every port must supply, so it is small or not against the port with the
@@ -683,7 +695,7 @@ def _port_scale(net: NPort, w: np.ndarray, ports: tuple[int, ...]) -> float:
     is not zero (the median of ``||Z(jw)||_F`` where every one is; 1 where the impedance form does
     not exist). A size of the whole matrix would hide a real negative margin of a port ``1e10``
     times smaller than another (a per-port scaling ``D Z D`` leaves every verdict unchanged, not
-    ``||Z||``).
+    ``||Z||``). ``values``: the network's values at ``w``, when already evaluated.
 
     Raises
     ------
@@ -691,7 +703,7 @@ def _port_scale(net: NPort, w: np.ndarray, ports: tuple[int, ...]) -> float:
         The network is more than :data:`MAX_PORT_SPREAD` times larger than its smallest port.
     """
     with np.errstate(all="ignore"):
-        z = impedance_values(net, net.freqresp(w)) if w.size else None
+        z = impedance_values(net, net.freqresp(w) if values is None else values) if w.size else None
     if z is None:
         return 1.0
     b = mumod.block_index(ports)
