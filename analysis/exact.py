@@ -854,6 +854,12 @@ def analysis_grid(net: NPort, grid: np.ndarray | None = None) -> np.ndarray:
     return g
 
 
+_TIERS = np.array([2.0, 100.0])
+"""Bounds of the tiers of a witness candidate by its unshifted realization's excess over
+:data:`analysis.witness.PHYSICAL_RANGES` (:func:`analysis.witness.excess`): up to twice the ranges
+(it may be physical once pushed), up to a hundred times, beyond (:func:`_frequency_witness`)."""
+
+
 def _frequency_witness(
     net: NPort,
     omega: np.ndarray,
@@ -866,9 +872,15 @@ def _frequency_witness(
 ) -> Witness | None:
     """Try the most negative finite frequencies: D-scaling eigenvector first, then the mu lower bound.
 
-    Verified candidates are ranked by observability (terminations within physical ranges first,
-    then the fastest growth; :func:`analysis.witness.rank_key`); the search stops at the first
-    physical one or after six frequencies.
+    Verified candidates are ranked by observability (terminations within physical ranges first, then
+    the fastest growth; :func:`analysis.witness.rank_key`); the search stops at the first physical
+    one (the first candidate, not the rest of its frequency) or after six frequencies. The
+    frequencies are tried by the best tier of their candidates' unshifted realizations, by their
+    excess over the physical ranges (:data:`_TIERS`; the pushes shift a realization by a fraction of
+    its size only), in the order above within a tier, those beyond the first tier after the six
+    frequencies' first-tier ones; the candidates after a first one in the first or the last tier are
+    computed in the frequency's turn only. The candidates are those of the plain order; terminations
+    that cannot be the physical witness are no longer pushed before one that can.
     """
 
     def rank(w: Witness) -> tuple[float, float]:
@@ -880,6 +892,24 @@ def _frequency_witness(
     tried: list[float] = []
     best: Witness | None = None
     verified: list[Witness] = []  # ranked by observability (analysis.witness.rank_key)
+    deferred: list[tuple[int, float, list[Callable[[], list[np.ndarray] | None]]]] = []
+
+    def physical() -> bool:
+        return bool(verified) and rank(min(verified, key=rank))[0] == 0.0
+
+    def attempt(om: float, options: list[Callable[[], list[np.ndarray] | None]]) -> None:
+        nonlocal best
+        for make in options:
+            blocks = make()
+            if blocks is None:
+                continue
+            found = wit.frequency_witness(net, om, blocks, system)
+            if found is not None and found.verified:
+                verified.append(found)
+            best = best or found
+            if physical():
+                return
+
     for k in order:
         om = float(omega[k])
         if any(abs(np.log(om / t)) < 1e-3 for t in tried):
@@ -887,7 +917,7 @@ def _frequency_witness(
         tried.append(om)
         m = net.freqresp(np.array([om]))
         z = impedance_values(net, m)
-        options = []
+        options: list[Callable[[], list[np.ndarray] | None]] = []
         if z is not None:
             eps, x = mumod.damping_margin_batch(z, ports)
             if eps[0] < 0:
@@ -900,14 +930,24 @@ def _frequency_witness(
                 return wit.blocks_from_delta(delta[0], ports, cl.dof_roles(net)) if low[0] > 1.0 else None
 
             options.append(from_delta)
-        for make in options:
+        tier = len(_TIERS)
+        for i, make in enumerate(options):
             blocks = make()
             if blocks is None:
                 continue
-            found = wit.frequency_witness(net, om, blocks, system)
-            if found is not None and found.verified:
-                verified.append(found)
-            best = best or found
-        if len(tried) >= 6 or (verified and rank(min(verified, key=rank))[0] == 0.0):
+            excess = wit.excess([wit.pr_realization(t, om) for t in blocks], frequency_unit)
+            tier = min(tier, int(np.searchsorted(_TIERS, excess)))
+            options[i] = lambda blocks=blocks: blocks
+            if tier in (0, len(_TIERS)):  # tried now, or far beyond: the rest examined in its turn
+                break
+        if tier == 0:
+            attempt(om, options)
+        else:
+            deferred.append((tier, om, options))
+        if len(tried) >= 6 or physical():
             break
+    for _, om, options in sorted(deferred, key=lambda d: d[0]):  # stable: the order above within a tier
+        if physical():
+            break
+        attempt(om, options)
     return min(verified, key=rank) if verified else best

@@ -61,6 +61,7 @@ __all__ = [
     "frequency_witness",
     "large_damper_witness",
     "PHYSICAL_RANGES",
+    "excess",
     "termination_sizes",
     "assess",
     "rank_key",
@@ -166,12 +167,16 @@ def termination_sizes(entries: Entries, frequency_unit: float = 1.0) -> dict[str
         for j in range(m):
             e = entries[i][j]
             vals[:, i, j] = np.polyval(e["num"], sg) / np.polyval(e.get("den", [1.0]), sg)
-    herm = 0.5 * (vals + np.conj(np.swapaxes(vals, -1, -2)))
-    damp = float(np.max(np.linalg.eigvalsh(herm)[:, -1]))
+    if m == 1:  # the same numbers without the 1 x 1 eigenvalue and norm calls
+        damp, mnorm, knorm = float(np.max(vals[:, 0, 0].real)), abs(mass[0, 0]), abs(stiff[0, 0])
+    else:
+        herm = 0.5 * (vals + np.conj(np.swapaxes(vals, -1, -2)))
+        damp = float(np.max(np.linalg.eigvalsh(herm)[:, -1]))
+        mnorm, knorm = float(np.linalg.norm(mass, 2)), float(np.linalg.norm(stiff, 2))
     return {
-        "mass": float(np.linalg.norm(mass, 2)) / frequency_unit,
+        "mass": float(mnorm) / frequency_unit,
         "damping": max(damp, 0.0),
-        "stiffness": float(np.linalg.norm(stiff, 2)) * frequency_unit,
+        "stiffness": float(knorm) * frequency_unit,
     }
 
 
@@ -189,6 +194,17 @@ def _quotient(num: np.ndarray, den: np.ndarray) -> np.ndarray:
     return quo
 
 
+def _ratios(sizes: dict[str, float]) -> list[tuple[float, str]]:
+    """Each size of :func:`termination_sizes` over its :data:`PHYSICAL_RANGES` bound, with its name."""
+    return [(sizes[q] / lim, q) for q, lim in PHYSICAL_RANGES.items()]
+
+
+def excess(terminations: Sequence[Entries], frequency_unit: float = 1.0) -> float:
+    """The largest ratio of a termination's size to its :data:`PHYSICAL_RANGES` bound, at least 1
+    (1: every size is physical); ``assess(...)["excess"]`` without the rest of the assessment."""
+    return max([1.0] + [r for t in terminations for r, _ in _ratios(termination_sizes(t, frequency_unit))])
+
+
 def assess(w: Witness, names: Sequence[str] | None = None, frequency_unit: float = 1.0) -> dict[str, Any]:
     """How observable a witness is: growth rate, e-folding time, termination sizes per port, and
     whether every size lies within :data:`PHYSICAL_RANGES` (else the worst excess, in words).
@@ -201,9 +217,9 @@ def assess(w: Witness, names: Sequence[str] | None = None, frequency_unit: float
         sizes = termination_sizes(t, frequency_unit)
         name = names[k] if names is not None and k < len(names) else f"port {k}"
         ports.append({"port": name, **sizes})
-        for q, lim in PHYSICAL_RANGES.items():
-            ratio = sizes[q] / lim
+        for ratio, q in _ratios(sizes):
             if ratio > worst[0]:
+                lim = PHYSICAL_RANGES[q]
                 unit = {"mass": "kg", "damping": "N s/m", "stiffness": "N/m"}[q]
                 worst = (ratio, f"a {q} of {sizes[q]:.3g} {unit} at {name} (physical: <= {lim:g} {unit})")
     growth = float(w.pole.real) * frequency_unit if np.isfinite(w.pole.real) else float("nan")
