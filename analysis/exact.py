@@ -184,12 +184,16 @@ def impedance_values(net: NPort, m: np.ndarray) -> np.ndarray | None:
     return z if np.all(np.isfinite(z)) else None
 
 
-def _scattering(net: NPort, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _scattering(net: NPort, m: np.ndarray, omega: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Unit-reference scattering values and a rounding allowance for their mu.
 
     In the network's own immittance form (``S_Y = -S_Z``, ``S_H = J S_Z`` have the same mu).
     The allowance ``1e-14 cond(M + I)`` (``(M + I)^-1 = (I - S) / 2``) bounds the rounding of
     ``S`` where ``M + I`` is ill conditioned (for instance ``|M| -> infinity``, ``S -> unitary``).
+    With the frequencies ``omega`` of an impedance-form network the relative rounding of ``M`` is
+    ``1e-14 + eps_mach kappa(w)`` instead, with the pole condition ``kappa`` that the margin's
+    allowance carries too (module docstring): next to a lossless pole the computed ``S`` carries
+    the rounding of ``Z`` amplified by ``kappa``.
     """
     n = m.shape[-1]
     eye = np.eye(n)
@@ -206,7 +210,10 @@ def _scattering(net: NPort, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             except np.linalg.LinAlgError:
                 return np.full(m.shape, np.inf + 0j), np.full(m.shape[:-2], np.inf)
             cond = np.linalg.norm(own + eye, axis=(-1, -2)) * np.linalg.norm(eye - s, axis=(-1, -2)) / 2.0
-            allow = 1e-14 * cond
+            rel = 1e-14
+            if omega is not None and net.form == "impedance":
+                rel = rel + POLE_ROUNDING * net.pole_condition(omega)
+            allow = rel * cond
     bad = ~np.all(np.isfinite(s), axis=(-1, -2))
     s = np.where(bad[..., None, None], np.inf, s)
     return s, np.where(bad | ~np.isfinite(allow), np.inf, allow)
@@ -256,7 +263,7 @@ class _Sweep:
             kappa = self.net.pole_condition(omega) if self.net.form == "impedance" else 1.0
             allow = (ROUNDING + POLE_ROUNDING * kappa) * scale
         else:
-            mats, allow = _scattering(self.net, m)
+            mats, allow = _scattering(self.net, m, omega)
             scale = np.ones(omega.shape)
         finite = np.all(np.isfinite(mats), axis=(-1, -2))
         vals = np.full(omega.shape, -np.inf if self.kind == "eps" else np.inf)
