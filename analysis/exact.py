@@ -47,14 +47,17 @@ loss or gain there grows like ``|Z|`` alone. The minimum is chosen rounding-pess
 
 The damping margin is the largest ``eps`` with ``Z - eps I`` absolutely stable: ``min_w eps(w)``
 when ``Z + (1 - min(eps, 0)) I`` is stable (no jw-axis crossing can occur in between, since
-``He(D(Z + r I)D^-1) > 0`` for ``r > -min eps``), else ``-inf``. Where the impedance form does not
+``He(D(Z + r I)D^-1) > 0`` for ``r > -min eps``), else ``-inf``. Beside a pole of ``Z`` on the
+imaginary axis whose residue no scaling makes Hermitian, ``eps(w)`` diverges to ``-inf``
+(:func:`axis_poles`, from the Laurent term): the minimum is taken as that limit, not as the
+resolution-bound value of the samples near the pole. Where the impedance form does not
 exist (a singular pivot) the margin's sign, which is form independent, is taken on the network's
 own form.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, NamedTuple
 
@@ -85,6 +88,8 @@ __all__ = [
     "ZERO_TOL",
     "POLE_TOL",
     "TerminatedLoop",
+    "AxisPole",
+    "axis_poles",
     "damping_margin_batch",
     "mu_upper_batch",
     "closed_loop_poles",
@@ -106,6 +111,9 @@ ZERO_TOL = 1e-9
 """Relative zero tolerance of the margin (``absolute_stability``'s ``tol``)."""
 POLE_TOL = 1e-9
 """A pole is in the open right half-plane beyond ``POLE_TOL max(1, max |p|)``."""
+_AXIS_RESIDUE = 1e-6  # an axis pole's residue relative to its contour's scale (witness._CONFIRM_OK's rule)
+_AXIS_ROUNDING = 1e-12  # the contour residue's rounding relative to its scale
+_AXIS_OFFSET = 1e-6  # relative distance of the sample beside a diverging axis pole
 _EXTRAP = 10.0
 
 
@@ -328,13 +336,16 @@ class _Sweep:
         return wr
 
     def candidates(
-        self, extrapolate: bool, band: tuple[float, float]
+        self, extrapolate: bool, band: tuple[float, float], axis: Sequence[AxisPole] = ()
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, float]]:
         """Samples the decision rests on: ``(omega, value, scale, allow, limits)``.
 
         The grid points inside ``band`` (the grid's far end points, ten decades beyond the
         features, carry no resolvable information about finite damping), the refined extrema,
-        three samples a factor 10 apart outward from each end of the band, and the two limits.
+        three samples a factor 10 apart outward from each end of the band, and the two limits;
+        for each imaginary-axis pole in ``axis`` (:func:`axis_poles`, margin only) a sample
+        :data:`_AXIS_OFFSET` beside it on its diverging side and the limit ``-inf`` there (with an
+        infinite scale: no frequency for a witness).
         """
         inside = (self.grid >= band[0]) & (self.grid <= band[1])
         ws, vs, ss, al = (
@@ -346,11 +357,13 @@ class _Sweep:
         sign = 1.0 if self.kind == "eps" else -1.0
         limits = {}
         if extrapolate:
-            wr = self._refine()
+            # beside an axis pole where eps diverges the minimum is -inf: no dip refines it
+            wr = self._refine() if not (axis and self.kind == "eps") else np.zeros(0)
             outward = _EXTRAP ** np.arange(3)
             ends = (("0", band[0] / outward), ("inf", band[1] * outward))
+            beside = np.array([a.omega * (1.0 + a.side * _AXIS_OFFSET) for a in axis])
             # the refined extrema and the limit samples: one batched evaluation (pointwise, warm-started)
-            pts_all = np.concatenate([wr, ends[0][1], ends[1][1]])
+            pts_all = np.concatenate([wr, ends[0][1], ends[1][1], beside])
             v_all, _, sc_all, a_all = self.evaluate(pts_all, self.x[_nearest(self.grid, pts_all)])
             if wr.size:
                 k = wr.size
@@ -368,6 +381,13 @@ class _Sweep:
                 vs += [v, np.array([lim])]
                 ss += [sc, sc[-1:]]
                 al += [a, a[-1:]]
+            if axis:
+                k = wr.size + 6
+                n = len(axis)
+                ws += [beside, np.array([a.omega for a in axis])]
+                vs += [v_all[k:], np.full(n, -np.inf)]
+                ss += [sc_all[k:], np.full(n, np.inf)]
+                al += [a_all[k:], np.zeros(n)]
         return np.concatenate(ws), np.concatenate(vs), np.concatenate(ss), np.concatenate(al), limits
 
 
@@ -454,6 +474,54 @@ def _root_guesses(net: NPort, omega: np.ndarray, count: int = 8) -> np.ndarray:
     return (1j * w[:, None] + w[:, None] * np.array([0.01, 0.1, 0.3])[None, :]).ravel()
 
 
+class AxisPole(NamedTuple):
+    """An imaginary-axis pole of ``Z`` beside which ``eps(w)`` diverges to ``-inf`` (:func:`axis_poles`)."""
+
+    omega: float  # rad/s
+    side: int  # +1: eps -> -inf as w -> omega from above; -1: from below
+    ratio: float  # the residue's margin on that side over its size, ``< -ZERO_TOL``
+
+
+def axis_poles(net: NPort, poles: np.ndarray) -> list[AxisPole]:
+    """The poles of an impedance-form ``Z`` on the imaginary axis (within :data:`POLE_TOL`,
+    ``w0 > 0``) beside which the structured margin diverges, by their Laurent term.
+
+    Near ``j w0`` the values are ``Z(jw) ~ R / (j (w - w0))`` with the residue ``R``
+    (:func:`analysis.witness.circle_residue` on the circle of radius ``0.3`` times the distance to
+    the nearest other pole, at most ``0.1 |p|``, around it and every pole within ``1e-7 |p|``), so
+    ``eps(w) ~ eps(-j R) / (w - w0)`` above ``w0`` and ``eps(j R) / (w0 - w)`` below (``eps`` is
+    positively homogeneous): a negative ``eps(-+j R)`` is a divergence on that side,
+    ``min_w eps(w) = -inf``, whatever a finite sampling near the pole would show. Both are zero
+    exactly when some scaling makes ``R`` Hermitian (a lossless pole), where the next terms decide
+    and the sampled dips stand. A pole counts only with a residue (``||R||`` at least
+    :data:`_AXIS_RESIDUE` of the contour's scale; a mode hidden from the ports has none) and a
+    divergence only beyond ``ZERO_TOL ||R||`` and the contour's rounding (:data:`_AXIS_ROUNDING`
+    of its scale). Other forms and poles at ``s = 0`` (the limit ``w -> 0``) are not examined here.
+    """
+    if net.form != "impedance" or poles.size == 0:
+        return []
+    ports = tuple(int(k) for k in net.ports)
+    tol = POLE_TOL * max(1.0, float(np.max(np.abs(poles))))
+    on = poles[(np.abs(poles.real) <= tol) & (poles.imag > tol)]
+    out: list[AxisPole] = []
+    done: list[float] = []
+    for p in on[np.argsort(on.imag)]:
+        if any(abs(p.imag - w0) <= 1e-7 * abs(p) for w0 in done):
+            continue
+        done.append(float(p.imag))
+        far = np.abs(poles - p)
+        far = far[far > 1e-7 * abs(p)]
+        r = min(0.1 * abs(p), 0.3 * float(np.min(far, initial=np.inf)))
+        res, size = wit.circle_residue(net, complex(p), r)
+        if res is None or not np.linalg.norm(res) >= _AXIS_RESIDUE * size:
+            continue
+        e, _ = mumod.damping_margin_batch(np.stack([-1j * res, 1j * res]), ports)
+        side = int(np.argmin(e))
+        if e[side] < -max(ZERO_TOL * float(np.linalg.norm(res)), _AXIS_ROUNDING * size):
+            out.append(AxisPole(float(p.imag), 1 if side == 0 else -1, float(e[side] / np.linalg.norm(res))))
+    return out
+
+
 def _stable_with_dampers(net: NPort, r: float, system: cl.Descriptor | None) -> bool | None:
     if system is None:
         return None
@@ -516,9 +584,11 @@ def absolute_stability(
         system = cl.descriptor_of(net)
 
     # ---- structured margin and mu over frequency (grid, refined extrema, limits)
+    net_poles = cl.network_poles(net, system=system) if model else None
+    axis = axis_poles(net, net_poles) if net_poles is not None else []
     eps_sw = _Sweep(net, w, "eps", ports, values)
     band = _band(net, w) if model else (float(w[0]), float(w[-1]))
-    ew, ev, es, ea, elim = eps_sw.candidates(model, band)
+    ew, ev, es, ea, elim = eps_sw.candidates(model, band, axis)
     # zero within max(tol * typical size, rounding allowance); the minimum chosen pessimistically
     # (over the log grid only: the delay grid's many points high in the band would weigh |Z| there)
     sized = np.isfinite(eps_sw.scale) & ~_delay_points(net, w, grid)
@@ -544,7 +614,6 @@ def absolute_stability(
 
     # ---- terminated stability and the network's own poles
     loop = unit_damper_loop(net, w, system)
-    net_poles = cl.network_poles(net, system=system) if model else None
     rhp_net = bool(
         net_poles is not None
         and net_poles.size
@@ -552,7 +621,10 @@ def absolute_stability(
     )
 
     # ---- mu lower bound at the peak and at the margin frequency
-    probe = np.array([x for x in (omega_peak, omega_margin) if np.isfinite(x) and x > 0] or [w[-1]])
+    # (beside the axis pole where the margin diverges: not at the pole, where Z is infinite)
+    at_pole = [a.omega * (1.0 + a.side * _AXIS_OFFSET) for a in axis if a.omega == omega_margin]
+    near = at_pole[0] if at_pole else omega_margin
+    probe = np.array([x for x in (omega_peak, near) if np.isfinite(x) and x > 0] or [w[-1]])
     mu_lower = float("nan") if skip_mu else 0.0
     if not skip_mu:
         s_probe, _ = _scattering(net, net.freqresp(probe))
@@ -588,6 +660,11 @@ def absolute_stability(
             None if margin_only else _frequency_witness(net, ew, ev, es, rel, ports, system, frequency_unit)
         )
         where = f"eps = {eps_min:.4g} N s/m at {omega_margin:.4g} rad/s"
+        if axis:
+            where += (
+                f"; eps diverges beside the imaginary-axis pole at {axis[0].omega:.6g} rad/s, "
+                "whose residue no scaling makes Hermitian"
+            )
         if witness is not None and witness.verified:
             verdict = "unstable"
             detail = f"a passive termination gives an RHP closed-loop pole ({where})"
@@ -653,6 +730,7 @@ def absolute_stability(
         "terminated_method": loop.note,
         "network_rhp_pole": rhp_net,
         "mu_lower_at": probe,
+        "eps_axis_poles": [a._asdict() for a in axis],
         **routes,
     }
     if net_poles is not None and net_poles.size:

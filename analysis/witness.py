@@ -62,6 +62,7 @@ __all__ = [
     "large_damper_witness",
     "PHYSICAL_RANGES",
     "excess",
+    "circle_residue",
     "termination_sizes",
     "assess",
     "rank_key",
@@ -586,19 +587,31 @@ def circle_residue_ratio(fun: Callable[[np.ndarray], np.ndarray], p: complex, r:
     inside (the trapezoidal rule converges geometrically on a circle). 0 when ``r <= 0`` or ``f``
     is not finite on the circle.
     """
+    res, size = circle_residue(fun, p, r)
+    return float(np.linalg.norm(res) / size) if res is not None else 0.0
+
+
+def circle_residue(
+    fun: Callable[[np.ndarray], np.ndarray], p: complex, r: float
+) -> tuple[np.ndarray | None, float]:
+    """``(R, size)`` of :func:`circle_residue_ratio`: the residue ``(1 / 2 pi j) oint f(s) ds`` over
+    ``|s - p| = r`` (trapezoidal rule, :data:`_CONFIRM_POINTS` points) and ``r max ||f(s)||`` on the
+    circle, the scale of its rounding; ``(None, 0)`` when ``r <= 0``, ``f`` is not finite on the
+    circle or vanishes there."""
     if not r > 0:
-        return 0.0
+        return None, 0.0
     ring = r * np.exp(2j * np.pi * (np.arange(_CONFIRM_POINTS) + 0.5) / _CONFIRM_POINTS)
     with np.errstate(all="ignore"):
         try:
             vals = fun(p + ring)
         except (np.linalg.LinAlgError, NetworkError):
-            return 0.0
+            return None, 0.0
     if not np.all(np.isfinite(vals)):
-        return 0.0
-    res = np.mean(ring[:, None, None] * vals, axis=0)
+        return None, 0.0
     size = r * float(np.max(np.linalg.norm(vals, axis=(-1, -2))))
-    return float(np.linalg.norm(res) / size) if size > 0 else 0.0
+    if not size > 0:
+        return None, 0.0
+    return np.mean(ring[:, None, None] * vals, axis=0), size
 
 
 def confirmation_radius(p: complex, others: np.ndarray | None = None) -> float:

@@ -33,10 +33,13 @@ margin is negative beyond the zero threshold; ``marginal`` when the margin is ze
 poles, where the exact test also allows the rounding their condition amplifies); ``stable``
 otherwise, with the median taken over the cell's own band of the shared grid. For up to three
 port blocks the D-scaled margin is exact, so these are the exact test's verdicts on the shared grid
-(no witness is constructed, and the limits ``s -> 0, inf`` are represented by the band's end points
-rather than extrapolated). The exact test's median runs over its own grid (clusters of 25 points at
-every pole and zero), so a margin within about ``1e-6`` of zero can be called ``marginal`` here and
-``unstable`` there (or the reverse): a tolerance call, not a different value.
+(no witness is constructed, the limits ``s -> 0, inf`` are represented by the band's end points
+rather than extrapolated, and a divergence beside an imaginary-axis pole, which the exact test takes
+from the pole's residue (:func:`analysis.exact.axis_poles`, margin ``-inf``), by the grid's samples
+near the pole: the same sign, a finite value). The exact test's median runs over its own grid
+(clusters of 25 points at every pole and zero), so a margin within about ``1e-6`` of zero can be
+called ``marginal`` here and ``unstable`` there (or the reverse): a tolerance call, not a different
+value.
 """
 
 from __future__ import annotations

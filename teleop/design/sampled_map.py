@@ -34,10 +34,11 @@ or a mode of ``Y_d`` grows (``> 1 + HIDDEN_TOL``). The map computes the same for
 Every decision that falls within a safety band of its threshold (the margin within 100 times the
 zero threshold, a pole's real part within a factor 100 of its tolerance, a spectral radius near
 ``1 + RHO_TOL`` or ``1 + HIDDEN_TOL``, an eigenvalue near the snap radius, ill-conditioned
-eigenvectors, a pole of ``Z'`` in the right half-plane, more than three port blocks, no impedance
-form), and every cell of a sweep over other keys, is computed by the gate's own per-cell route
-(:func:`teleop.sim.sampled.nport_exact` and the own loop of the cell's compiled plan), so the map's
-verdicts are the gate's, and its margins equal within the refinement's accuracy.
+eigenvectors, a pole of ``Z'`` in the right half-plane or on the imaginary axis away from 0, more
+than three port blocks, no impedance form), and every cell of a sweep over other keys, is computed
+by the gate's own per-cell route (:func:`teleop.sim.sampled.nport_exact` and the own loop of the
+cell's compiled plan), so the map's verdicts are the gate's, and its margins equal within the
+refinement's accuracy.
 """
 
 from __future__ import annotations
@@ -337,6 +338,12 @@ class _Modal:
         self.char_table = np.sort(np.where(ok, w, np.nan), axis=1)
         self.net_rhp, close = _rhp(_cayley(raw))
         self.bad |= close | self.net_rhp  # an RHP pole of Z': its witness decides (the gate's own way)
+        # a pole of Z' on the imaginary axis (w > 0): its Laurent term decides the margin there
+        # (analysis.exact.axis_poles), the gate's own way
+        pz = _cayley(raw)
+        finite = np.where(np.isfinite(pz), pz, 0.0)
+        tol = POLE_TOL * np.maximum(1.0, np.max(np.abs(finite), axis=-1, initial=0.0))[:, None]
+        self.bad |= np.any((np.abs(finite.real) <= tol * _SAFETY) & (finite.imag > tol), axis=1)
         self.n = n
 
     def chars(self, i: int) -> np.ndarray:
