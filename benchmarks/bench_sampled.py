@@ -1,6 +1,7 @@
 """Cost of the sampled exact test against the continuous one, per bundled scenario (run by hand).
 
-``python benchmarks/bench_sampled.py`` prints, per scenario, the median of ``REPEAT`` runs of:
+``python benchmarks/bench_sampled.py`` prints, per scenario, the median of ``REPEAT`` runs (after
+``WARMUP`` untimed runs) of:
 
 * ``continuous``: :func:`analysis.exact.absolute_stability` of the continuous teleoperator n-port;
 * ``sampled exact``: the same test on the Cayley image of the sampled n-port, as
@@ -33,13 +34,21 @@ from teleop.catalog import list_scenarios
 from teleop.pipeline import build
 from teleop.sim.sampled import find_witness, sampled_nport, verify_witness
 
-REPEAT = 3
+REPEAT = 5
+WARMUP = 5
 
 
 CLOCK = time.perf_counter if "--wall" in sys.argv else time.process_time
 
 
 def _median(fn) -> tuple[float, object]:
+    """The median of ``REPEAT`` timed calls after ``WARMUP`` untimed ones: the first calls of a
+    process also pay NumPy's and LAPACK's first use and the allocator's growth (glibc's mmap
+    threshold adapts to the test's large temporaries over a few calls; measured: the sampled test of
+    triple-user-ve 63 ms for three calls, 30 ms from the fourth), a cost of the process that
+    ``bench_startup.py`` times, not of the test."""
+    for _ in range(WARMUP):
+        fn()
     times, out = [], None
     for _ in range(REPEAT):
         t0 = CLOCK()
