@@ -503,8 +503,8 @@ def axis_poles(net: NPort, poles: np.ndarray) -> list[AxisPole]:
     ports = tuple(int(k) for k in net.ports)
     tol = POLE_TOL * max(1.0, float(np.max(np.abs(poles))))
     on = poles[(np.abs(poles.real) <= tol) & (poles.imag > tol)]
-    out: list[AxisPole] = []
     done: list[float] = []
+    found: list[tuple[float, np.ndarray, float]] = []  # (w0, residue, contour scale)
     for p in on[np.argsort(on.imag)]:
         if any(abs(p.imag - w0) <= 1e-7 * abs(p) for w0 in done):
             continue
@@ -513,12 +513,17 @@ def axis_poles(net: NPort, poles: np.ndarray) -> list[AxisPole]:
         far = far[far > 1e-7 * abs(p)]
         r = min(0.1 * abs(p), 0.3 * float(np.min(far, initial=np.inf)))
         res, size = wit.circle_residue(net, complex(p), r)
-        if res is None or not np.linalg.norm(res) >= _AXIS_RESIDUE * size:
-            continue
-        e, _ = mumod.damping_margin_batch(np.stack([-1j * res, 1j * res]), ports)
-        side = int(np.argmin(e))
-        if e[side] < -max(ZERO_TOL * float(np.linalg.norm(res)), _AXIS_ROUNDING * size):
-            out.append(AxisPole(float(p.imag), 1 if side == 0 else -1, float(e[side] / np.linalg.norm(res))))
+        if res is not None and np.linalg.norm(res) >= _AXIS_RESIDUE * size:
+            found.append((float(p.imag), res, size))
+    if not found:
+        return []
+    # eps(-j R) and eps(j R) of every residue in one batch
+    e, _ = mumod.damping_margin_batch(np.stack([f * res for _, res, _ in found for f in (-1j, 1j)]), ports)
+    out: list[AxisPole] = []
+    for k, (w0, res, size) in enumerate(found):
+        side, norm = int(np.argmin(e[2 * k : 2 * k + 2])), float(np.linalg.norm(res))
+        if e[2 * k + side] < -max(ZERO_TOL * norm, _AXIS_ROUNDING * size):
+            out.append(AxisPole(w0, 1 if side == 0 else -1, float(e[2 * k + side] / norm)))
     return out
 
 
@@ -995,18 +1000,27 @@ def _frequency_witness(
             if physical():
                 return
 
-    for k in order:
+    for k in order:  # the six frequencies: the most violating ones 1e-3 (relative) apart
         om = float(omega[k])
-        if any(abs(np.log(om / t)) < 1e-3 for t in tried):
-            continue
-        tried.append(om)
-        m = net.freqresp(np.array([om]))
-        z = impedance_values(net, m)
+        if len(tried) < 6 and not any(abs(np.log(om / t)) < 1e-3 for t in tried):
+            tried.append(om)
+    if not tried:
+        return None
+    # their values, impedances and margins in one batch each (per frequency where a batch fails)
+    m_all = net.freqresp(np.array(tried))
+    z_all = impedance_values(net, m_all)
+    zs = [None if z_all is None else z_all[i : i + 1] for i in range(len(tried))]
+    if z_all is None:
+        zs = [impedance_values(net, m_all[i : i + 1]) for i in range(len(tried))]
+    have = [i for i, z in enumerate(zs) if z is not None]
+    eps_all, x_all = np.zeros(len(tried)), np.zeros((len(tried), len(ports) - 1))
+    if have:
+        eps_all[have], x_all[have] = mumod.damping_margin_batch(np.concatenate([zs[i] for i in have]), ports)
+    for i, om in enumerate(tried):
+        m, z = m_all[i : i + 1], zs[i]
         options: list[Callable[[], list[np.ndarray] | None]] = []
-        if z is not None:
-            eps, x = mumod.damping_margin_batch(z, ports)
-            if eps[0] < 0:
-                options.append(lambda z=z, x=x: wit.blocks_from_eigvec(z[0], x[0], ports))
+        if z is not None and eps_all[i] < 0:
+            options.append(lambda z=z, x=x_all[i]: wit.blocks_from_eigvec(z[0], x, ports))
         s, _ = _scattering(net, m)
         if np.all(np.isfinite(s)):
 
@@ -1029,7 +1043,7 @@ def _frequency_witness(
             attempt(om, options)
         else:
             deferred.append((tier, om, options))
-        if len(tried) >= 6 or physical():
+        if physical():
             break
     for _, om, options in sorted(deferred, key=lambda d: d[0]):  # stable: the order above within a tier
         if physical():
