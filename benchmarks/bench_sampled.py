@@ -1,7 +1,7 @@
 """Cost of the sampled exact test against the continuous one, per bundled scenario (run by hand).
 
 ``python benchmarks/bench_sampled.py`` prints, per scenario, the median of ``REPEAT`` runs (after
-``WARMUP`` untimed runs) of:
+``WARMUP`` untimed runs; the two exact tests called in turn) of:
 
 * ``continuous``: :func:`analysis.exact.absolute_stability` of the continuous teleoperator n-port;
 * ``sampled exact``: the same test on the Cayley image of the sampled n-port, as
@@ -34,27 +34,32 @@ from teleop.catalog import list_scenarios
 from teleop.pipeline import build
 from teleop.sim.sampled import find_witness, sampled_nport, verify_witness
 
-REPEAT = 5
+REPEAT = 9
 WARMUP = 5
 
 
 CLOCK = time.perf_counter if "--wall" in sys.argv else time.process_time
 
 
-def _median(fn) -> tuple[float, object]:
-    """The median of ``REPEAT`` timed calls after ``WARMUP`` untimed ones: the first calls of a
-    process also pay NumPy's and LAPACK's first use and the allocator's growth (glibc's mmap
-    threshold adapts to the test's large temporaries over a few calls; measured: the sampled test of
-    triple-user-ve 63 ms for three calls, 30 ms from the fourth), a cost of the process that
-    ``bench_startup.py`` times, not of the test."""
+def _timed(fn) -> tuple[float, object]:
+    t0 = CLOCK()
+    out = fn()
+    return CLOCK() - t0, out
+
+
+def _medians(*fns) -> list[tuple[float, object]]:
+    """Per function, the median of ``REPEAT`` timed calls after ``WARMUP`` untimed ones, the
+    functions called in turn (so that both sides of a ratio see the same machine: on a shared one
+    its speed changes by up to 2x within seconds). The first calls of a process also pay NumPy's and
+    LAPACK's first use and the allocator's growth (glibc's mmap threshold adapts to the test's large
+    temporaries over a few calls; measured: the sampled test of triple-user-ve 63 ms for three
+    calls, 30 ms from the fourth), a cost of the process that ``bench_startup.py`` times, not of the
+    test."""
     for _ in range(WARMUP):
-        fn()
-    times, out = [], None
-    for _ in range(REPEAT):
-        t0 = CLOCK()
-        out = fn()
-        times.append(CLOCK() - t0)
-    return statistics.median(times), out
+        for fn in fns:
+            fn()
+    runs = [[_timed(fn) for fn in fns] for _ in range(REPEAT)]
+    return [(statistics.median(r[i][0] for r in runs), runs[-1][i][1]) for i in range(len(fns))]
 
 
 def _derive(system):
@@ -72,11 +77,13 @@ def main() -> None:
     names = [a for a in sys.argv[1:] if not a.startswith("--")] or [name for name, _ in list_scenarios()]
     for name in names:
         system = build(name, [])
-        t_cont, cont = _median(lambda system=system: absolute_stability(system.teleoperator))
-        t_der, (net, form) = _median(lambda system=system: _derive(system))
+        ((t_der, (net, form)),) = _medians(lambda system=system: _derive(system))
         cay = form.cayley()
         unit = 2.0 / form.dt
-        t_samp, samp = _median(lambda cay=cay, unit=unit: absolute_stability(cay, frequency_unit=unit))
+        (t_cont, cont), (t_samp, samp) = _medians(
+            lambda system=system: absolute_stability(system.teleoperator),
+            lambda cay=cay, unit=unit: absolute_stability(cay, frequency_unit=unit),
+        )
         t_wit = float("nan")
         if samp.verdict != "stable" and samp.verdict != "marginal" and "--no-witness" not in sys.argv:
             t0 = CLOCK()
