@@ -892,7 +892,7 @@ def two_port_margin(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     eps = 0.5 * (r11 + r22) - np.hypot(0.5 * (r11 - r22), root.real)
     a = np.abs(z[..., 0, 1])
     b = np.abs(z[..., 1, 0])
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # no coupling either way: log 0 - log 0
         x = 0.5 * (np.log(b) - np.log(a))
     x = np.where(np.isnan(x), 0.0, x)
     # block 1 is scaled by exp(x1) relative to block 0: Z'_01 = z01 exp(-x1), Z'_10 = z10 exp(x1)

@@ -7,6 +7,8 @@ mu), and the defining property of the mu lower bound's perturbation (``det(I - S
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -108,6 +110,15 @@ def test_two_port_closed_form_by_hand() -> None:
     # a lossless gyrator (z12 = -z21, purely real): zero margin, coupling invisible
     g = np.array([[[0.0, -2.0], [2.0, 0.0]]], dtype=complex)
     assert damping_margin_batch(g, (1, 1))[0][0] == pytest.approx(0.0, abs=1e-15)
+
+
+def test_two_port_closed_form_of_uncoupled_ports_warns_of_nothing() -> None:
+    # no coupling either way: eps = (1 + 2) / 2 - hypot(1 / 2, 0) = 1 = min(r11, r22), scaling 0
+    z = np.array([[[1.0, 0.0], [0.0, 2.0 + 5.0j]]], dtype=complex)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        eps, x = damping_margin_batch(z, (1, 1))
+    assert eps[0] == 1.0 and x[0, 0] == 0.0
 
 
 @pytest.mark.parametrize("ports", PORTS)
