@@ -382,7 +382,7 @@ class _Sweep:
                 ss += [sc, sc[-1:]]
                 al += [a, a[-1:]]
             if axis:
-                k = wr.size + 6
+                k = wr.size + 2 * outward.size  # after the refined extrema and both ends' samples
                 n = len(axis)
                 ws += [beside, np.array([a.omega for a in axis])]
                 vs += [v_all[k:], np.full(n, -np.inf)]
@@ -1009,9 +1009,8 @@ def _frequency_witness(
     # their values, impedances and margins in one batch each (per frequency where a batch fails)
     m_all = net.freqresp(np.array(tried))
     z_all = impedance_values(net, m_all)
-    zs = [None if z_all is None else z_all[i : i + 1] for i in range(len(tried))]
-    if z_all is None:
-        zs = [impedance_values(net, m_all[i : i + 1]) for i in range(len(tried))]
+    rows = [slice(i, i + 1) for i in range(len(tried))]
+    zs = [z_all[r] for r in rows] if z_all is not None else [impedance_values(net, m_all[r]) for r in rows]
     have = [i for i, z in enumerate(zs) if z is not None]
     eps_all, x_all = np.zeros(len(tried)), np.zeros((len(tried), len(ports) - 1))
     if have:
