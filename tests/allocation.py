@@ -10,7 +10,11 @@ included, have the test's frames above them), leaving out this module's and trac
 from __future__ import annotations
 
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar("T")
 
 FRAMES = 64
 """Frames kept per allocation: enough to reach the test's frame from inside numpy or MuJoCo's wrappers."""
@@ -35,3 +39,17 @@ def traced() -> int:
     """Bytes currently traced that the project's code (or a test) allocated."""
     snap = tracemalloc.take_snapshot().filter_traces(_FILTERS)
     return sum(t.size for t in snap.traces)
+
+
+def growth(warm: Callable[[], object], measure: Callable[[], T]) -> tuple[int, T]:
+    """Bytes the project's code keeps across ``measure()`` (and its result), traced from before
+    ``warm()``, which runs first so that numpy's and tracemalloc's lazily created objects exist."""
+    start()
+    try:
+        warm()
+        before = traced()
+        out = measure()
+        after = traced()
+    finally:
+        tracemalloc.stop()
+    return after - before, out

@@ -16,8 +16,6 @@ masses never reach.
 
 from __future__ import annotations
 
-import tracemalloc
-
 import allocation
 import numpy as np
 import pytest
@@ -144,16 +142,10 @@ def test_scalar_per_port_step_allocates_nothing(guard) -> None:
     assert sim.guard.fast
     sim.guard.reset()
     sim.advance(0, 9700)
-    allocation.start()
-    try:
-        sim.advance(9700, 9800)  # numpy's lazily created objects
-        before = allocation.traced()
-        sim.advance(9800, 10400)
-        after = allocation.traced()
-    finally:
-        tracemalloc.stop()
+    # the warm-up: numpy's lazily created objects
+    grown, _ = allocation.growth(lambda: sim.advance(9700, 9800), lambda: sim.advance(9800, 10400))
     assert sim.guard.active_steps[0] > 100  # the correction was exercised
-    assert after - before == 0
+    assert grown == 0
 
 
 @pytest.mark.parametrize("guard", ["tdpa", "tank-port"])

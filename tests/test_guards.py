@@ -11,7 +11,6 @@ not by the closed form the guard uses.
 
 from __future__ import annotations
 
-import tracemalloc
 from dataclasses import replace
 from functools import partial
 
@@ -165,16 +164,10 @@ def test_guarded_step_allocates_nothing() -> None:
     sim = Simulation(wall_system({"type": "tdpa"}, duration=0.5))
     sim.guard.reset()
     sim.advance(0, 100)
-    allocation.start()
-    try:
-        sim.advance(100, 200)  # numpy's lazily created objects
-        before = allocation.traced()
-        sim.advance(200, 400)
-        after = allocation.traced()
-    finally:
-        tracemalloc.stop()
+    # the warm-up: numpy's lazily created objects
+    grown, _ = allocation.growth(lambda: sim.advance(100, 200), lambda: sim.advance(200, 400))
     assert sim.guard.active_steps[0] > 20  # the active path was exercised
-    assert after - before == 0
+    assert grown == 0
 
 
 def test_batch_guard_equals_the_single_run() -> None:
@@ -616,12 +609,5 @@ def test_wave_step_allocates_nothing() -> None:
     )
     sim.wave.reset(sim.history[0:1])
     sim.advance(0, 100)
-    allocation.start()
-    try:
-        sim.advance(100, 200)
-        before = allocation.traced()
-        sim.advance(200, 400)
-        after = allocation.traced()
-    finally:
-        tracemalloc.stop()
-    assert after - before == 0
+    grown, _ = allocation.growth(lambda: sim.advance(100, 200), lambda: sim.advance(200, 400))
+    assert grown == 0

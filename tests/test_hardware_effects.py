@@ -425,22 +425,16 @@ def test_end_stops_are_stiff() -> None:
 def test_hardware_stages_allocate_nothing(phantoms: Path) -> None:
     """The per-step path with every effect on (three 3-DOF Phantoms: compensation through mj_rne,
     encoders, saturation, the thermal model) allocates nothing, as the plain loop."""
-    import tracemalloc
 
     import allocation
 
     sim = Simulation(build_system(load_scenario(phantoms, ["duration=1.0"])))
     assert sim._hw is not None and sim._hw.quantized and sim._hw.compensates  # noqa: SLF001
     sim.advance(0, 100)
-    allocation.start()
-    try:
-        sim.advance(100, 600)  # numpy's and tracemalloc's own first-use caches
-        before = allocation.traced()
-        assert sim.advance(600, 1000) == 1000
-        after = allocation.traced()
-    finally:
-        tracemalloc.stop()
-    assert after - before == 0
+    # the warm-up: numpy's and tracemalloc's own first-use caches
+    grown, done = allocation.growth(lambda: sim.advance(100, 600), lambda: sim.advance(600, 1000))
+    assert done == 1000
+    assert grown == 0
 
 
 def test_recording_carries_the_actuators(tmp_path: Path) -> None:
